@@ -1,0 +1,184 @@
+"""The pinhole camera of eq. (6).
+
+A world point ``X`` (metres) has camera coordinates ``R (X - position)`` and pixel
+coordinates ``(x, y)`` with
+
+.. math::
+
+    \\lambda \\begin{bmatrix} x \\\\ y \\\\ 1 \\end{bmatrix}
+    = K \\left( R X + T \\right), \\qquad
+    K = \\begin{bmatrix} f s_x & f s_\\theta & o_x \\\\ 0 & f s_y & o_y \\\\
+    0 & 0 & 1 \\end{bmatrix}, \\qquad T = -R\\,\\mathrm{position},
+
+where λ is the point's depth along the optical axis ``Rᵀ e3``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import as_positive, as_scalar, as_vector
+from .exceptions import CameraError
+
+__all__ = ["Camera"]
+
+#: Tolerance on ``‖RᵀR − I‖_max`` and ``|det R − 1|`` for a proper rotation.
+ROTATION_TOLERANCE = 1e-6
+
+
+def _as_rotation(value: ArrayLike) -> NDArray[np.float64]:
+    try:
+        R = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exn:
+        raise CameraError(f"R must be a 3x3 rotation matrix, got {value!r}") from exn
+    if R.shape != (3, 3):
+        raise CameraError(f"R must have shape (3, 3), got an array of shape {R.shape}")
+    if not np.all(np.isfinite(R)):
+        raise CameraError(f"R must be finite, got {R.tolist()}")
+    orth = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    det = float(np.linalg.det(R))
+    if orth > ROTATION_TOLERANCE or abs(det - 1.0) > ROTATION_TOLERANCE:
+        raise CameraError(
+            "R must be a proper rotation (RᵀR = I and det R = +1, within "
+            f"{ROTATION_TOLERANCE:g}), got max|RᵀR − I| = {orth:.3g} and "
+            f"det R = {det:.6g}"
+        )
+    return R
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera of eq. (6), with its current pose.
+
+    Args:
+        f: Focal length [m], > 0.
+        sx: Horizontal scale; ``f * sx`` is pixels per metre on the sensor, > 0.
+        sy: Vertical scale; ``f * sy`` is pixels per metre on the sensor, > 0.
+        ox: Principal point, column [pixels].
+        oy: Principal point, row [pixels].
+        skew: Skew factor ``s_θ`` (0 for rectangular pixels).
+        R: World→camera rotation (a proper rotation, 3x3). Identity by default.
+        position: Optical centre in world coordinates [m]. Origin by default.
+
+    Pixel (column i, row j) is centred at ``(x, y) = (i, j)``. The optical axis in
+    world coordinates is ``Rᵀ e3``.
+
+    Example:
+        >>> cam = Camera(f=1.0, sx=50.0, sy=50.0, ox=128.0, oy=128.0)
+        >>> cam.project([0.0, 0.0, 50.0])
+        array([128., 128.])
+    """
+
+    f: float
+    sx: float
+    sy: float
+    ox: float
+    oy: float
+    skew: float = 0.0
+    R: NDArray[np.float64] = field(default_factory=lambda: np.eye(3))
+    position: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "f", as_positive("f", self.f, CameraError))
+        set_(self, "sx", as_positive("sx", self.sx, CameraError))
+        set_(self, "sy", as_positive("sy", self.sy, CameraError))
+        set_(self, "ox", as_scalar("ox", self.ox, CameraError))
+        set_(self, "oy", as_scalar("oy", self.oy, CameraError))
+        set_(self, "skew", as_scalar("skew", self.skew, CameraError))
+        R = _as_rotation(self.R)
+        R.setflags(write=False)
+        set_(self, "R", R)
+        pos = as_vector("position", self.position, 3, CameraError)
+        pos.setflags(write=False)
+        set_(self, "position", pos)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Camera):
+            return NotImplemented
+        return (
+            (self.f, self.sx, self.sy, self.ox, self.oy, self.skew)
+            == (other.f, other.sx, other.sy, other.ox, other.oy, other.skew)
+            and np.array_equal(self.R, other.R)
+            and np.array_equal(self.position, other.position)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def K(self) -> NDArray[np.float64]:
+        """Intrinsic matrix of eq. (6) [pixels per metre; pixels]."""
+        return np.array(
+            [
+                [self.f * self.sx, self.f * self.skew, self.ox],
+                [0.0, self.f * self.sy, self.oy],
+                [0.0, 0.0, 1.0],
+            ]
+        )
+
+    @property
+    def T(self) -> NDArray[np.float64]:
+        """Translation of eq. (6), ``T = −R · position`` [m]."""
+        return -self.R @ self.position
+
+    @property
+    def optical_axis(self) -> NDArray[np.float64]:
+        """Unit line-of-sight vector ``Rᵀ e3`` in world coordinates."""
+        return self.R[2].copy()
+
+    def with_pose(self, R: ArrayLike | None = None, position: ArrayLike | None = None):
+        """Return a copy with a new rotation and/or optical centre."""
+        return Camera(
+            self.f,
+            self.sx,
+            self.sy,
+            self.ox,
+            self.oy,
+            self.skew,
+            self.R if R is None else R,
+            self.position if position is None else position,
+        )
+
+    def to_camera(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Camera coordinates ``R (X − position)`` of world points ``X`` [m].
+
+        ``X`` has shape ``(3,)`` or ``(n, 3)``.
+        """
+        X = np.asarray(X, dtype=float)
+        return (X - self.position) @ self.R.T
+
+    def depth(self, X: ArrayLike) -> NDArray[np.float64] | float:
+        """Depth of world points along the optical axis [m] (λ of eq. (6))."""
+        return self.to_camera(X)[..., 2]
+
+    def project(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Pixel coordinates ``(x, y)`` of world points, eq. (6) [pixels].
+
+        Points must lie in front of the camera (positive depth).
+        """
+        Xc = self.to_camera(X)
+        h = Xc @ self.K.T
+        return h[..., :2] / h[..., 2:3]
+
+    def backproject(self, pixels: ArrayLike, depth: float) -> NDArray[np.float64]:
+        """World points at ``depth`` [m] along the optical axis seen at ``pixels``.
+
+        This inverts eq. (6) for a known λ: ``X = position + λ Rᵀ K⁻¹ [x, y, 1]ᵀ``.
+        ``pixels`` has shape ``(2,)`` or ``(n, 2)``.
+        """
+        px = np.asarray(pixels, dtype=float)
+        h = np.concatenate([px, np.ones((*px.shape[:-1], 1))], axis=-1)
+        rays = np.linalg.solve(self.K, h.T).T  # third component is 1
+        return self.position + depth * rays @ self.R
+
+    def pixel_to_plane_jacobian(self, depth: float) -> NDArray[np.float64]:
+        """The 3x2 map from pixel offsets to world offsets on the plane at ``depth``.
+
+        ``backproject(x + δ, λ) = backproject(x, λ) + J δ`` exactly, since eq. (6)
+        is affine on a plane of constant depth.
+        """
+        Kinv = np.linalg.inv(self.K)
+        return depth * self.R.T @ Kinv[:, :2]

@@ -1,0 +1,71 @@
+"""The convex model: DCP/DPP-checked once, and the fast path equals cvxpy's own solve."""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from conftest import random_scenario
+
+from conic_planner import CompiledConeModel, ConeModel, EllipticCone, Planner, Weights, paper
+from conic_planner.costs import References
+
+
+@pytest.mark.parametrize("with_rate", [False, True])
+def test_models_are_dcp_under_dpp(with_rate):
+    model = ConeModel(with_rate)
+    assert model.problem.is_dcp(dpp=True)
+    # One SOC for the cone, one for the proximity epigraph (+ the rate's).
+    assert len(model.problem.constraints) == (3 if with_rate else 2)
+
+
+def test_rate_term_is_absent_where_w3_speed_sin_phi_is_zero():
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, (0.25, 0.25, 0.25, 0.25))
+    cone = planner.cones(paper.SCENES["B"], paper.THREAT, [0, 0, 2], 1.0)[0]
+    along_axis = planner.model(cone, paper.HOST, paper.THREAT, [0, 0, 2])
+    sideways = planner.model(cone, paper.HOST, paper.THREAT, [0, -5, 2])
+    assert "inverse_gap" not in str(along_axis) and "inverse_gap" in str(sideways)
+    no_w3 = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, (0.5, 0.5, 0.0, 0.0))
+    assert "inverse_gap" not in str(no_w3.model(cone, paper.HOST, paper.THREAT, [0, -5, 2]))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_fast_path_equals_a_fresh_cvxpy_solve(seed):
+    rng = np.random.default_rng(3000 + seed)
+    s = random_scenario(rng)
+    w = rng.dirichlet([1, 1, 1, 1])
+    weights = Weights(w[0] + 0.3, w[1], w[2] + 0.1, w[3])
+    refs = References()
+    cone = EllipticCone.from_ellipse(s.camera, s.ellipse, s.lam, s.apex)
+    with_rate = ConeModel.needs_rate(cone, s.velocity, weights)
+    fast = CompiledConeModel(ConeModel(with_rate)).solve(
+        cone, s.host, s.threat, s.velocity, weights, refs
+    )
+    # A fresh model, built and solved through cvxpy for this instance alone.
+    fresh = ConeModel(with_rate)
+    fresh.update(cone, s.host, s.threat, s.velocity, weights, refs)
+    fresh.problem.solve(solver=cp.CLARABEL)
+    if fresh.problem.status == cp.UNBOUNDED:
+        assert fast.status == "unbounded"
+        return
+    assert fresh.problem.status == cp.OPTIMAL and fast.status == "optimal"
+    # Both are Clarabel at its default tolerances (1e-8 relative gap), fed the
+    # same data: they agree far inside those tolerances.
+    assert fast.objective == pytest.approx(fresh.problem.value, abs=1e-9)
+    scale = max(1.0, np.linalg.norm(fresh.X.value))
+    np.testing.assert_allclose(fast.X, fresh.X.value, atol=1e-6 * scale)
+    assert fast.duality_gap < 1e-6
+
+
+def test_one_compiled_model_serves_many_cones_in_turn():
+    ex = paper.EXAMPLES[4]
+    weights = Weights.coerce(ex.weights)
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, weights)
+    cones = planner.cones(ex.ellipses, paper.THREAT, ex.threat_velocity, ex.dt)
+    compiled = CompiledConeModel(ConeModel(True))
+    for _ in range(3):  # interleaved re-solves with updated data
+        for cone in cones:
+            args = (cone, paper.HOST, paper.THREAT, ex.threat_velocity, weights, References())
+            a = compiled.solve(*args)
+            b = compiled.solve_cvxpy(*args)
+            np.testing.assert_allclose(a.X, b.X, atol=1e-6)
