@@ -22,16 +22,19 @@ from .costs import (
     robustness_cost,
     visibility_cost,
 )
+from .detection import detect_ellipses, score_map
 from .ellipse import Ellipse
 from .exceptions import (
     CameraError,
     ConicPlannerError,
     EllipseError,
     GeometryError,
+    ImageError,
     InputError,
     ModelError,
     WeightsError,
 )
+from .metrics import clutter_penalized_intensity
 from .model import ConeModel
 from .planner import ConePlan, Planner, PlanResult
 from .solver import CompiledConeModel, SolveOutcome
@@ -50,6 +53,7 @@ __all__ = [
     "EllipseError",
     "EllipticCone",
     "GeometryError",
+    "ImageError",
     "InputError",
     "ModelError",
     "PlanResult",
@@ -59,11 +63,14 @@ __all__ = [
     "Weights",
     "WeightsError",
     "__version__",
+    "clutter_penalized_intensity",
     "cost_terms",
+    "detect_ellipses",
     "paper",
     "proximity_cost",
     "rate_cost",
     "rate_speed",
     "robustness_cost",
+    "score_map",
     "visibility_cost",
 ]

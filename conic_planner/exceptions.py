@@ -13,6 +13,7 @@ __all__ = [
     "ConicPlannerError",
     "EllipseError",
     "GeometryError",
+    "ImageError",
     "InputError",
     "ModelError",
     "WeightsError",
@@ -48,6 +49,10 @@ class GeometryError(InputError):
     For example a threat that is not strictly between the camera and the
     background plane, or a negative prediction step ΔT.
     """
+
+
+class ImageError(InputError):
+    """An image or score map that detection cannot use (empty, bad dtype, NaN, …)."""
 
 
 class ModelError(ConicPlannerError):

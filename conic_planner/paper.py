@@ -6,6 +6,7 @@
 - :data:`SCENES`: Table 3, the ellipses detected in Scenes A, B and C (pixels,
   rounded to whole pixels in the paper).
 - :data:`EXAMPLES`: Table 4, each example's inputs and published results.
+- :func:`scene_image`: Scenes A, B and C of Fig. 5, rendered from Table 3.
 """
 
 from __future__ import annotations
@@ -138,3 +139,50 @@ EXAMPLES: tuple[PaperExample, ...] = (
         ((28.3, -0.5, 2.4), (-18.3, -0.5, 1.3)),
     ),
 )
+
+
+def scene_ellipses(name: str, size: int = 256) -> tuple[Ellipse, ...]:
+    """Table 3's ellipses for Scene ``name``, scaled to a ``size × size`` image.
+
+    The paper's scenes are 256 × 256. Pixel (i, j) covers ``[i − ½, i + ½]``, so a
+    coordinate maps as ``x' = (x + ½)·size/256 − ½`` and semi-axes scale by
+    ``size/256`` [pixels].
+    """
+    if name not in SCENES:
+        from .exceptions import InputError
+
+        raise InputError(f"scene must be one of {sorted(SCENES)}, got {name!r}")
+    k = _scene_scale(size)
+    return tuple(
+        Ellipse(
+            (e.xc + 0.5) * k - 0.5,
+            (e.yc + 0.5) * k - 0.5,
+            e.a * k,
+            e.b * k,
+            e.gamma_deg,
+            e.intensity,
+        )
+        for e in SCENES[name]
+    )
+
+
+def scene_image(name: str, size: int = 256) -> np.ndarray:
+    """Render Scene A, B or C (Fig. 5) from Table 3 as a uint8 ``size × size`` image.
+
+    White (or, in Scene C, gray 199) ellipses on black, drawn with exact per-pixel
+    area coverage (:func:`conic_planner.synthetic.render_ellipses`) and rounded
+    to 8 bits.
+    """
+    from .synthetic import render_ellipses
+
+    ellipses = scene_ellipses(name, size)
+    image = render_ellipses((size, size), ellipses, background=0.0)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+def _scene_scale(size: int) -> float:
+    from .exceptions import InputError
+
+    if isinstance(size, bool) or int(size) != size or size < 16:
+        raise InputError(f"size must be a whole number of pixels ≥ 16, got {size!r}")
+    return int(size) / 256.0

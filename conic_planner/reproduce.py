@@ -11,7 +11,7 @@ from . import paper
 from .ellipse import Ellipse
 from .planner import Planner, PlanResult
 
-__all__ = ["ExampleComparison", "format_table", "reproduce_table4"]
+__all__ = ["ExampleComparison", "detected_scene_ellipses", "format_table", "reproduce_table4"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,29 @@ def reproduce_table4(
         result = planner.plan(ellipses, paper.HOST, paper.THREAT, ex.threat_velocity, ex.dt)
         out.append(ExampleComparison(ex, result))
     return out
+
+
+def detected_scene_ellipses(scene: str, **detect_options) -> tuple[Ellipse, ...]:
+    """Render a paper scene (256²), detect its ellipses and order them as Table 3.
+
+    Each detected ellipse is matched to the Table 3 ellipse with the nearest
+    centre. Raises :class:`~conic_planner.InputError` if the count differs.
+    """
+    from .detection import detect_ellipses
+    from .exceptions import InputError
+
+    found = detect_ellipses(paper.scene_image(scene), **detect_options)
+    table = paper.SCENES[scene]
+    if len(found) != len(table):
+        raise InputError(
+            f"detection found {len(found)} ellipses in Scene {scene}, Table 3 lists {len(table)}"
+        )
+    ordered = []
+    for ref in table:
+        best = min(found, key=lambda e: np.hypot(e.xc - ref.xc, e.yc - ref.yc))
+        found.remove(best)
+        ordered.append(best)
+    return tuple(ordered)
 
 
 def _fmt_x(x) -> str:

@@ -37,3 +37,54 @@ def test_console_script_is_installed():
     )
     assert proc.returncode == 0, proc.stderr
     assert "selection matches in 8/8" in proc.stdout
+
+
+def test_reproduce_from_images(capsys):
+    assert main(["reproduce", "--from-images"]) == 0
+    out = capsys.readouterr().out
+    assert "from the rendered scene images" in out
+    assert "selection matches in 8/8 examples" in out
+    assert "C2: detected ( 192.00,  130.00,  42.0" in out
+
+
+def _write(path, image):
+    import cv2
+
+    assert cv2.imwrite(str(path), image)
+    return str(path)
+
+
+def test_detect_prints_table_json_and_overlay(tmp_path, capsys):
+    import json
+
+    import cv2
+
+    png = _write(tmp_path / "b.png", paper.scene_image("B"))
+    assert main(["detect", png]) == 0
+    out = capsys.readouterr().out
+    assert "2 ellipse(s)" in out and "146.00" in out and "-85.00" in out
+    overlay = tmp_path / "out.png"
+    assert main(["detect", png, "--json", "--threshold", "100", "--overlay", str(overlay)]) == 0
+    found = json.loads(capsys.readouterr().out)
+    assert [round(e["xc"]) for e in found] == [82, 146]
+    drawn = cv2.imread(str(overlay))
+    assert drawn.shape == (256, 256, 3)
+    assert (drawn[:, :, 2] > drawn[:, :, 0] + 100).sum() > 100  # red outlines drawn
+    # A colour JPEG works too (OpenCV reads it as BGR).
+    jpg = _write(tmp_path / "c.jpg", cv2.cvtColor(paper.scene_image("C"), cv2.COLOR_GRAY2BGR))
+    assert main(["detect", jpg, "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)) == 2
+
+
+def test_detect_reports_bad_files(tmp_path, capsys):
+    import numpy as np
+
+    deep = _write(tmp_path / "deep.png", np.zeros((8, 8), np.uint16))
+    cases = {str(tmp_path / "missing.png"): "no such file", deep: "unsupported image dtype uint16"}
+    (tmp_path / "text.png").write_text("not a png")
+    cases[str(tmp_path / "text.png")] = "cannot decode"
+    (tmp_path / "empty.jpg").write_bytes(b"")
+    cases[str(tmp_path / "empty.jpg")] = "cannot decode"
+    for path, message in cases.items():
+        assert main(["detect", path]) == 2
+        assert message in capsys.readouterr().err
