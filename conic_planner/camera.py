@@ -16,6 +16,7 @@ where λ is the point's depth along the optical axis ``Rᵀ e3``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -108,7 +109,7 @@ class Camera:
 
     __hash__ = None  # type: ignore[assignment]
 
-    @property
+    @cached_property
     def K(self) -> NDArray[np.float64]:
         """Intrinsic matrix of eq. (6) [pixels per metre; pixels]."""
         return np.array(
@@ -118,6 +119,11 @@ class Camera:
                 [0.0, 0.0, 1.0],
             ]
         )
+
+    @cached_property
+    def K_inv(self) -> NDArray[np.float64]:
+        """``K⁻¹`` [metres per pixel; dimensionless]."""
+        return np.linalg.inv(self.K)
 
     @property
     def T(self) -> NDArray[np.float64]:
@@ -171,8 +177,17 @@ class Camera:
         """
         px = np.asarray(pixels, dtype=float)
         h = np.concatenate([px, np.ones((*px.shape[:-1], 1))], axis=-1)
-        rays = np.linalg.solve(self.K, h.T).T  # third component is 1
+        rays = h @ self.K_inv.T  # third component is 1
         return self.position + depth * rays @ self.R
+
+    def plane_map(self, depth: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(origin, J)`` with ``backproject(x, depth) = origin + J x`` [m, m/pixel].
+
+        On a plane of constant depth eq. (6) is affine: ``J = λ Rᵀ K⁻¹[:, :2]`` (3x2)
+        and ``origin = position + λ Rᵀ K⁻¹[:, 2]`` (the world point of pixel (0, 0)).
+        """
+        Kinv = self.K_inv
+        return self.position + depth * self.R.T @ Kinv[:, 2], depth * self.R.T @ Kinv[:, :2]
 
     def pixel_to_plane_jacobian(self, depth: float) -> NDArray[np.float64]:
         """The 3x2 map from pixel offsets to world offsets on the plane at ``depth``.
@@ -180,5 +195,4 @@ class Camera:
         ``backproject(x + δ, λ) = backproject(x, λ) + J δ`` exactly, since eq. (6)
         is affine on a plane of constant depth.
         """
-        Kinv = np.linalg.inv(self.K)
-        return depth * self.R.T @ Kinv[:, :2]
+        return depth * self.R.T @ self.K_inv[:, :2]

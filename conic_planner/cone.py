@@ -26,6 +26,7 @@ which also implies ``v ≤ 0``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,6 +37,12 @@ from .ellipse import Ellipse
 from .exceptions import GeometryError
 
 __all__ = ["EllipticCone"]
+
+
+def _inverse2(G: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of a 2x2 matrix, written out."""
+    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+    return np.array([[G[1, 1], -G[0, 1]], [-G[1, 0], G[0, 0]]]) / det
 
 
 def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -95,13 +102,22 @@ class EllipticCone:
                 f"camera and the background plane, 0 < depth < {lam:g} m along the "
                 f"optical axis; its depth is {depth:.6g} m"
             )
-        n = camera.optical_axis
-        p0 = camera.backproject(ellipse.center, lam)
-        M = camera.pixel_to_plane_jacobian(lam) @ ellipse.A
+        return cls._build(camera.plane_map(lam), camera.optical_axis, ellipse, lam, apex)
+
+    @classmethod
+    def _build(cls, plane, n, ellipse: Ellipse, lam: float, apex) -> EllipticCone:
+        """:meth:`from_ellipse` for validated inputs (the planner's hot path).
+
+        ``plane`` is :meth:`Camera.plane_map` at λ and ``n`` the optical axis.
+        """
+        origin, J = plane
+        p0 = origin + J @ ellipse.center
+        M = J @ ellipse.A
         d = p0 - apex
         nd = float(n @ d)  # = λ − depth > 0
-        P = np.eye(3) - np.outer(d, n) / nd
-        H = nd * np.linalg.pinv(M) @ P
+        # H = nd · M⁺ (I − d nᵀ / nd), with M⁺ = (MᵀM)⁻¹ Mᵀ (M has rank 2).
+        pinv = _inverse2(M.T @ M) @ M.T
+        H = nd * pinv - np.outer(pinv @ d, n)
         return cls(
             apex=_readonly(apex),
             center=_readonly(p0),
@@ -112,20 +128,21 @@ class EllipticCone:
             soc_matrix=_readonly(H),
         )
 
-    @property
+    @cached_property
     def axis(self) -> NDArray[np.float64]:
         """``d = p0 − X̂t``, from the apex to the world ellipse's centre [m]."""
         return self.center - self.apex
 
-    @property
+    @cached_property
     def equivalent_radius(self) -> float:
         """Radius of the circle with the world ellipse's area, ``√(ab)`` of eq. (10) [m].
 
         ``a`` and ``b`` are the world ellipse's semi-axes, the singular values of ``M``.
         """
-        return float(np.sqrt(np.sqrt(np.linalg.det(self.directrix.T @ self.directrix))))
+        G = self.directrix.T @ self.directrix
+        return float((G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]) ** 0.25)
 
-    @property
+    @cached_property
     def axial_gradient(self) -> NDArray[np.float64]:
         """``c = n / nᵀd``, so that ``v(X) = cᵀ (X − X̂t)`` [1/m]."""
         return self.normal / float(self.normal @ self.axis)
@@ -164,7 +181,18 @@ class EllipticCone:
         ``|v| nᵀd (1 − ‖u‖)`` for ``v ≤ 0``.
         """
         Y = np.asarray(X, dtype=float) - self.apex
-        return -(Y @ self.normal) - np.linalg.norm(Y @ self.soc_matrix.T, axis=-1)
+        w = Y @ self.soc_matrix.T
+        return -(Y @ self.normal) - np.sqrt(np.sum(w * w, axis=-1))
+
+    def margin_tolerance(self, X: ArrayLike) -> NDArray[np.float64] | float:
+        """Round-off allowance on :meth:`margin` at ``X`` [m]: ``10⁻⁷ (1 m + ‖X − X̂t‖)``.
+
+        The margin scales with the distance from the apex (it is
+        ``|v| nᵀd (1 − ‖u‖)``), and Clarabel's feasibility tolerance is 10⁻⁸
+        relative; 10⁻⁷ of that distance leaves room for both.
+        """
+        Y = np.asarray(X, dtype=float) - self.apex
+        return 1e-7 * (1.0 + np.linalg.norm(Y, axis=-1))
 
     def contains(self, X: ArrayLike, tol: float = 0.0) -> NDArray[np.bool_] | bool:
         """Whether ``X`` is in the cone, i.e. ``margin(X) ≥ −tol`` [m]."""

@@ -106,9 +106,14 @@ class CostTerms(NamedTuple):
         return float(sum(w * t for w, t in zip(weights, self, strict=True) if w != 0.0))
 
 
+def _distance(p: ArrayLike, q: ArrayLike) -> float:
+    d = np.asarray(p, float) - np.asarray(q, float)
+    return math.sqrt(float(d @ d))
+
+
 def proximity_cost(X: ArrayLike, host: ArrayLike) -> float:
     """``J_proximity = ‖X − Xh‖₂``, eq. (9) [m]."""
-    return float(np.linalg.norm(np.asarray(X, float) - np.asarray(host, float)))
+    return _distance(X, host)
 
 
 def robustness_cost(v: float, equivalent_radius: float) -> float:
@@ -122,9 +127,11 @@ def rate_speed(optical_axis: ArrayLike, threat_velocity: ArrayLike) -> float:
     Computed as ``‖Rᵀe3 × vt‖`` (equal to ``‖vt‖ sin φ`` for a unit axis, and
     well conditioned near φ = 0); zero for a threat at rest.
     """
-    axis = np.asarray(optical_axis, float)
-    axis = axis / np.linalg.norm(axis)
-    return float(np.linalg.norm(np.cross(axis, np.asarray(threat_velocity, float))))
+    ax, ay, az = (float(c) for c in optical_axis)
+    vx, vy, vz = (float(c) for c in threat_velocity)
+    # ‖axis × vt‖ / ‖axis‖, written out (np.cross is slow on 3-vectors).
+    cx, cy, cz = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx
+    return math.sqrt(cx * cx + cy * cy + cz * cz) / math.sqrt(ax * ax + ay * ay + az * az)
 
 
 def rate_cost(
@@ -141,7 +148,7 @@ def rate_cost(
     """
     if speed == 0.0:
         return 0.0
-    dist = float(np.linalg.norm(np.asarray(X, float) - np.asarray(threat, float)))
+    dist = _distance(X, threat)
     if dist >= background_range:
         return math.inf
     return background_range / (background_range - dist) * float(speed)
@@ -159,6 +166,7 @@ def cost_terms(
     threat: ArrayLike,
     threat_velocity: ArrayLike,
     refs: References = References(),
+    speed: float | None = None,
 ) -> CostTerms:
     """Normalised terms of eq. (13) for host position ``X`` in ``cone``.
 
@@ -169,9 +177,11 @@ def cost_terms(
         threat: Current threat position ``Xt`` [m] (eq. (11) uses the current one).
         threat_velocity: ``vt`` [m/s].
         refs: The references of eq. (13).
+        speed: ``‖vt‖ sin φ`` if already known (from :func:`rate_speed`).
     """
     X = as_vector("X", X)
-    speed = rate_speed(cone.normal, threat_velocity)
+    if speed is None:
+        speed = rate_speed(cone.normal, threat_velocity)
     v = float(cone.axial_parameter(X))
     return CostTerms(
         proximity=proximity_cost(X, host) / refs.d_ref,

@@ -14,7 +14,7 @@ axial gradient ``c`` (see :mod:`conic_planner.cone`), the problem is
 
 with ``v(X) = cᵀ(X − X̂t) ≤ 0`` (so ``|v| = −v`` and eq. (10) is linear). The
 proximity term (9) is an SOC; the rate ratio of eq. (11) is written
-``λ · inv_pos(λ − ‖X − Xt‖)``, convex and non-decreasing in the norm. Where
+``inv_pos(1 − r/λ)`` with ``r ≥ ‖X − Xt‖``, convex and non-decreasing in r. Where
 ``w3 ‖vt‖ sin φ = 0`` the rate term is left out of the model altogether, so its
 domain ``‖X − Xt‖ < λ`` does not constrain the solution.
 
@@ -73,12 +73,17 @@ class ConeModel:
         if self.with_rate:
             p["rate_weight"] = cp.Parameter(nonneg=True, name="rate_weight")
             p["threat"] = cp.Parameter(3, name="threat")
-            p["lam"] = cp.Parameter(pos=True, name="lambda")
-            self.rate_ratio = cp.Variable(nonneg=True, name="inverse_gap")
+            p["inv_lambda"] = cp.Parameter(pos=True, name="inv_lambda")
+            # λ/(λ − ‖X − Xt‖) = 1/(1 − r/λ) with r ≥ ‖X − Xt‖: written this way the
+            # ratio is O(1), which keeps Clarabel's relative tolerances meaningful
+            # (λ·inv_pos(λ − r) asks it to resolve a quantity of size 1/λ).
+            self.threat_distance = cp.Variable(nonneg=True, name="threat_distance")
+            self.rate_ratio = cp.Variable(nonneg=True, name="rate_ratio")
             objective = objective + p["rate_weight"] * self.rate_ratio
-            constraints.append(
-                cp.inv_pos(p["lam"] - cp.norm(X - p["threat"], 2)) <= self.rate_ratio
-            )
+            constraints += [
+                cp.norm(X - p["threat"], 2) <= self.threat_distance,
+                cp.inv_pos(1 - p["inv_lambda"] * self.threat_distance) <= self.rate_ratio,
+            ]
         self.parameters = p
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         if not self.problem.is_dcp(dpp=True):
@@ -100,10 +105,12 @@ class ConeModel:
         threat_velocity: ArrayLike,
         weights: Weights,
         refs: References,
+        speed: float | None = None,
     ) -> dict[str, np.ndarray | float]:
         """The parameter values for ``cone``, keyed like :attr:`parameters`.
 
-        See the module docstring for the model they parametrise.
+        See the module docstring for the model they parametrise. ``speed`` is
+        ``‖vt‖ sin φ`` if already known (computed from ``threat_velocity`` if not).
         """
         grad = weights.robustness * cone.equivalent_radius / refs.r_ref * cone.axial_gradient
         visibility = weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
@@ -120,10 +127,11 @@ class ConeModel:
         }
         if self.with_rate:
             lam = cone.background_range
-            speed = rate_speed(cone.normal, threat_velocity)
-            values["rate_weight"] = weights.rate * speed * lam / refs.v_ref
+            if speed is None:
+                speed = rate_speed(cone.normal, threat_velocity)
+            values["rate_weight"] = weights.rate * speed / refs.v_ref
             values["threat"] = np.asarray(threat, dtype=float)
-            values["lam"] = lam
+            values["inv_lambda"] = 1.0 / lam
         return values
 
     def update(

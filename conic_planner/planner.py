@@ -24,18 +24,13 @@ from numpy.typing import ArrayLike, NDArray
 from ._validation import as_positive, as_scalar, as_vector
 from .camera import Camera
 from .cone import EllipticCone
-from .costs import CostTerms, References, Weights, cost_terms
+from .costs import CostTerms, References, Weights, cost_terms, rate_speed
 from .ellipse import Ellipse
 from .exceptions import CameraError, GeometryError, InputError, WeightsError
 from .model import ConeModel
 from .solver import CompiledConeModel, SolveOutcome
 
 __all__ = ["ConePlan", "PlanResult", "Planner"]
-
-#: Tolerance [m] on the cone margin when the plan is checked after solving.
-#: Clarabel's default feasibility tolerance is 1e-8 relative; the margin is in
-#: metres on problems of size ~λ, so 1e-6 · max(1, λ) covers it with room.
-MARGIN_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -58,11 +53,12 @@ class ConePlan:
             plan is the nearest point of the cone's axis ray and no SOCP is solved.
         method: ``"socp"`` (solved by Clarabel) or ``"axis"`` (the §III.E rule).
         solve_time: Wall time spent on this cone, model update included [s].
-        solver_time: Clarabel's own reported solve time [s] (0 for ``"axis"``).
+        solver_time: Time spent inside Clarabel, data update and solve [s] (0 for
+            ``"axis"``).
         iterations: Interior-point iterations (0 for ``"axis"``).
         cone_margin: ``EllipticCone.margin`` at the position [m], checked in NumPy
-            after solving; ≥ −tolerance for a plan inside its cone. None unless
-            optimal.
+            after solving; at least ``−EllipticCone.margin_tolerance`` for a plan in
+            its cone (see :attr:`verified`). None unless optimal.
         duality_gap: ``|primal − dual|`` objective gap reported by Clarabel; None
             for ``"axis"`` plans and failures.
         primal_residual: Clarabel's primal residual, None when not solved.
@@ -94,12 +90,32 @@ class ConePlan:
         return self.status == "optimal"
 
     @property
+    def verification(self) -> str:
+        """How the plan was verified, in words (empty-handed plans say why not)."""
+        if not self.found:
+            return f"no plan to verify ({self.status})"
+        tol = float(self.cone.margin_tolerance(self.position))
+        where = "in its cone" if self.cone_margin >= -tol else "NOT in its cone"
+        text = (
+            f"position {where}: SOC margin {self.cone_margin:+.3g} m "
+            f"(NumPy check, tolerance {tol:.1g} m)"
+        )
+        if self.duality_gap is not None:
+            text += (
+                f"; Clarabel duality gap {self.duality_gap:.2g}, primal residual "
+                f"{self.primal_residual:.2g}, dual residual {self.dual_residual:.2g}"
+            )
+        elif self.method == "axis":
+            text += "; §III.E axis point, no solver involved"
+        return text
+
+    @property
     def verified(self) -> bool:
         """True when the position was checked to lie in its cone (in NumPy)."""
         return (
             self.found
             and self.cone_margin is not None
-            and self.cone_margin >= -MARGIN_TOLERANCE * max(1.0, self.cone.background_range)
+            and self.cone_margin >= -self.cone.margin_tolerance(self.position)
         )
 
 
@@ -182,6 +198,7 @@ class Planner:
                 f"refs must be a conic_planner.References, got {type(refs).__name__}"
             )
         self.refs = refs
+        self._plane = camera.plane_map(self.background_range)  # fixed camera and λ
         self._compiled = {
             with_rate: CompiledConeModel(ConeModel(with_rate), clarabel_settings)
             for with_rate in (False, True)
@@ -271,12 +288,15 @@ class Planner:
         host = as_vector("host", host)
         threat, velocity, dt = self._check_threat(threat, threat_velocity, dt)
         apex = threat + dt * velocity
+        # The apex was checked against the camera and λ just above.
+        lam, n = self.background_range, self.camera.optical_axis
         cones = [
-            EllipticCone.from_ellipse(self.camera, e, self.background_range, apex)
+            EllipticCone._build(self._plane, n, e, lam, apex)
             for e in self._check_ellipses(ellipses)
         ]
+        speed = rate_speed(self.camera.optical_axis, velocity)  # ‖vt‖ sin φ, eq. (11)
         plans = tuple(
-            self._plan_cone(i, cone, host, threat, velocity) for i, cone in enumerate(cones)
+            self._plan_cone(i, cone, host, threat, velocity, speed) for i, cone in enumerate(cones)
         )
         best_index, status, message = _select(plans)
         return PlanResult(
@@ -326,19 +346,24 @@ class Planner:
                 )
         return items
 
-    def _plan_cone(self, index, cone, host, threat, velocity) -> ConePlan:
+    def _plan_cone(self, index, cone, host, threat, velocity, speed) -> ConePlan:
         t0 = time.perf_counter()
         if cone.contains(host):
             X = cone.nearest_axis_point(host)
-            return self._finish(index, cone, X, host, threat, velocity, t0, inside=True)
-        compiled = self._compiled[ConeModel.needs_rate(cone, velocity, self.weights)]
-        outcome = compiled.solve(cone, host, threat, velocity, self.weights, self.refs)
+            return self._finish(index, cone, X, host, threat, velocity, speed, t0, inside=True)
+        compiled = self._compiled[self.weights.rate * speed > 0.0]
+        outcome = compiled.solve(cone, host, threat, velocity, self.weights, self.refs, speed)
         if outcome.status != "optimal":
             return _failed(index, cone, outcome, time.perf_counter() - t0)
-        return self._finish(index, cone, outcome.X, host, threat, velocity, t0, outcome=outcome)
+        return self._finish(
+            index, cone, outcome.X, host, threat, velocity, speed, t0, outcome=outcome
+        )
 
-    def _finish(self, index, cone, X, host, threat, velocity, t0, inside=False, outcome=None):
-        cost, terms = self.evaluate(X, cone, host, threat, velocity)
+    def _finish(
+        self, index, cone, X, host, threat, velocity, speed, t0, inside=False, outcome=None
+    ):
+        terms = cost_terms(X, cone, host, threat, velocity, self.refs, speed)
+        cost = terms.total(self.weights)
         X = np.array(X, dtype=float)
         X.setflags(write=False)
         status, message = "optimal", ""

@@ -11,6 +11,7 @@ by one matrix–vector product and one call of Clarabel's ``update`` and ``solve
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import clarabel
@@ -79,7 +80,10 @@ class SolveOutcome:
         primal_residual: Clarabel's primal residual, or None.
         dual_residual: Clarabel's dual residual, or None.
         iterations: Interior-point iterations.
-        solver_time: Clarabel's own reported solve time [s].
+        solver_time: Time spent inside Clarabel [s]: its ``update()`` (or set-up, on
+            the first call) and ``solve()``, measured around the calls. After
+            ``update()`` Clarabel's own ``solve_time`` also counts earlier work
+            (oxfordcontrol/Clarabel.rs#233), so it is not used.
         message: Human-readable detail for failures ("" when optimal).
     """
 
@@ -157,6 +161,12 @@ class CompiledConeModel:
         self._A_index = n + rows + cols * m  # F-order position in the probe vector
         self._A = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(m, n))
         self._x_cols = x_cols
+        offsets = np.cumsum([0, *self._sizes])
+        self._slices = [
+            (name, slice(int(a), int(b)))
+            for name, a, b in zip(self._names, offsets[:-1], offsets[1:], strict=True)
+        ]
+        self._theta = np.empty(int(offsets[-1]))
         self._cones = _cones_from_dims(dims)
         self._P = sp.csc_matrix((n, n))
         self._solver: clarabel.DefaultSolver | None = None
@@ -171,13 +181,13 @@ class CompiledConeModel:
         f = np.concatenate([data["c"], A.reshape(-1, order="F"), data["b"]])
         return f, data["dims"], x_cols
 
-    def _data(self, values: dict) -> tuple[np.ndarray, sp.csc_matrix, np.ndarray]:
-        theta = np.concatenate([np.ravel(values[name], order="F") for name in self._names])
+    def _data(self, values: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Clarabel's ``q``, the non-zeros of ``A`` (CSC order) and ``b`` for ``values``."""
+        theta = self._theta
+        for name, sl in self._slices:
+            theta[sl] = np.ravel(values[name], order="F")
         f = self._constant + self._linear @ theta
-        n, m = self._n, self._m
-        A = self._A.copy()
-        A.data = f[self._A_index]
-        return f[:n], A, f[n + m * n :]
+        return f[: self._n], f[self._A_index], f[self._n + self._m * self._n :]
 
     def solve(
         self,
@@ -187,16 +197,25 @@ class CompiledConeModel:
         threat_velocity: ArrayLike,
         weights: Weights,
         refs: References,
+        speed: float | None = None,
     ) -> SolveOutcome:
-        """Solve this cone's SOCP through Clarabel directly (the fast path)."""
-        values = self.model.values(cone, host, threat, threat_velocity, weights, refs)
-        q, A, b = self._data(values)
+        """Solve this cone's SOCP through Clarabel directly (the fast path).
+
+        ``speed`` is ``‖vt‖ sin φ`` (:func:`~conic_planner.costs.rate_speed`) when the
+        caller has it already; it is the same for every cone of one plan.
+        """
+        values = self.model.values(cone, host, threat, threat_velocity, weights, refs, speed)
+        q, A_data, b = self._data(values)
+        t0 = time.perf_counter()
         try:
             if self._solver is None:
+                A = self._A.copy()
+                A.data = A_data
                 self._solver = clarabel.DefaultSolver(self._P, q, A, b, self._cones, self.settings)
             else:
-                self._solver.update(q=q, A=A, b=b)
+                self._solver.update(q=q, A=A_data, b=b)
             sol = self._solver.solve()
+            solve_wall = time.perf_counter() - t0
         except Exception as exn:  # reported in the status, never raised
             self._solver = None
             return SolveOutcome(
@@ -226,7 +245,7 @@ class CompiledConeModel:
             primal_residual=float(sol.r_prim) if solved else None,
             dual_residual=float(sol.r_dual) if solved else None,
             iterations=int(sol.iterations),
-            solver_time=float(sol.solve_time),
+            solver_time=solve_wall,
             message="" if solved else f"Clarabel status {sol.status}",
         )
 

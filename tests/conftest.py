@@ -123,6 +123,10 @@ def random_scenario(rng: np.random.Generator, velocity_scale: float = 5.0) -> Sc
     threat = cam.position + depth * np.linalg.solve(K, np.append(px_t, 1.0)) @ cam.R
     velocity = rng.normal(0.0, velocity_scale, 3)
     dt = rng.uniform(0.0, 1.5)
+    # Keep the predicted threat in front of the camera (at least half its depth).
+    closing = -float(cam.R[2] @ velocity)
+    if closing * dt > 0.5 * depth:
+        dt = 0.5 * depth / closing
     ellipse = Ellipse(
         xc=rng.uniform(20, 236),
         yc=rng.uniform(20, 236),

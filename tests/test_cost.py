@@ -74,6 +74,14 @@ def test_reported_cost_equals_numpy_evaluation_and_is_global(seed):
     )
     if plan.inside:
         return  # §III.E: the axis point is a rule, not a minimiser of J.
+    # The cvxpy model's optimal value, from a separate solve through cvxpy, is the
+    # same J: the model is exact and well scaled. Clarabel stops at a 1e-8 relative
+    # gap measured on the terms before they cancel, so two solves agree to about
+    # 1e-8 of Σ|wᵢ·termᵢ|; 1e-7 of it is the bound.
+    problem = Planner(s.camera, s.lam, weights).model(plan.cone, s.host, s.threat, s.velocity)
+    problem.solve(solver="CLARABEL")
+    scale = 1.0 + sum(abs(w * term) for w, term in zip(weights, plan.terms, strict=True))
+    assert problem.value == pytest.approx(plan.cost, abs=1e-7 * scale)
     # Global optimality: no sampled point of the parametric cone (12) is cheaper.
     # The solver stops at a relative gap of 1e-8 (Clarabel's default), so 1e-7.
     u = sample_disc(rng, 4000)

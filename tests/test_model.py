@@ -15,8 +15,8 @@ from conic_planner.costs import References
 def test_models_are_dcp_under_dpp(with_rate):
     model = ConeModel(with_rate)
     assert model.problem.is_dcp(dpp=True)
-    # One SOC for the cone, one for the proximity epigraph (+ the rate's).
-    assert len(model.problem.constraints) == (3 if with_rate else 2)
+    # One SOC for the cone, one for the proximity epigraph (+ two for the rate).
+    assert len(model.problem.constraints) == (4 if with_rate else 2)
 
 
 def test_rate_term_is_absent_where_w3_speed_sin_phi_is_zero():
@@ -24,9 +24,9 @@ def test_rate_term_is_absent_where_w3_speed_sin_phi_is_zero():
     cone = planner.cones(paper.SCENES["B"], paper.THREAT, [0, 0, 2], 1.0)[0]
     along_axis = planner.model(cone, paper.HOST, paper.THREAT, [0, 0, 2])
     sideways = planner.model(cone, paper.HOST, paper.THREAT, [0, -5, 2])
-    assert "inverse_gap" not in str(along_axis) and "inverse_gap" in str(sideways)
+    assert "rate_ratio" not in str(along_axis) and "rate_ratio" in str(sideways)
     no_w3 = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, (0.5, 0.5, 0.0, 0.0))
-    assert "inverse_gap" not in str(no_w3.model(cone, paper.HOST, paper.THREAT, [0, -5, 2]))
+    assert "rate_ratio" not in str(no_w3.model(cone, paper.HOST, paper.THREAT, [0, -5, 2]))
 
 
 @pytest.mark.parametrize("seed", range(20))

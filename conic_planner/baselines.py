@@ -1,0 +1,255 @@
+"""fmincon-style baselines: the per-cone problem solved the paper's way, by NLP.
+
+The paper minimised each cone's cost (eq. (8), normalised by eq. (13)) with
+MATLAB's local solver ``fmincon``. Here the same problem is written over the
+parametrisation (7)/(12) of the cone,
+
+.. math::
+
+    \\min_{u, v}\\; J\\big(\\hat X_t + v\\,(p_0 + M u - \\hat X_t)\\big)
+    \\quad \\text{s.t.}\\quad \\|u\\|_2^2 \\le 1,\\; v \\le 0,
+
+and solved by scipy's SLSQP or trust-constr, from one start or many. When the
+rate term is present its domain is added as ``‖X − Xt‖ ≤ (1 − 10⁻⁹) λ``. The
+solver's final (u, v) is clipped to ``‖u‖ ≤ 1, v ≤ 0`` (local solvers meet
+constraints only to their tolerance), so every reported point lies in the cone
+and its cost is comparable with the SOCP's.
+
+The map (u, v) ↦ X is bilinear, so the NLP is non-convex in its variables and
+degenerate at the apex (v = 0, where every u gives the same X): a local solver
+can stop early, at the apex, or at a worse point. :class:`~conic_planner.Planner`
+solves the same problem as an exact SOCP in X instead; the tests and
+``benchmarks/bench_planner.py`` compare the two.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import Bounds, NonlinearConstraint, minimize
+
+from ._validation import as_vector
+from .cone import EllipticCone
+from .costs import rate_speed
+from .ellipse import Ellipse
+from .exceptions import InputError
+from .planner import ConePlan, Planner, PlanResult, _select
+
+__all__ = ["axis_start", "plan_nlp", "solve_cone_nlp"]
+
+Method = Literal["SLSQP", "trust-constr"]
+_METHODS = ("SLSQP", "trust-constr")
+#: Solver tolerances: tighter than scipy's defaults (SLSQP's ftol is 1e-6), in
+#: the spirit of fmincon's StepTolerance 1e-10, to give the baseline a fair chance.
+_OPTIONS = {"SLSQP": {"ftol": 1e-10}, "trust-constr": {"gtol": 1e-9, "xtol": 1e-10}}
+
+
+def axis_start(cone: EllipticCone, host: ArrayLike) -> np.ndarray:
+    """The start ``(u, v) = (0, v*)`` at the axis point nearest the host (§III.E).
+
+    ``v*`` is kept at most −10⁻³ so that the start is not the degenerate apex.
+    """
+    host = np.asarray(host, dtype=float)
+    d = cone.axis
+    v = min(-1e-3, float(d @ (host - cone.apex)) / float(d @ d))
+    return np.array([0.0, 0.0, v])
+
+
+def _random_starts(rng: np.random.Generator, cone, host, n: int) -> list[np.ndarray]:
+    v0 = axis_start(cone, host)[2]
+    starts = []
+    for _ in range(n):
+        r, t = np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+        starts.append(np.array([r * np.cos(t), r * np.sin(t), v0 * rng.uniform(0.1, 3.0)]))
+    return starts
+
+
+def solve_cone_nlp(
+    planner: Planner,
+    cone: EllipticCone,
+    host: ArrayLike,
+    threat: ArrayLike,
+    threat_velocity: ArrayLike,
+    *,
+    method: Method = "SLSQP",
+    starts: int = 1,
+    seed: int = 0,
+    x0: ArrayLike | None = None,
+    index: int = 0,
+    maxiter: int = 200,
+) -> ConePlan:
+    """Minimise one cone's cost over (u, v) of eq. (12) with a local NLP solver.
+
+    Args:
+        planner: Supplies the weights, references and cost (:meth:`Planner.evaluate`).
+        cone: The cone (from :meth:`Planner.cones`).
+        host: Current host position ``Xh`` [m].
+        threat: Current threat position ``Xt`` [m].
+        threat_velocity: ``vt`` [m/s].
+        method: ``"SLSQP"`` or ``"trust-constr"``.
+        starts: Number of starts: the first is ``x0`` (default :func:`axis_start`),
+            the others random in the unit disc with v up to 3× the axis start's.
+        seed: Seed of the random starts.
+        x0: First start ``(u1, u2, v)``.
+        index: The ``ConePlan.index`` to report.
+        maxiter: Iteration limit per start.
+
+    Returns:
+        A :class:`ConePlan` (``method`` is ``"nlp-slsqp"`` or ``"nlp-trust-constr"``):
+        status ``"optimal"`` if the best start converged to a point in the cone,
+        ``"not_converged"`` if none converged, ``"infeasible"`` if the best point
+        is outside the rate term's domain; ``iterations`` sums all starts,
+        ``solve_time`` is the wall time.
+    """
+    if method not in _METHODS:
+        raise InputError(f"method must be one of {_METHODS}, got {method!r}")
+    if int(starts) != starts or starts < 1:
+        raise InputError(f"starts must be a whole number ≥ 1, got {starts!r}")
+    host = as_vector("host", host)
+    threat = as_vector("threat", threat)
+    velocity = as_vector("threat_velocity", threat_velocity)
+    t0 = time.perf_counter()
+    M, p0, apex = cone.directrix, cone.center, cone.apex
+    lam = cone.background_range
+    with_rate = planner.weights.rate * rate_speed(cone.normal, velocity) > 0.0
+
+    def point(z):
+        return apex + z[2] * (p0 + M @ z[:2] - apex)
+
+    def objective(z):
+        return planner.evaluate(point(z), cone, host, threat, velocity)[0]
+
+    first = axis_start(cone, host) if x0 is None else as_vector("x0", x0, 3)
+    rng = np.random.default_rng(seed)
+    candidates = [first, *_random_starts(rng, cone, host, int(starts) - 1)]
+    disc = NonlinearConstraint(lambda z: z[0] ** 2 + z[1] ** 2, -np.inf, 1.0)
+    domain = NonlinearConstraint(
+        lambda z: np.linalg.norm(point(z) - threat), -np.inf, (1.0 - 1e-9) * lam
+    )
+    constraints = [disc, domain] if with_rate else [disc]
+    bounds = Bounds([-1.0, -1.0, -np.inf], [1.0, 1.0, 0.0])
+    best, iterations = None, 0
+    errors = []
+    for z0 in candidates:
+        try:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # scipy's quasi-Newton chatter
+                res = minimize(
+                    objective,
+                    z0,
+                    method=method,
+                    bounds=bounds,
+                    constraints=constraints,
+                    options={"maxiter": maxiter, **_OPTIONS[method]},
+                )
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exn:
+            errors.append(f"{type(exn).__name__}: {exn}")  # reported, never raised
+            continue
+        iterations += int(getattr(res, "nit", 0) or 0)
+        # Local solvers meet constraints only to their tolerance (~1e-6 here);
+        # clip to ‖u‖ ≤ 1, v ≤ 0 so that the reported point lies in the cone.
+        z = np.array(res.x, dtype=float)
+        z[:2] /= max(1.0, float(np.hypot(z[0], z[1])))
+        z[2] = min(z[2], 0.0)
+        X = point(z)
+        cost = objective(z)
+        feasible = bool(cone.margin(X) >= -cone.margin_tolerance(X))
+        if not np.isfinite(cost):
+            continue
+        key = (not (res.success and feasible), cost)
+        if best is None or key < best[0]:
+            best = (key, X, bool(res.success), feasible, cost)
+    elapsed = time.perf_counter() - t0
+    name = "nlp-" + method.lower()
+    if best is None and errors:
+        status = "solver_error"
+        message = f"{method} failed from every start: {errors[0]}"
+    elif best is None or not best[2]:
+        status = "not_converged"
+        message = f"{method} did not converge from {len(candidates)} start(s)"
+    elif not best[3]:
+        status, message = "infeasible", f"{method} stopped outside the cone"
+    else:
+        status, message = "optimal", ""
+    found = status == "optimal"
+    X = best[1] if found else None
+    _, terms = planner.evaluate(X, cone, host, threat, velocity) if found else (None, None)
+    return ConePlan(
+        index=index,
+        status=status,
+        cost=float(best[4]) if found else None,
+        position=X,
+        terms=terms,
+        inside=False,
+        method=name,
+        solve_time=elapsed,
+        solver_time=elapsed,
+        iterations=iterations,
+        cone_margin=float(cone.margin(X)) if found else None,
+        duality_gap=None,
+        primal_residual=None,
+        dual_residual=None,
+        message=message,
+        cone=cone,
+    )
+
+
+def plan_nlp(
+    planner: Planner,
+    ellipses: Sequence[Ellipse],
+    host: ArrayLike,
+    threat: ArrayLike,
+    threat_velocity: ArrayLike,
+    dt: float,
+    *,
+    method: Method = "SLSQP",
+    starts: int = 1,
+    seed: int = 0,
+) -> PlanResult:
+    """The planner's selection with every cone solved by :func:`solve_cone_nlp`.
+
+    Hosts already inside a cone get the §III.E axis point, as in
+    :meth:`Planner.plan`; the selector is the same.
+    """
+    t0 = time.perf_counter()
+    host = as_vector("host", host)
+    cones = planner.cones(ellipses, threat, threat_velocity, dt)
+    plans = []
+    for i, cone in enumerate(cones):
+        if cone.contains(host):
+            plans.append(planner.plan([ellipses[i]], host, threat, threat_velocity, dt).cones[0])
+            plans[-1] = _reindex(plans[-1], i)
+            continue
+        plans.append(
+            solve_cone_nlp(
+                planner,
+                cone,
+                host,
+                threat,
+                threat_velocity,
+                method=method,
+                starts=starts,
+                seed=seed + i,
+                index=i,
+            )
+        )
+    best_index, status, message = _select(plans)
+    return PlanResult(
+        cones=tuple(plans),
+        best_index=best_index,
+        status=status,
+        message=message,
+        solve_time=time.perf_counter() - t0,
+        predicted_threat=planner.predict_threat(threat, threat_velocity, dt),
+    )
+
+
+def _reindex(plan: ConePlan, index: int) -> ConePlan:
+    from dataclasses import replace
+
+    return replace(plan, index=index)
