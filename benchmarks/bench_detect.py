@@ -8,22 +8,11 @@ is timed on the same frames for comparison.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+from _timing import median_s
 
 from conic_planner import Ellipse, detect_ellipses, paper
 from conic_planner.synthetic import render_ellipses
-
-
-def median_ms(fn, repeat: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
 
 
 def frames():
@@ -54,8 +43,8 @@ def main() -> int:
     print(f"{'frame':<30}{'moments':>11}{'target':>9}{'target/ours':>13}{'canny':>10}")
     ok = True
     for name, img, target, repeat in frames():
-        ours = median_ms(lambda img=img: detect_ellipses(img), repeat)
-        canny = median_ms(lambda img=img: detect_ellipses(img, method="canny"), repeat)
+        ours = 1e3 * median_s(lambda img=img: detect_ellipses(img), repeat)
+        canny = 1e3 * median_s(lambda img=img: detect_ellipses(img, method="canny"), repeat)
         ok &= ours <= target
         print(f"{name:<30}{ours:9.3f}ms{target:7.1f}ms{target / ours:12.2f}x{canny:8.3f}ms")
     print("all targets met" if ok else "a target was missed")

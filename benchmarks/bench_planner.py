@@ -16,24 +16,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import median_s
 
 from conic_planner import Ellipse, Planner, paper
 from conic_planner.baselines import plan_nlp, solve_cone_nlp
 from conic_planner.model import ConeModel
-
-
-def median_s(fn, repeat: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def cvxpy_per_call(planner, ellipses, host, threat, velocity, dt):

@@ -176,26 +176,22 @@ def solve_cone_nlp(
         status, message = "infeasible", f"{method} stopped outside the cone"
     else:
         status, message = "optimal", ""
-    found = status == "optimal"
-    X = best[1] if found else None
-    _, terms = planner.evaluate(X, cone, host, threat, velocity) if found else (None, None)
+    if status != "optimal":
+        return ConePlan(index, status, cone, name, elapsed, iterations=iterations, message=message)
+    X = best[1]
+    _, terms = planner.evaluate(X, cone, host, threat, velocity)
     return ConePlan(
-        index=index,
-        status=status,
-        cost=float(best[4]) if found else None,
+        index,
+        status,
+        cone,
+        name,
+        elapsed,
+        cost=float(best[4]),
         position=X,
         terms=terms,
-        inside=False,
-        method=name,
-        solve_time=elapsed,
         solver_time=elapsed,
         iterations=iterations,
-        cone_margin=float(cone.margin(X)) if found else None,
-        duality_gap=None,
-        primal_residual=None,
-        dual_residual=None,
-        message=message,
-        cone=cone,
+        cone_margin=float(cone.margin(X)),
     )
 
 
@@ -218,12 +214,14 @@ def plan_nlp(
     """
     t0 = time.perf_counter()
     host = as_vector("host", host)
-    cones = planner.cones(ellipses, threat, threat_velocity, dt)
+    velocity = as_vector("threat_velocity", threat_velocity)
+    cones = planner.cones(ellipses, threat, velocity, dt)
+    speed = rate_speed(planner.camera.optical_axis, velocity)
     plans = []
     for i, cone in enumerate(cones):
-        if cone.contains(host):
-            plans.append(planner.plan([ellipses[i]], host, threat, threat_velocity, dt).cones[0])
-            plans[-1] = _reindex(plans[-1], i)
+        if cone.contains(host):  # §III.E, exactly as the planner does it
+            t_cone = time.perf_counter()
+            plans.append(planner._axis_plan(i, cone, host, threat, velocity, speed, t_cone))
             continue
         plans.append(
             solve_cone_nlp(
@@ -247,9 +245,3 @@ def plan_nlp(
         solve_time=time.perf_counter() - t0,
         predicted_threat=planner.predict_threat(threat, threat_velocity, dt),
     )
-
-
-def _reindex(plan: ConePlan, index: int) -> ConePlan:
-    from dataclasses import replace
-
-    return replace(plan, index=index)

@@ -175,10 +175,8 @@ class Camera:
         This inverts eq. (6) for a known λ: ``X = position + λ Rᵀ K⁻¹ [x, y, 1]ᵀ``.
         ``pixels`` has shape ``(2,)`` or ``(n, 2)``.
         """
-        px = np.asarray(pixels, dtype=float)
-        h = np.concatenate([px, np.ones((*px.shape[:-1], 1))], axis=-1)
-        rays = h @ self.K_inv.T  # third component is 1
-        return self.position + depth * rays @ self.R
+        origin, J = self.plane_map(depth)
+        return origin + np.asarray(pixels, dtype=float) @ J.T
 
     def plane_map(self, depth: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(origin, J)`` with ``backproject(x, depth) = origin + J x`` [m, m/pixel].
@@ -193,6 +191,6 @@ class Camera:
         """The 3x2 map from pixel offsets to world offsets on the plane at ``depth``.
 
         ``backproject(x + δ, λ) = backproject(x, λ) + J δ`` exactly, since eq. (6)
-        is affine on a plane of constant depth.
+        is affine on a plane of constant depth (see :meth:`plane_map`).
         """
-        return depth * self.R.T @ self.K_inv[:, :2]
+        return self.plane_map(depth)[1]

@@ -51,7 +51,8 @@ class ConePlan:
         terms: The four normalised terms of eq. (13); None unless optimal.
         inside: Whether the host was already inside this cone (§III.E). Then the
             plan is the nearest point of the cone's axis ray and no SOCP is solved.
-        method: ``"socp"`` (solved by Clarabel) or ``"axis"`` (the §III.E rule).
+        method: ``"socp"`` (solved by Clarabel), ``"axis"`` (the §III.E rule), or
+            ``"nlp-slsqp"``/``"nlp-trust-constr"`` (:mod:`conic_planner.baselines`).
         solve_time: Wall time spent on this cone, model update included [s].
         solver_time: Time spent inside Clarabel, data update and solve [s] (0 for
             ``"axis"``).
@@ -69,20 +70,20 @@ class ConePlan:
 
     index: int
     status: str
-    cost: float | None
-    position: NDArray[np.float64] | None
-    terms: CostTerms | None
-    inside: bool
-    method: str
-    solve_time: float
-    solver_time: float
-    iterations: int
-    cone_margin: float | None
-    duality_gap: float | None
-    primal_residual: float | None
-    dual_residual: float | None
-    message: str
     cone: EllipticCone = field(repr=False)
+    method: str = "socp"
+    solve_time: float = 0.0
+    cost: float | None = None
+    position: NDArray[np.float64] | None = None
+    terms: CostTerms | None = None
+    inside: bool = False
+    solver_time: float = 0.0
+    iterations: int = 0
+    cone_margin: float | None = None
+    duality_gap: float | None = None
+    primal_residual: float | None = None
+    dual_residual: float | None = None
+    message: str = ""
 
     @property
     def found(self) -> bool:
@@ -346,11 +347,15 @@ class Planner:
                 )
         return items
 
+    def _axis_plan(self, index, cone, host, threat, velocity, speed, t0) -> ConePlan:
+        """§III.E: the host is inside ``cone``; plan the nearest point of its axis ray."""
+        X = cone.nearest_axis_point(host)
+        return self._finish(index, cone, X, host, threat, velocity, speed, t0, inside=True)
+
     def _plan_cone(self, index, cone, host, threat, velocity, speed) -> ConePlan:
         t0 = time.perf_counter()
         if cone.contains(host):
-            X = cone.nearest_axis_point(host)
-            return self._finish(index, cone, X, host, threat, velocity, speed, t0, inside=True)
+            return self._axis_plan(index, cone, host, threat, velocity, speed, t0)
         compiled = self._compiled[self.weights.rate * speed > 0.0]
         outcome = compiled.solve(cone, host, threat, velocity, self.weights, self.refs, speed)
         if outcome.status != "optimal":
@@ -375,24 +380,39 @@ class Planner:
             )
         elif not np.isfinite(cost):
             status, message = "numerical_error", "the cost is not finite at the solver's point"
-        found = status == "optimal"
+        if status != "optimal":
+            return ConePlan(
+                index,
+                status,
+                cone,
+                "axis" if inside else "socp",
+                time.perf_counter() - t0,
+                inside=inside,
+                message=message,
+            )
+        solved = (
+            {}
+            if outcome is None
+            else {
+                "solver_time": outcome.solver_time,
+                "iterations": outcome.iterations,
+                "duality_gap": outcome.duality_gap,
+                "primal_residual": outcome.primal_residual,
+                "dual_residual": outcome.dual_residual,
+            }
+        )
         return ConePlan(
             index=index,
             status=status,
-            cost=float(cost) if found else None,
-            position=X if found else None,
-            terms=terms if found else None,
-            inside=inside,
+            cone=cone,
             method="axis" if inside else "socp",
             solve_time=time.perf_counter() - t0,
-            solver_time=0.0 if outcome is None else outcome.solver_time,
-            iterations=0 if outcome is None else outcome.iterations,
-            cone_margin=float(cone.margin(X)) if found else None,
-            duality_gap=None if outcome is None else outcome.duality_gap,
-            primal_residual=None if outcome is None else outcome.primal_residual,
-            dual_residual=None if outcome is None else outcome.dual_residual,
-            message=message,
-            cone=cone,
+            cost=float(cost),
+            position=X,
+            terms=terms,
+            inside=inside,
+            cone_margin=float(cone.margin(X)),
+            **solved,
         )
 
 
@@ -405,22 +425,13 @@ def _failed(index: int, cone: EllipticCone, outcome: SolveOutcome, elapsed: floa
     else:
         message = f"no plan for this cone: {outcome.message or outcome.status}"
     return ConePlan(
-        index=index,
-        status=outcome.status,
-        cost=None,
-        position=None,
-        terms=None,
-        inside=False,
-        method="socp",
+        index,
+        outcome.status,
+        cone,
         solve_time=elapsed,
         solver_time=outcome.solver_time,
         iterations=outcome.iterations,
-        cone_margin=None,
-        duality_gap=None,
-        primal_residual=None,
-        dual_residual=None,
         message=message,
-        cone=cone,
     )
 
 

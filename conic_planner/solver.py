@@ -55,11 +55,12 @@ CVXPY_STATUS = {
 
 
 def clarabel_settings(**overrides: object) -> clarabel.DefaultSettings:
-    """Clarabel settings used by the planner: quiet, presolve off (so that the
-    solver's data may be updated in place), and any ``overrides``."""
+    """Clarabel settings used by the planner: quiet, presolve off and explicit zeros
+    kept (so that the solver's data may be updated in place), and any ``overrides``."""
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.presolve_enable = False
+    settings.input_sparse_dropzeros = False  # keep A's pattern fixed for update()
     for key, value in overrides.items():
         if not hasattr(settings, key):
             raise ModelError(f"unknown Clarabel setting {key!r}")
