@@ -107,10 +107,10 @@ def fresh_clarabel_time(planner, ellipses, host, threat, velocity, dt, repeat):
                 cone, host, threat, velocity, planner.weights, planner.refs, speed
             )
             q, a_data, b = compiled._data(values)
-            A = compiled._A.copy()
+            A = compiled._map.A_pattern.copy()
             A.data = a_data
             solver = clarabel.DefaultSolver(
-                compiled._P, q, A, b, compiled._cones, compiled.settings
+                compiled._P, q, A, b, list(compiled._map.cones), compiled.settings
             )
             total += solver.solve().solve_time
         totals.append(total)

@@ -121,8 +121,90 @@ def _cones_from_dims(dims) -> list:
     return cones
 
 
+@dataclass(frozen=True)
+class _AffineMap:
+    """Clarabel's data ``f = constant + linear @ θ`` for one model structure.
+
+    ``f`` stacks ``q`` (n), the column-major dense ``A`` (m × n) and ``b`` (m);
+    ``slices`` place each named parameter in θ (column-major, like cvxpy).
+    """
+
+    linear: np.ndarray
+    constant: np.ndarray
+    slices: tuple[tuple[str, slice], ...]
+    n: int
+    m: int
+    A_index: np.ndarray  # positions in f of A's non-zeros, in CSC order
+    A_pattern: sp.csc_matrix
+    x_cols: int
+    cones: tuple
+
+    @classmethod
+    def probe(cls, model: ConeModel) -> _AffineMap:
+        """Recover the map from cvxpy's compiled data (``Problem.get_problem_data``).
+
+        DPP makes the data affine in θ: it is sampled at a valid base point θ0 and at
+        θ0 + eᵢ for every scalar parameter entry (positive parameters stay positive).
+        """
+        by_id = {p.id: name for name, p in model.parameters.items()}
+        params = list(model.problem.parameters())
+        base = [np.ones(p.shape) if p.attributes.get("pos") else np.zeros(p.shape) for p in params]
+        sizes = [int(np.prod(p.shape, dtype=int)) for p in params]
+
+        def sample(values):
+            for p, val in zip(params, values, strict=True):
+                p.value = val
+            data, _chain, _inv = model.problem.get_problem_data(cp.CLARABEL)
+            A = data["A"].toarray()
+            f = np.concatenate([data["c"], A.reshape(-1, order="F"), data["b"]])
+            return f, A.shape, data["dims"], data["param_prob"].var_id_to_col[model.X.id]
+
+        f0, (m, n), dims, x_cols = sample(base)
+        columns = []
+        for k, p in enumerate(params):
+            for j in range(sizes[k]):
+                values = [b.copy() for b in base]
+                flat = values[k].reshape(-1, order="F")
+                flat[j] += 1.0
+                values[k] = flat.reshape(p.shape, order="F")
+                columns.append(sample(values)[0] - f0)
+        linear = np.column_stack(columns)
+        theta0 = np.concatenate([b.reshape(-1, order="F") for b in base])
+        constant = f0 - linear @ theta0
+        # Fixed sparsity pattern of A: every entry that any θ can make non-zero.
+        block = slice(n, n + m * n)
+        mask = (np.abs(linear[block]).sum(axis=1) > 0) | (constant[block] != 0)
+        cols, rows = np.nonzero(mask.reshape((m, n), order="F").T)  # CSC order
+        offsets = np.cumsum([0, *sizes])
+        return cls(
+            linear=linear,
+            constant=constant,
+            slices=tuple(
+                (by_id[p.id], slice(int(a), int(b)))
+                for p, a, b in zip(params, offsets[:-1], offsets[1:], strict=True)
+            ),
+            n=n,
+            m=m,
+            A_index=n + rows + cols * m,
+            A_pattern=sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(m, n)),
+            x_cols=int(x_cols),
+            cones=tuple(_cones_from_dims(dims)),
+        )
+
+
+#: One affine map per model structure (with and without the rate term), shared by
+#: every CompiledConeModel: probing costs tens of milliseconds, and the structure
+#: does not depend on the camera, the ellipses or the weights.
+_MAPS: dict[bool, _AffineMap] = {}
+
+
 class CompiledConeModel:
     """A :class:`ConeModel` compiled once to Clarabel's standard form.
+
+    The affine map from parameters to Clarabel's data is derived from cvxpy's
+    compiled problem once per process and model structure; each instance keeps
+    its own Clarabel solver, updated in place from one solve to the next. An
+    instance is not thread-safe.
 
     Args:
         model: The cvxpy model to compile.
@@ -132,63 +214,20 @@ class CompiledConeModel:
     def __init__(self, model: ConeModel, settings: clarabel.DefaultSettings | None = None):
         self.model = model
         self.settings = settings if settings is not None else clarabel_settings()
-        by_id = {p.id: name for name, p in model.parameters.items()}
-        self._params = list(model.problem.parameters())
-        self._names = [by_id[p.id] for p in self._params]
-        # A valid base point θ0 (positive parameters must stay positive).
-        self._base = [
-            np.ones(p.shape) if p.attributes.get("pos") else np.zeros(p.shape) for p in self._params
-        ]
-        self._sizes = [int(np.prod(p.shape, dtype=int)) for p in self._params]
-        f0, dims, x_cols = self._probe(self._base)
-        columns = []
-        for k, p in enumerate(self._params):
-            for j in range(self._sizes[k]):
-                values = [b.copy() for b in self._base]
-                flat = values[k].reshape(-1, order="F")
-                flat[j] += 1.0
-                values[k] = flat.reshape(p.shape, order="F")
-                columns.append(self._probe(values)[0] - f0)
-        self._linear = np.column_stack(columns)
-        theta0 = np.concatenate([b.reshape(-1, order="F") for b in self._base])
-        self._constant = f0 - self._linear @ theta0
-        n, m = self._n, self._m
-        # Fixed sparsity pattern of A: every entry that any θ can make non-zero.
-        mask = (np.abs(self._linear[n : n + m * n]).sum(axis=1) > 0) | (
-            self._constant[n : n + m * n] != 0
-        )
-        pattern = mask.reshape((m, n), order="F")
-        cols, rows = np.nonzero(pattern.T)  # sorted by column, then row: CSC order
-        self._A_index = n + rows + cols * m  # F-order position in the probe vector
-        self._A = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(m, n))
-        self._x_cols = x_cols
-        offsets = np.cumsum([0, *self._sizes])
-        self._slices = [
-            (name, slice(int(a), int(b)))
-            for name, a, b in zip(self._names, offsets[:-1], offsets[1:], strict=True)
-        ]
-        self._theta = np.empty(int(offsets[-1]))
-        self._cones = _cones_from_dims(dims)
-        self._P = sp.csc_matrix((n, n))
+        if model.with_rate not in _MAPS:
+            _MAPS[model.with_rate] = _AffineMap.probe(model)
+        self._map = _MAPS[model.with_rate]
+        self._theta = np.empty(self._map.linear.shape[1])
+        self._P = sp.csc_matrix((self._map.n, self._map.n))
         self._solver: clarabel.DefaultSolver | None = None
-
-    def _probe(self, values: list[np.ndarray]):
-        for p, val in zip(self._params, values, strict=True):
-            p.value = val
-        data, _chain, _inv = self.model.problem.get_problem_data(cp.CLARABEL)
-        A = data["A"].toarray()
-        self._m, self._n = A.shape
-        x_cols = data["param_prob"].var_id_to_col[self.model.X.id]
-        f = np.concatenate([data["c"], A.reshape(-1, order="F"), data["b"]])
-        return f, data["dims"], x_cols
 
     def _data(self, values: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Clarabel's ``q``, the non-zeros of ``A`` (CSC order) and ``b`` for ``values``."""
-        theta = self._theta
-        for name, sl in self._slices:
+        mp, theta = self._map, self._theta
+        for name, sl in mp.slices:
             theta[sl] = np.ravel(values[name], order="F")
-        f = self._constant + self._linear @ theta
-        return f[: self._n], f[self._A_index], f[self._n + self._m * self._n :]
+        f = mp.constant + mp.linear @ theta
+        return f[: mp.n], f[mp.A_index], f[mp.n + mp.m * mp.n :]
 
     def solve(
         self,
@@ -210,9 +249,11 @@ class CompiledConeModel:
         t0 = time.perf_counter()
         try:
             if self._solver is None:
-                A = self._A.copy()
+                A = self._map.A_pattern.copy()
                 A.data = A_data
-                self._solver = clarabel.DefaultSolver(self._P, q, A, b, self._cones, self.settings)
+                self._solver = clarabel.DefaultSolver(
+                    self._P, q, A, b, list(self._map.cones), self.settings
+                )
             else:
                 self._solver.update(q=q, A=A_data, b=b)
             sol = self._solver.solve()
@@ -232,7 +273,8 @@ class CompiledConeModel:
             )
         status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
         solved = status == "optimal"
-        X = np.array(sol.x[self._x_cols : self._x_cols + 3]) if solved else None
+        k = self._map.x_cols
+        X = np.array(sol.x[k : k + 3]) if solved else None
         if solved and not np.all(np.isfinite(X)):
             status, X, solved = "numerical_error", None, False
         # cvxpy moves the model's one constant, the "offset" parameter, out of

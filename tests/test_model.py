@@ -69,3 +69,32 @@ def test_one_compiled_model_serves_many_cones_in_turn():
             a = compiled.solve(*args)
             b = compiled.solve_cvxpy(*args)
             np.testing.assert_allclose(a.X, b.X, atol=1e-6)
+
+
+def test_planners_share_the_compiled_map_but_not_their_solvers():
+    # Two planners with different camera poses, used in turn: each keeps its own
+    # Clarabel solver, so interleaving changes nothing.
+    from conftest import random_scenario
+
+    rng = np.random.default_rng(42)
+    scenarios = [random_scenario(rng) for _ in range(2)]
+    planners = [Planner(s.camera, s.lam, (0.4, 0.2, 0.2, 0.2)) for s in scenarios]
+
+    def run(k):
+        s = scenarios[k]
+        return planners[k].plan([s.ellipse], s.host, s.threat, s.velocity, s.dt).cones[0]
+
+    alone = [run(0), run(1)]
+    interleaved = [run(0), run(1), run(0), run(1)]
+    for k, plan in enumerate(interleaved):
+        ref = alone[k % 2]
+        assert plan.status == ref.status
+        if ref.found:
+            # Not bit-identical: after update() Clarabel keeps internal scaling from
+            # earlier data, so its iterates differ within its 1e-8 relative
+            # tolerances (a repeated same-data solve moves X by ~5e-9 m at 30 m).
+            scale = max(1.0, float(np.linalg.norm(ref.position)))
+            np.testing.assert_allclose(plan.position, ref.position, atol=1e-6 * scale)
+            assert plan.cost == pytest.approx(ref.cost, abs=1e-7)
+    assert planners[0]._compiled[True]._map is planners[1]._compiled[True]._map
+    assert planners[0]._compiled[True]._solver is not planners[1]._compiled[True]._solver
