@@ -180,22 +180,22 @@ def _in_image(e: Ellipse, shape: tuple[int, int], offset=(0, 0)) -> bool:
     return x - ex >= -0.5 and x + ex <= W - 0.5 and y - ey >= -0.5 and y + ey <= H - 0.5
 
 
-def _pass_fraction(e: Ellipse, mask: NDArray[np.bool_], grow: float = 0.0) -> float:
-    """Share of the pixels whose centres lie in ``e`` (grown by ``grow`` px) that pass."""
-    box, inside = _inside_box(e, mask.shape, grow)
-    n = np.count_nonzero(inside)
-    return np.count_nonzero(mask[box] & inside) / n if n else 0.0
-
-
-def _pixel_stats(e: Ellipse, mask: NDArray[np.bool_], score: NDArray, grow: float = 0.0):
+def _pixel_stats(e: Ellipse, mask: NDArray[np.bool_], score=None, grow: float = 0.0):
     """``(n, n_pass, mean)``: how many pixel centres lie in ``e`` (semi-axes grown by
-    ``grow``), how many of them pass (``mask``), and their mean score."""
+    ``grow``), how many of them pass (``mask``), and their mean ``score`` (NaN when
+    no score is given or no centre lies inside)."""
     box, inside = _inside_box(e, mask.shape, grow)
     n = np.count_nonzero(inside)
-    if n == 0:
-        return 0, 0, float("nan")
     n_pass = np.count_nonzero(mask[box] & inside)
+    if n == 0 or score is None:
+        return n, n_pass, float("nan")
     return n, n_pass, float(np.sum(score[box], where=inside) / n)
+
+
+def _pass_fraction(e: Ellipse, mask: NDArray[np.bool_]) -> float:
+    """Share of the pixels whose centres lie in ``e`` that pass (``mask``)."""
+    n, n_pass, _ = _pixel_stats(e, mask)
+    return n_pass / n if n else 0.0
 
 
 # -- the moments method -----------------------------------------------------------
@@ -392,7 +392,7 @@ def _inscribed(region: NDArray[np.bool_], starts) -> Ellipse | None:
     return ellipse_from_shape((cx, cy), R.T @ np.diag([a * a, b * b]) @ R)
 
 
-def _inscribed_for_region(reg: _Region) -> Ellipse | None:
+def _inscribed_for_region(reg: _Region, fraction: float) -> Ellipse | None:
     """The inscribed ellipse of a non-elliptical region (ROI coordinates)."""
     region = reg.region
     dist = cv2.distanceTransform(
@@ -417,7 +417,7 @@ def _inscribed_for_region(reg: _Region) -> Ellipse | None:
         return None
     # Edge points bound the ellipse to within a pixel's leak; make sure.
     scale = 1.0
-    while _pass_fraction(_scaled(e, scale), region) < 0.99 and scale > 0.2:
+    while _pass_fraction(_scaled(e, scale), region) < fraction and scale > 0.2:
         scale *= 0.97
     return _scaled(e, scale)
 
@@ -447,7 +447,7 @@ def _detect_moments(score, threshold, min_area, inscribed_fraction):
         if core is not None:
             e, level = fit, core
         else:
-            e = _inscribed_for_region(reg)
+            e = _inscribed_for_region(reg, inscribed_fraction)
             if e is None:
                 continue
             level = _pixel_stats(e, reg.mask, reg.score)[2]
@@ -522,8 +522,9 @@ def detect_ellipses(
             paper's edges + ellipse fit).
         min_area: Regions (and ellipses) smaller than this are dropped [pixels²].
         color_order: ``"rgb"`` or ``"bgr"`` (OpenCV's ``imread`` order).
-        inscribed_fraction: Share of an ellipse's pixels that must pass the
-            threshold for the moment fit to be kept as it is (moments method).
+        inscribed_fraction: Share of pixels that must pass the threshold: in the
+            moment fit shrunk by 1 px (to keep it), and in the inscribed ellipse
+            of a region that is not an ellipse (moments method).
         canny_low: Canny's lower hysteresis threshold (canny method).
         canny_high: Canny's upper hysteresis threshold (canny method).
 
