@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import subprocess
 import sys
+from pathlib import Path
 
 from conic_planner import paper
 from conic_planner.cli import main
@@ -32,9 +33,10 @@ def test_reproduce_exits_non_zero_when_a_selection_differs(monkeypatch, capsys):
 
 
 def test_console_script_is_installed():
-    proc = subprocess.run(
-        [sys.executable, "-m", "conic_planner.cli", "reproduce"], capture_output=True, text=True
-    )
+    # The entry point of pyproject.toml, installed next to this interpreter.
+    script = Path(sys.executable).with_name("conic-planner")
+    assert script.exists(), f"{script} is missing: install the package (pip install -e .)"
+    proc = subprocess.run([str(script), "reproduce"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "selection matches in 8/8" in proc.stdout
 
