@@ -413,20 +413,24 @@ def _inscribed_for_region(reg: _Region, fraction: float) -> Ellipse | None:
         if region[round(fy), round(fx)]:
             starts.append((np.array([fx, fy, rho, g]), step))
     e = _inscribed(region, starts)
-    if e is None:
-        return None
     # Edge points bound the ellipse to within a pixel's leak; make sure.
-    scale = 1.0
-    while _pass_fraction(_scaled(e, scale), region) < fraction and scale > 0.2:
-        scale *= 0.97
-    return _scaled(e, scale)
+    return None if e is None else _shrink_to_pass(e, region, fraction)
 
 
-def _scaled(e: Ellipse, s: float) -> Ellipse:
-    return Ellipse(e.xc, e.yc, e.a * s, e.b * s, e.gamma_deg, e.intensity)
+def _shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> Ellipse:
+    """``e`` with both semi-axes reduced by the same δ, in steps of 0.05 px, until
+    ``fraction`` of its pixels pass (δ stops at half the smaller semi-axis)."""
+    delta, step, limit = 0.0, 0.05, 0.5 * min(e.a, e.b)
+    while _pass_fraction(_shrunk(e, delta), mask) < fraction and delta + step < limit:
+        delta += step
+    return _shrunk(e, delta)
 
 
-def _detect_moments(score, threshold, min_area, inscribed_fraction):
+def _shrunk(e: Ellipse, delta: float) -> Ellipse:
+    return Ellipse(e.xc, e.yc, e.a - delta, e.b - delta, e.gamma_deg, e.intensity)
+
+
+def _detect_moments(score, threshold, min_area, inscribed_fraction, strict):
     mask8 = cv2.compare(score, float(threshold), cv2.CMP_GE) // 255  # 0/1 uint8
     # Labels without per-region statistics are cheap; outer contours give each
     # region's box and a first pixel, in raster order once sorted.
@@ -446,6 +450,8 @@ def _detect_moments(score, threshold, min_area, inscribed_fraction):
         core = _is_region_ellipse(fit, reg, inscribed_fraction) if fit is not None else None
         if core is not None:
             e, level = fit, core
+            if strict:
+                e = _shrink_to_pass(e, reg.mask, inscribed_fraction)
         else:
             e = _inscribed_for_region(reg, inscribed_fraction)
             if e is None:
@@ -505,6 +511,7 @@ def detect_ellipses(
     min_area: float = 25.0,
     color_order: str = "rgb",
     inscribed_fraction: float = 0.99,
+    strict_inscribed: bool = False,
     canny_low: float = 50.0,
     canny_high: float = 150.0,
 ) -> list[Ellipse]:
@@ -525,6 +532,13 @@ def detect_ellipses(
         inscribed_fraction: Share of pixels that must pass the threshold: in the
             moment fit shrunk by 1 px (to keep it), and in the inscribed ellipse
             of a region that is not an ellipse (moments method).
+        strict_inscribed: Also shrink the sub-pixel fit of an elliptic region
+            until ``inscribed_fraction`` of its pixels pass. Off by default: its
+            boundary pixels are only partly covered, and some fall below the
+            threshold (a median of 98.5 % pass, down to ~88 % for small, dim
+            regions), so this trades a few tenths of a pixel of semi-axis (both
+            semi-axes shrink by the same amount; at most 0.3 px in the tests) for
+            the guarantee.
         canny_low: Canny's lower hysteresis threshold (canny method).
         canny_high: Canny's upper hysteresis threshold (canny method).
 
@@ -553,4 +567,4 @@ def detect_ellipses(
     score = score_map(image, metric, color_order)
     if method == "canny":
         return _detect_canny(score, threshold, min_area, canny_low, canny_high)
-    return _detect_moments(score, threshold, min_area, inscribed_fraction)
+    return _detect_moments(score, threshold, min_area, inscribed_fraction, bool(strict_inscribed))

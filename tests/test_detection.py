@@ -265,6 +265,21 @@ def test_non_elliptic_regions_get_an_inscribed_ellipse(make):
     assert e.intensity >= 128
 
 
+def test_strict_inscribed_holds_for_elliptic_regions_too():
+    rng = np.random.default_rng(21)
+    shrunk_by = []
+    for _ in range(10):
+        truth = random_ellipses(rng, (256, 256), 3)
+        img = to_uint8(render_ellipses((256, 256), truth, background=0.0))
+        mask = img >= 128
+        for d, t in match(detect_ellipses(img, strict_inscribed=True), truth):
+            assert pixel_pass_fraction(d, mask) >= 0.99
+            assert np.hypot(d.xc - t.xc, d.yc - t.yc) <= 0.1  # shrunk about its centre
+            shrunk_by += [t.a - d.a, t.b - d.b]
+    # The price: under a pixel on each semi-axis (the fit itself is within 0.15 px).
+    assert min(shrunk_by) >= -0.15 and max(shrunk_by) <= 1.0
+
+
 def test_rectangle_gets_its_inscribed_ellipse():
     (e,) = detect_ellipses(rectangle())
     # Rows 60–179 and columns 50–209: the inscribed ellipse is 80 × 60 about (129.5, 119.5).
