@@ -155,6 +155,7 @@ def nlp_statistics(trials: int) -> None:
 
     configs = [("SLSQP", 1), ("SLSQP", 8), ("trust-constr", 1)]
     counts = {c: {"agree": 0, "worse": 0, "failed": 0, "better": 0} for c in configs}
+    shortfall = dict.fromkeys(configs, 0.0)  # the largest J_nlp − J_socp seen
     n = 0
     for seed in range(trials):
         rng = np.random.default_rng(7000 + seed)
@@ -185,15 +186,18 @@ def nlp_statistics(trials: int) -> None:
                 c["better"] += 1
             elif nlp.cost > plan.cost + 1e-5:
                 c["worse"] += 1
+                shortfall[(method, starts)] = max(shortfall[(method, starts)], nlp.cost - plan.cost)
             else:
                 c["agree"] += 1
     print(f"\nNLP baselines against the SOCP on {n} random instances (random poses, intrinsics,")
     print("ellipses, threat motion and weights; hosts outside the cone):")
-    print(f"  {'baseline':<26}{'runs':>6}{'agree':>8}{'worse':>8}{'failed':>8}{'better':>8}")
+    head = "".join(f"{h:>8}" for h in ("agree", "worse", "failed", "better"))
+    print(f"  {'baseline':<26}{'runs':>6}{head}  largest shortfall in J")
     for (method, starts), c in counts.items():
         runs = sum(c.values())
         cells = "".join(f"{c[k]:>8}" for k in ("agree", "worse", "failed", "better"))
-        print(f"  {method + f', {starts} start(s)':<26}{runs:>6}{cells}")
+        worst = shortfall[(method, starts)]
+        print(f"  {method + f', {starts} start(s)':<26}{runs:>6}{cells}  {worst:.3g}")
     print("  agree: |J_nlp − J_socp| ≤ 1e-5; worse: J_nlp > J_socp + 1e-5 (stopped early);")
     print("  failed: no converged point; better: J_nlp < J_socp − 1e-6 (never expected).")
 
