@@ -186,11 +186,3 @@ class Camera:
         """
         Kinv = self.K_inv
         return self.position + depth * self.R.T @ Kinv[:, 2], depth * self.R.T @ Kinv[:, :2]
-
-    def pixel_to_plane_jacobian(self, depth: float) -> NDArray[np.float64]:
-        """The 3x2 map from pixel offsets to world offsets on the plane at ``depth``.
-
-        ``backproject(x + δ, λ) = backproject(x, λ) + J δ`` exactly, since eq. (6)
-        is affine on a plane of constant depth (see :meth:`plane_map`).
-        """
-        return self.plane_map(depth)[1]
