@@ -111,19 +111,23 @@ class Camera:
 
     @cached_property
     def K(self) -> NDArray[np.float64]:
-        """Intrinsic matrix of eq. (6) [pixels per metre; pixels]."""
-        return np.array(
+        """Intrinsic matrix of eq. (6) [pixels per metre; pixels] (read-only)."""
+        K = np.array(
             [
                 [self.f * self.sx, self.f * self.skew, self.ox],
                 [0.0, self.f * self.sy, self.oy],
                 [0.0, 0.0, 1.0],
             ]
         )
+        K.setflags(write=False)
+        return K
 
     @cached_property
     def K_inv(self) -> NDArray[np.float64]:
-        """``K⁻¹`` [metres per pixel; dimensionless]."""
-        return np.linalg.inv(self.K)
+        """``K⁻¹`` [metres per pixel; dimensionless] (read-only)."""
+        K_inv = np.linalg.inv(self.K)
+        K_inv.setflags(write=False)
+        return K_inv
 
     @property
     def T(self) -> NDArray[np.float64]:
