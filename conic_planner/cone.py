@@ -131,7 +131,7 @@ class EllipticCone:
     @cached_property
     def axis(self) -> NDArray[np.float64]:
         """``d = p0 − X̂t``, from the apex to the world ellipse's centre [m]."""
-        return self.center - self.apex
+        return _readonly(self.center - self.apex)
 
     @cached_property
     def equivalent_radius(self) -> float:
@@ -145,7 +145,7 @@ class EllipticCone:
     @cached_property
     def axial_gradient(self) -> NDArray[np.float64]:
         """``c = n / nᵀd``, so that ``v(X) = cᵀ (X − X̂t)`` [1/m]."""
-        return self.normal / float(self.normal @ self.axis)
+        return _readonly(self.normal / float(self.normal @ self.axis))
 
     def axial_parameter(self, X: ArrayLike) -> NDArray[np.float64] | float:
         """The axial parameter v of eq. (7) at world points ``X`` (v ≤ 0 behind the apex)."""
