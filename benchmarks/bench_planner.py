@@ -102,7 +102,7 @@ def fresh_clarabel_time(planner, ellipses, host, threat, velocity, dt, repeat):
     for _ in range(repeat):
         total = 0.0
         for cone in planner.cones(ellipses, threat, velocity, dt):
-            compiled = planner._compiled[planner.weights.rate * speed > 0]
+            compiled = planner._model_for(speed)
             values = compiled.model.values(
                 cone, host, threat, velocity, planner.weights, planner.refs, speed
             )

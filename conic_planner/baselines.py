@@ -116,7 +116,7 @@ def solve_cone_nlp(
     t0 = time.perf_counter()
     M, p0, apex = cone.directrix, cone.center, cone.apex
     lam = cone.background_range
-    with_rate = planner.weights.rate * rate_speed(cone.normal, velocity) > 0.0
+    with_rate = planner._model_for(rate_speed(cone.normal, velocity)).model.with_rate
 
     def point(z):
         return apex + z[2] * (p0 + M @ z[:2] - apex)

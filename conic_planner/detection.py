@@ -152,11 +152,8 @@ def _inside_box(e: Ellipse, shape: tuple[int, int], grow: float = 0.0):
     centres in that box that lie inside the ellipse (eq. (4))."""
     H, W = shape
     a, b = e.a + grow, e.b + grow
-    g = math.radians(e.gamma_deg)
-    c, s = math.cos(g), math.sin(g)
-    # S = R(γ)ᵀ diag(a², b²) R(γ) and its inverse, written out.
-    ex = math.sqrt(c * c * a * a + s * s * b * b)
-    ey = math.sqrt(s * s * a * a + c * c * b * b)
+    c, s, ex, ey = _extents(e, grow)
+    # S⁻¹ for S = R(γ)ᵀ diag(a², b²) R(γ), written out.
     p = c * c / (a * a) + s * s / (b * b)
     q = c * s * (1.0 / (b * b) - 1.0 / (a * a))
     r = s * s / (a * a) + c * c / (b * b)
@@ -169,13 +166,19 @@ def _inside_box(e: Ellipse, shape: tuple[int, int], grow: float = 0.0):
     return (slice(j0, j1 + 1), slice(i0, i1 + 1)), level <= 1.0
 
 
+def _extents(e: Ellipse, grow: float = 0.0) -> tuple[float, float, float, float]:
+    """``(cos γ, sin γ, ex, ey)``: the half-widths of ``e``'s bounding box (semi-axes
+    grown by ``grow``), ``√S_xx`` and ``√S_yy`` for ``S = R(γ)ᵀ diag(a², b²) R(γ)``."""
+    a, b = e.a + grow, e.b + grow
+    g = math.radians(e.gamma_deg)
+    c, s = math.cos(g), math.sin(g)
+    return c, s, math.sqrt(c * c * a * a + s * s * b * b), math.sqrt(s * s * a * a + c * c * b * b)
+
+
 def _in_image(e: Ellipse, shape: tuple[int, int], offset=(0, 0)) -> bool:
     """Whether ``e`` (shifted by ``offset`` pixels) lies inside an image of ``shape``."""
     H, W = shape
-    g = math.radians(e.gamma_deg)
-    c, s = math.cos(g), math.sin(g)
-    ex = math.sqrt(c * c * e.a * e.a + s * s * e.b * e.b)
-    ey = math.sqrt(s * s * e.a * e.a + c * c * e.b * e.b)
+    _, _, ex, ey = _extents(e)
     x, y = e.xc + offset[0], e.yc + offset[1]
     return x - ex >= -0.5 and x + ex <= W - 0.5 and y - ey >= -0.5 and y + ey <= H - 0.5
 

@@ -222,11 +222,7 @@ class Planner:
         dt: float,
     ) -> list[EllipticCone]:
         """The cone of eq. (12) for each ellipse, apex at the predicted threat."""
-        apex = self.predict_threat(threat, threat_velocity, dt)
-        return [
-            EllipticCone.from_ellipse(self.camera, e, self.background_range, apex)
-            for e in self._check_ellipses(ellipses)
-        ]
+        return self._cones(ellipses, self.predict_threat(threat, threat_velocity, dt))
 
     def model(
         self,
@@ -242,7 +238,7 @@ class Planner:
         host = as_vector("host", host)
         threat = as_vector("threat", threat)
         velocity = as_vector("threat_velocity", threat_velocity)
-        compiled = self._compiled[ConeModel.needs_rate(cone, velocity, self.weights)]
+        compiled = self._model_for(rate_speed(cone.normal, velocity))
         compiled.model.update(cone, host, threat, velocity, self.weights, self.refs)
         return compiled.model.problem
 
@@ -289,12 +285,7 @@ class Planner:
         host = as_vector("host", host)
         threat, velocity, dt = self._check_threat(threat, threat_velocity, dt)
         apex = threat + dt * velocity
-        # The apex was checked against the camera and λ just above.
-        lam, n = self.background_range, self.camera.optical_axis
-        cones = [
-            EllipticCone._build(self._plane, n, e, lam, apex)
-            for e in self._check_ellipses(ellipses)
-        ]
+        cones = self._cones(ellipses, apex)
         speed = rate_speed(self.camera.optical_axis, velocity)  # ‖vt‖ sin φ, eq. (11)
         plans = tuple(
             self._plan_cone(i, cone, host, threat, velocity, speed) for i, cone in enumerate(cones)
@@ -310,6 +301,18 @@ class Planner:
         )
 
     # -- internals ------------------------------------------------------------------
+
+    def _cones(self, ellipses, apex) -> list[EllipticCone]:
+        """The cones of eq. (12) for an apex already checked by :meth:`_check_threat`."""
+        lam, n = self.background_range, self.camera.optical_axis
+        return [
+            EllipticCone._build(self._plane, n, e, lam, apex)
+            for e in self._check_ellipses(ellipses)
+        ]
+
+    def _model_for(self, speed: float) -> CompiledConeModel:
+        """The compiled model with the rate term iff ``w3 ‖vt‖ sin φ > 0`` (eq. (11))."""
+        return self._compiled[self.weights.rate * speed > 0.0]
 
     def _check_threat(self, threat, threat_velocity, dt):
         threat = as_vector("threat", threat)
@@ -356,7 +359,7 @@ class Planner:
         t0 = time.perf_counter()
         if cone.contains(host):
             return self._axis_plan(index, cone, host, threat, velocity, speed, t0)
-        compiled = self._compiled[self.weights.rate * speed > 0.0]
+        compiled = self._model_for(speed)
         outcome = compiled.solve(cone, host, threat, velocity, self.weights, self.refs, speed)
         if outcome.status != "optimal":
             return _failed(index, cone, outcome, time.perf_counter() - t0)
