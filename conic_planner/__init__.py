@@ -6,11 +6,17 @@ Tracking": each bright image region (an ellipse, eq. (4)) defines an elliptic co
 of host positions (eq. (12)); the weighted cost of eq. (8) is minimised over each
 cone as an exact second-order-cone program, solved to global optimality by
 Clarabel, and the cheapest cone is selected.
+
+``import conic_planner`` loads NumPy and Clarabel only. OpenCV is loaded with the
+first use of detection, and cvxpy when the first :class:`Planner` is built (its
+models are checked then) or :class:`ConeModel` is used.
 """
 
-from . import paper
+from importlib import import_module
+
+from . import paper, scenarios
 from .camera import Camera
-from .cone import EllipticCone
+from .cone import ConeBatch, EllipticCone
 from .costs import (
     CostTerms,
     References,
@@ -18,11 +24,11 @@ from .costs import (
     cost_terms,
     proximity_cost,
     rate_cost,
-    rate_speed,
+    rate_term_present,
     robustness_cost,
+    transverse_speed,
     visibility_cost,
 )
-from .detection import detect_ellipses, score_map
 from .ellipse import Ellipse
 from .exceptions import (
     CameraError,
@@ -34,19 +40,41 @@ from .exceptions import (
     ModelError,
     WeightsError,
 )
-from .metrics import clutter_penalized_intensity
-from .model import ConeModel
-from .planner import ConePlan, Planner, PlanResult
-from .solver import CompiledConeModel, SolveOutcome
+from .planner import DEFAULT_MIN_STANDOFF, Planner
+from .results import ConePlan, PlanResult, select_best
+from .solver import ConeSolver, SolveOutcome
 
 __version__ = "0.1.0"
 
+#: Public names whose modules load heavy dependencies, imported on first use.
+_LAZY = {
+    "ConeModel": "model",
+    "detect_ellipses": "detection",
+    "score_map": "detection",
+    "clutter_penalized_intensity": "visibility",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'conic_planner' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
 __all__ = [
+    "DEFAULT_MIN_STANDOFF",
     "Camera",
     "CameraError",
-    "CompiledConeModel",
+    "ConeBatch",
     "ConeModel",
     "ConePlan",
+    "ConeSolver",
     "ConicPlannerError",
     "CostTerms",
     "Ellipse",
@@ -69,8 +97,11 @@ __all__ = [
     "paper",
     "proximity_cost",
     "rate_cost",
-    "rate_speed",
+    "rate_term_present",
     "robustness_cost",
+    "scenarios",
     "score_map",
+    "select_best",
+    "transverse_speed",
     "visibility_cost",
 ]

@@ -10,8 +10,9 @@ parametrisation (7)/(12) of the cone,
     \\quad \\text{s.t.}\\quad \\|u\\|_2^2 \\le 1,\\; v \\le 0,
 
 and solved by scipy's SLSQP or trust-constr, from one start or many. When the
-rate term is present its domain is added as ``‖X − Xt‖ ≤ (1 − 10⁻⁹) λ``. The
-solver's final (u, v) is clipped to ``‖u‖ ≤ 1, v ≤ 0`` (local solvers meet
+rate term is present its domain is added as ``‖X − Xt‖ ≤ (1 − 10⁻⁹) λ``, and
+the planner's stand-off as the bound ``v ≤ −σ/D``. The
+solver's final (u, v) is clipped to ``‖u‖ ≤ 1, v ≤ −σ/D`` (local solvers meet
 constraints only to their tolerance), so every reported point lies in the cone
 and its cost is comparable with the SOCP's.
 
@@ -31,14 +32,13 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import Bounds, NonlinearConstraint, minimize
 
-from ._validation import as_vector
+from ._validation import as_int, as_vector
 from .cone import EllipticCone
-from .costs import rate_speed
 from .ellipse import Ellipse
 from .exceptions import InputError
-from .planner import ConePlan, Planner, PlanResult, _select
+from .planner import Planner
+from .results import ConePlan, PlanResult, select_best
 
 __all__ = ["axis_start", "plan_nlp", "solve_cone_nlp"]
 
@@ -49,19 +49,18 @@ _METHODS = ("SLSQP", "trust-constr")
 _OPTIONS = {"SLSQP": {"ftol": 1e-10}, "trust-constr": {"gtol": 1e-9, "xtol": 1e-10}}
 
 
-def axis_start(cone: EllipticCone, host: ArrayLike) -> np.ndarray:
-    """The start ``(u, v) = (0, v*)`` at the axis point nearest the host (§III.E).
+def axis_start(cone: EllipticCone, host: ArrayLike, min_standoff: float = 0.0) -> np.ndarray:
+    """The start ``(u, v) = (0, v*)`` at the axis point nearest the host (§III.E),
+    the planner's own rule (:meth:`EllipticCone.nearest_axis_parameter`).
 
     ``v*`` is kept at most −10⁻³ so that the start is not the degenerate apex.
     """
-    host = np.asarray(host, dtype=float)
-    d = cone.axis
-    v = min(-1e-3, float(d @ (host - cone.apex)) / float(d @ d))
-    return np.array([0.0, 0.0, v])
+    v = cone.nearest_axis_parameter(host, min_standoff)
+    return np.array([0.0, 0.0, min(-1e-3, v)])
 
 
-def _random_starts(rng: np.random.Generator, cone, host, n: int) -> list[np.ndarray]:
-    v0 = axis_start(cone, host)[2]
+def _random_starts(rng: np.random.Generator, cone, host, sigma, n: int) -> list[np.ndarray]:
+    v0 = axis_start(cone, host, sigma)[2]
     starts = []
     for _ in range(n):
         r, t = np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
@@ -106,17 +105,24 @@ def solve_cone_nlp(
         is outside the rate term's domain; ``iterations`` sums all starts,
         ``solve_time`` is the wall time.
     """
+    from scipy.optimize import Bounds, NonlinearConstraint, minimize
+
+    if not isinstance(planner, Planner):
+        raise InputError(f"planner must be a conic_planner.Planner, got {type(planner).__name__}")
     if method not in _METHODS:
         raise InputError(f"method must be one of {_METHODS}, got {method!r}")
-    if int(starts) != starts or starts < 1:
-        raise InputError(f"starts must be a whole number ≥ 1, got {starts!r}")
+    starts = as_int("starts", starts, 1)
+    maxiter = as_int("maxiter", maxiter, 1)
+    seed = as_int("seed", seed, 0)
     host = as_vector("host", host)
     threat = as_vector("threat", threat)
     velocity = as_vector("threat_velocity", threat_velocity)
+    with_rate = planner.rate_term_present(cone, velocity)
     t0 = time.perf_counter()
     M, p0, apex = cone.directrix, cone.center, cone.apex
     lam = cone.background_range
-    with_rate = planner._model_for(rate_speed(cone.normal, velocity)).model.with_rate
+    sigma = planner.min_standoff
+    v_max = cone.standoff_parameter(sigma)  # the planner's stand-off, v ≤ −σ/D
 
     def point(z):
         return apex + z[2] * (p0 + M @ z[:2] - apex)
@@ -124,15 +130,15 @@ def solve_cone_nlp(
     def objective(z):
         return planner.evaluate(point(z), cone, host, threat, velocity)[0]
 
-    first = axis_start(cone, host) if x0 is None else as_vector("x0", x0, 3)
+    first = axis_start(cone, host, sigma) if x0 is None else as_vector("x0", x0, 3)
     rng = np.random.default_rng(seed)
-    candidates = [first, *_random_starts(rng, cone, host, int(starts) - 1)]
+    candidates = [first, *_random_starts(rng, cone, host, sigma, starts - 1)]
     disc = NonlinearConstraint(lambda z: z[0] ** 2 + z[1] ** 2, -np.inf, 1.0)
     domain = NonlinearConstraint(
         lambda z: np.linalg.norm(point(z) - threat), -np.inf, (1.0 - 1e-9) * lam
     )
     constraints = [disc, domain] if with_rate else [disc]
-    bounds = Bounds([-1.0, -1.0, -np.inf], [1.0, 1.0, 0.0])
+    bounds = Bounds([-1.0, -1.0, -np.inf], [1.0, 1.0, v_max])
     best, iterations = None, 0
     errors = []
     for z0 in candidates:
@@ -152,10 +158,10 @@ def solve_cone_nlp(
             continue
         iterations += int(getattr(res, "nit", 0) or 0)
         # Local solvers meet constraints only to their tolerance (~1e-6 here);
-        # clip to ‖u‖ ≤ 1, v ≤ 0 so that the reported point lies in the cone.
+        # clip to ‖u‖ ≤ 1, v ≤ −σ/D so that the reported point lies in the cone.
         z = np.array(res.x, dtype=float)
         z[:2] /= max(1.0, float(np.hypot(z[0], z[1])))
-        z[2] = min(z[2], 0.0)
+        z[2] = min(z[2], v_max)
         X = point(z)
         cost = objective(z)
         feasible = bool(cone.margin(X) >= -cone.margin_tolerance(X))
@@ -178,20 +184,16 @@ def solve_cone_nlp(
         status, message = "optimal", ""
     if status != "optimal":
         return ConePlan(index, status, cone, name, elapsed, iterations=iterations, message=message)
-    X = best[1]
-    _, terms = planner.evaluate(X, cone, host, threat, velocity)
-    return ConePlan(
+    return planner.finish(
         index,
-        status,
         cone,
-        name,
-        elapsed,
-        cost=float(best[4]),
-        position=X,
-        terms=terms,
-        solver_time=elapsed,
+        best[1],
+        host,
+        threat,
+        velocity,
+        method=name,
+        wall_time=elapsed,
         iterations=iterations,
-        cone_margin=float(cone.margin(X)),
     )
 
 
@@ -210,18 +212,19 @@ def plan_nlp(
     """The planner's selection with every cone solved by :func:`solve_cone_nlp`.
 
     Hosts already inside a cone get the §III.E axis point, as in
-    :meth:`Planner.plan`; the selector is the same.
+    :meth:`Planner.plan` (:meth:`Planner.axis_plan`); the selector is the same
+    (:func:`~conic_planner.select_best`).
     """
     t0 = time.perf_counter()
+    if not isinstance(planner, Planner):
+        raise InputError(f"planner must be a conic_planner.Planner, got {type(planner).__name__}")
     host = as_vector("host", host)
     velocity = as_vector("threat_velocity", threat_velocity)
     cones = planner.cones(ellipses, threat, velocity, dt)
-    speed = rate_speed(planner.camera.optical_axis, velocity)
     plans = []
     for i, cone in enumerate(cones):
         if cone.contains(host):  # §III.E, exactly as the planner does it
-            t_cone = time.perf_counter()
-            plans.append(planner._axis_plan(i, cone, host, threat, velocity, speed, t_cone))
+            plans.append(planner.axis_plan(i, cone, host, threat, velocity))
             continue
         plans.append(
             solve_cone_nlp(
@@ -236,12 +239,12 @@ def plan_nlp(
                 index=i,
             )
         )
-    best_index, status, message = _select(plans)
+    best_index, status, message = select_best(plans)
     return PlanResult(
         cones=tuple(plans),
         best_index=best_index,
         status=status,
         message=message,
-        solve_time=time.perf_counter() - t0,
+        wall_time=time.perf_counter() - t0,
         predicted_threat=planner.predict_threat(threat, threat_velocity, dt),
     )

@@ -21,7 +21,19 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_positive, as_scalar, as_vector
+from ._validation import (
+    MAX_COORDINATE,
+    MAX_FOCAL_PX,
+    MAX_PIXEL,
+    MAX_RANGE,
+    MIN_FOCAL_PX,
+    MIN_RANGE,
+    as_in_range,
+    as_points,
+    as_positive,
+    as_scalar,
+    as_vector,
+)
 from .exceptions import CameraError
 
 __all__ = ["Camera"]
@@ -67,6 +79,11 @@ class Camera:
     Pixel (column i, row j) is centred at ``(x, y) = (i, j)``. The optical axis in
     world coordinates is ``Rᵀ e3``.
 
+    A calibrated camera's ``fx, fy, cx, cy`` [pixels] are ``Camera(f=1, sx=fx,
+    sy=fy, ox=cx, oy=cy)``. Accepted magnitudes: pixel focal lengths ``f·sx`` and
+    ``f·sy`` in [10⁻², 10⁸] pixels, ``|ox|``, ``|oy|``, ``|f·skew|`` ≤ 10⁸ pixels,
+    position components ≤ 10⁷ m; others raise :class:`CameraError`.
+
     Example:
         >>> cam = Camera(f=1.0, sx=50.0, sy=50.0, ox=128.0, oy=128.0)
         >>> cam.project([0.0, 0.0, 50.0])
@@ -87,13 +104,24 @@ class Camera:
         set_(self, "f", as_positive("f", self.f, CameraError))
         set_(self, "sx", as_positive("sx", self.sx, CameraError))
         set_(self, "sy", as_positive("sy", self.sy, CameraError))
-        set_(self, "ox", as_scalar("ox", self.ox, CameraError))
-        set_(self, "oy", as_scalar("oy", self.oy, CameraError))
+        set_(self, "ox", as_scalar("ox", self.ox, CameraError, MAX_PIXEL))
+        set_(self, "oy", as_scalar("oy", self.oy, CameraError, MAX_PIXEL))
         set_(self, "skew", as_scalar("skew", self.skew, CameraError))
+        for name, value in (("f·sx", self.f * self.sx), ("f·sy", self.f * self.sy)):
+            if not MIN_FOCAL_PX <= value <= MAX_FOCAL_PX:
+                raise CameraError(
+                    f"the pixel focal length {name} must lie in [{MIN_FOCAL_PX:g}, "
+                    f"{MAX_FOCAL_PX:g}] pixels, got {value:g} (f = {self.f:g}, "
+                    f"sx = {self.sx:g}, sy = {self.sy:g})"
+                )
+        if abs(self.f * self.skew) > MAX_PIXEL:
+            raise CameraError(
+                f"f·skew must have magnitude ≤ {MAX_PIXEL:g} pixels, got {self.f * self.skew:g}"
+            )
         R = _as_rotation(self.R)
         R.setflags(write=False)
         set_(self, "R", R)
-        pos = as_vector("position", self.position, 3, CameraError)
+        pos = as_vector("position", self.position, 3, CameraError, MAX_COORDINATE)
         pos.setflags(write=False)
         set_(self, "position", pos)
 
@@ -139,8 +167,8 @@ class Camera:
         """Unit line-of-sight vector ``Rᵀ e3`` in world coordinates."""
         return self.R[2].copy()
 
-    def with_pose(self, R: ArrayLike | None = None, position: ArrayLike | None = None):
-        """Return a copy with a new rotation and/or optical centre."""
+    def with_pose(self, R: ArrayLike | None = None, position: ArrayLike | None = None) -> Camera:
+        """Return a copy with a new rotation and/or optical centre (validated)."""
         return Camera(
             self.f,
             self.sx,
@@ -157,7 +185,7 @@ class Camera:
 
         ``X`` has shape ``(3,)`` or ``(n, 3)``.
         """
-        X = np.asarray(X, dtype=float)
+        X = as_points("X", X, 3, CameraError)
         return (X - self.position) @ self.R.T
 
     def depth(self, X: ArrayLike) -> NDArray[np.float64] | float:
@@ -167,9 +195,16 @@ class Camera:
     def project(self, X: ArrayLike) -> NDArray[np.float64]:
         """Pixel coordinates ``(x, y)`` of world points, eq. (6) [pixels].
 
-        Points must lie in front of the camera (positive depth).
+        ``X`` has shape ``(3,)`` or ``(n, 3)``; every point must lie in front of the
+        camera (positive depth), else :class:`CameraError`.
         """
         Xc = self.to_camera(X)
+        depth = Xc[..., 2]
+        if not np.all(depth > 0.0):
+            raise CameraError(
+                "project() needs points in front of the camera (depth > 0 along the "
+                f"optical axis); got depths {np.atleast_1d(depth)[depth <= 0.0][:3].tolist()} m"
+            )
         h = Xc @ self.K.T
         return h[..., :2] / h[..., 2:3]
 
@@ -177,16 +212,18 @@ class Camera:
         """World points at ``depth`` [m] along the optical axis seen at ``pixels``.
 
         This inverts eq. (6) for a known λ: ``X = position + λ Rᵀ K⁻¹ [x, y, 1]ᵀ``.
-        ``pixels`` has shape ``(2,)`` or ``(n, 2)``.
+        ``pixels`` has shape ``(2,)`` or ``(n, 2)``; ``depth`` > 0 [m].
         """
         origin, J = self.plane_map(depth)
-        return origin + np.asarray(pixels, dtype=float) @ J.T
+        return origin + as_points("pixels", pixels, 2, CameraError) @ J.T
 
     def plane_map(self, depth: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(origin, J)`` with ``backproject(x, depth) = origin + J x`` [m, m/pixel].
 
         On a plane of constant depth eq. (6) is affine: ``J = λ Rᵀ K⁻¹[:, :2]`` (3x2)
         and ``origin = position + λ Rᵀ K⁻¹[:, 2]`` (the world point of pixel (0, 0)).
+        ``depth`` must lie in [10⁻³, 10⁷] m.
         """
+        depth = as_in_range("depth", depth, MIN_RANGE, MAX_RANGE, CameraError, " m")
         Kinv = self.K_inv
         return self.position + depth * self.R.T @ Kinv[:, 2], depth * self.R.T @ Kinv[:, :2]

@@ -58,7 +58,7 @@ def _detect(args: argparse.Namespace) -> int:
 
     from .detection import detect_ellipses
     from .exceptions import InputError
-    from .metrics import clutter_penalized_intensity
+    from .visibility import clutter_penalized_intensity
 
     path = Path(args.image)
     if not path.is_file():

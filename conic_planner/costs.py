@@ -11,21 +11,23 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_positive, as_vector
+from ._validation import MAX_COORDINATE, MAX_SPEED, as_positive, as_scalar, as_vector
 from .cone import EllipticCone
-from .exceptions import WeightsError
+from .exceptions import InputError, WeightsError
 
 __all__ = [
     "CostTerms",
     "References",
     "Weights",
+    "cost_term_matrix",
     "cost_terms",
     "proximity_cost",
     "rate_cost",
-    "rate_speed",
+    "rate_term_present",
     "robustness_cost",
+    "transverse_speed",
     "visibility_cost",
 ]
 
@@ -46,6 +48,11 @@ class Weights(NamedTuple):
     def coerce(cls, weights: object) -> Weights:
         """Validate ``weights`` (a sequence of four numbers) and return a ``Weights``."""
         try:
+            if isinstance(weights, str | bytes) or any(
+                isinstance(w, str | bytes | bool) or w is None
+                for w in weights  # type: ignore[attr-defined]
+            ):
+                raise TypeError("not numbers")
             values = [float(w) for w in weights]  # type: ignore[attr-defined]
         except (TypeError, ValueError) as exn:
             raise WeightsError(
@@ -113,50 +120,107 @@ def _distance(p: ArrayLike, q: ArrayLike) -> float:
 
 def proximity_cost(X: ArrayLike, host: ArrayLike) -> float:
     """``J_proximity = ‖X − Xh‖₂``, eq. (9) [m]."""
-    return _distance(X, host)
+    return _distance(as_vector("X", X), as_vector("host", host))
 
 
 def robustness_cost(v: float, equivalent_radius: float) -> float:
     """``J_robust = −|v| √(ab)``, eq. (10) [m]; ``√(ab)`` of the world ellipse."""
-    return -abs(float(v)) * float(equivalent_radius)
+    v = as_scalar("v", v)
+    return -abs(v) * as_positive("equivalent_radius", equivalent_radius)
 
 
-def rate_speed(optical_axis: ArrayLike, threat_velocity: ArrayLike) -> float:
-    """``‖vt‖ sin φ`` of eq. (11) [m/s], φ the angle between ``Rᵀe3`` and ``vt``.
+def transverse_speed(optical_axis: ArrayLike, threat_velocity: ArrayLike) -> float:
+    """``‖vt‖ sin φ`` of eq. (11) [m/s], φ the angle between ``Rᵀe3`` and ``vt``:
+    the threat's speed across the line of sight.
 
-    Computed as ``‖Rᵀe3 × vt‖`` (equal to ``‖vt‖ sin φ`` for a unit axis, and
-    well conditioned near φ = 0); zero for a threat at rest.
+    Computed as ``‖Rᵀe3 × vt‖ / ‖Rᵀe3‖`` (``‖vt‖ sin φ``, well conditioned near
+    φ = 0); zero for a threat at rest.
     """
-    ax, ay, az = (float(c) for c in optical_axis)
-    vx, vy, vz = (float(c) for c in threat_velocity)
+    axis = as_vector("optical_axis", optical_axis)
+    if not np.any(axis):
+        raise InputError("optical_axis must be a non-zero vector")
+    ax, ay, az = (float(c) for c in axis)
+    vx, vy, vz = (
+        float(c) for c in as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
+    )
     # ‖axis × vt‖ / ‖axis‖, written out (np.cross is slow on 3-vectors).
     cx, cy, cz = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx
     return math.sqrt(cx * cx + cy * cy + cz * cz) / math.sqrt(ax * ax + ay * ay + az * az)
 
 
+def rate_term_present(weights: Weights, transverse_speed: float) -> bool:
+    """Whether the rate term of eq. (11) is part of the model: ``w3 ‖vt‖ sin φ > 0``.
+
+    Where it is absent, its domain ``‖X − Xt‖ < λ`` does not constrain the plan.
+    This is the one place that decides it, for the planner, the cvxpy model and
+    the NLP baselines alike.
+    """
+    return weights.rate * transverse_speed > 0.0
+
+
 def rate_cost(
     X: ArrayLike,
     threat: ArrayLike,
-    speed: float,
+    transverse_speed: float,
     background_range: float,
 ) -> float:
     """``J_rate = λ / (λ − ‖X − Xt‖) · ‖vt‖ sin φ``, eq. (11) [m/s].
 
-    ``speed`` is ``‖vt‖ sin φ`` from :func:`rate_speed`. Where ``speed`` is 0 the
-    term is 0 everywhere. Elsewhere it is ``+inf`` for ``‖X − Xt‖ ≥ λ``, outside
-    the term's domain.
+    ``transverse_speed`` is ``‖vt‖ sin φ`` from :func:`transverse_speed`. Where it
+    is 0 the term is 0 everywhere. Elsewhere it is ``+inf`` for ``‖X − Xt‖ ≥ λ``,
+    outside the term's domain.
     """
+    speed = as_scalar("transverse_speed", transverse_speed)
+    lam = as_positive("background_range", background_range)
     if speed == 0.0:
         return 0.0
-    dist = _distance(X, threat)
-    if dist >= background_range:
+    dist = _distance(as_vector("X", X), as_vector("threat", threat))
+    if dist >= lam:
         return math.inf
-    return background_range / (background_range - dist) * float(speed)
+    return lam / (lam - dist) * speed
 
 
 def visibility_cost(intensity: float) -> float:
     """``J_visibility = −intensity`` (§III.D.4), the region's visibility score."""
-    return -float(intensity)
+    return -as_scalar("intensity", intensity)
+
+
+def cost_term_matrix(
+    X: NDArray[np.float64],
+    host: NDArray[np.float64],
+    threat: NDArray[np.float64],
+    axial: NDArray[np.float64],
+    equivalent_radius: NDArray[np.float64],
+    intensity: NDArray[np.float64],
+    background_range: NDArray[np.float64] | float,
+    transverse_speed: float,
+    refs: References,
+) -> NDArray[np.float64]:
+    """The normalised terms of eq. (13) for k positions at once, shape ``(k, 4)``.
+
+    Row i is (proximity, robustness, rate, visibility) of position ``X[i]`` in a
+    cone with axial parameter ``axial[i]`` (v of eq. (7), ≤ 0), ``√(ab)`` and
+    intensity. The rate column is ``+inf`` outside its domain ``‖X − Xt‖ < λ``
+    (and 0 wherever ``transverse_speed`` is 0). Inputs are trusted arrays: this is
+    the vectorised evaluation behind :func:`cost_terms` and the planner.
+    """
+    dh = X - host
+    dt = X - threat
+    dist_host = np.sqrt(np.einsum("ij,ij->i", dh, dh))
+    dist_threat = np.sqrt(np.einsum("ij,ij->i", dt, dt))
+    out = np.empty((len(X), 4))
+    out[:, 0] = dist_host / refs.d_ref
+    out[:, 1] = (refs.r_ref - np.abs(axial) * equivalent_radius) / refs.r_ref
+    lam = np.broadcast_to(np.asarray(background_range, dtype=float), dist_threat.shape)
+    if transverse_speed == 0.0:
+        out[:, 2] = 0.0
+    else:
+        gap = lam - dist_threat
+        inside = gap > 0.0
+        out[:, 2] = np.inf
+        out[inside, 2] = lam[inside] / gap[inside] * transverse_speed / refs.v_ref
+    out[:, 3] = (refs.I_ref - intensity) / refs.I_ref
+    return out
 
 
 def cost_terms(
@@ -165,8 +229,7 @@ def cost_terms(
     host: ArrayLike,
     threat: ArrayLike,
     threat_velocity: ArrayLike,
-    refs: References = References(),
-    speed: float | None = None,
+    refs: References | None = None,
 ) -> CostTerms:
     """Normalised terms of eq. (13) for host position ``X`` in ``cone``.
 
@@ -176,16 +239,27 @@ def cost_terms(
         host: Current host position ``Xh`` [m].
         threat: Current threat position ``Xt`` [m] (eq. (11) uses the current one).
         threat_velocity: ``vt`` [m/s].
-        refs: The references of eq. (13).
-        speed: ``‖vt‖ sin φ`` if already known (from :func:`rate_speed`).
+        refs: The references of eq. (13) (default :class:`References`).
     """
-    X = as_vector("X", X)
-    if speed is None:
-        speed = rate_speed(cone.normal, threat_velocity)
-    v = float(cone.axial_parameter(X))
-    return CostTerms(
-        proximity=proximity_cost(X, host) / refs.d_ref,
-        robustness=(robustness_cost(v, cone.equivalent_radius) + refs.r_ref) / refs.r_ref,
-        rate=rate_cost(X, threat, speed, cone.background_range) / refs.v_ref,
-        visibility=(visibility_cost(cone.intensity) + refs.I_ref) / refs.I_ref,
-    )
+    if not isinstance(cone, EllipticCone):
+        raise InputError(f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}")
+    if refs is None:
+        refs = References()
+    if not isinstance(refs, References):
+        raise WeightsError(f"refs must be a conic_planner.References, got {type(refs).__name__}")
+    X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
+    host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
+    threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
+    speed = transverse_speed(cone.normal, threat_velocity)
+    row = cost_term_matrix(
+        X[None, :],
+        host,
+        threat,
+        np.array([float((X - cone.apex) @ cone.axial_gradient)]),
+        np.array([cone.equivalent_radius]),
+        np.array([cone.intensity]),
+        cone.background_range,
+        speed,
+        refs,
+    )[0]
+    return CostTerms(*(float(t) for t in row))

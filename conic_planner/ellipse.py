@@ -11,12 +11,13 @@ with ``P = diag(a², b²)``, ``R(γ) = [[cos γ, −sin γ], [sin γ, cos γ]]``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_positive, as_scalar
+from ._validation import MAX_PIXEL, as_int, as_points, as_positive, as_scalar
 from .exceptions import EllipseError
 
 __all__ = ["Ellipse"]
@@ -36,7 +37,8 @@ class Ellipse:
         intensity: Visibility score of the region; for the paper's grayscale
             metric, the region's mean intensity (0–255). ``J_visibility = −intensity``.
 
-    Pixel (column i, row j) is centred at ``(x, y) = (i, j)``.
+    Pixel (column i, row j) is centred at ``(x, y) = (i, j)``. Centres and
+    semi-axes of magnitude above 10⁸ pixels raise :class:`EllipseError`.
     """
 
     xc: float
@@ -48,10 +50,10 @@ class Ellipse:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "xc", as_scalar("ellipse xc", self.xc, EllipseError))
-        set_(self, "yc", as_scalar("ellipse yc", self.yc, EllipseError))
-        set_(self, "a", as_positive("ellipse semi-axis a", self.a, EllipseError))
-        set_(self, "b", as_positive("ellipse semi-axis b", self.b, EllipseError))
+        set_(self, "xc", as_scalar("ellipse xc", self.xc, EllipseError, MAX_PIXEL))
+        set_(self, "yc", as_scalar("ellipse yc", self.yc, EllipseError, MAX_PIXEL))
+        set_(self, "a", as_positive("ellipse semi-axis a", self.a, EllipseError, MAX_PIXEL))
+        set_(self, "b", as_positive("ellipse semi-axis b", self.b, EllipseError, MAX_PIXEL))
         set_(
             self,
             "gamma_deg",
@@ -61,6 +63,51 @@ class Ellipse:
             self,
             "intensity",
             as_scalar("ellipse intensity", self.intensity, EllipseError),
+        )
+
+    @classmethod
+    def from_shape(cls, center: ArrayLike, shape: ArrayLike, intensity: float = 0.0) -> Ellipse:
+        """The ellipse with centre ``center`` and shape matrix ``shape`` (eq. (4)).
+
+        ``shape`` is ``S = R(γ)ᵀ diag(a², b²) R(γ)`` [pixels²], symmetric positive
+        definite; the result has ``a ≥ b`` and ``γ ∈ (−90°, 90°]``.
+
+        Raises:
+            EllipseError: if ``shape`` is not a finite, symmetric positive definite
+                2x2 matrix.
+        """
+        c = as_points("center", center, 2, EllipseError)
+        S = as_points("shape", shape, 2, EllipseError)
+        if S.shape != (2, 2) or c.shape != (2,):
+            raise EllipseError(
+                f"center must have shape (2,) and shape (2, 2), got {c.shape} and {S.shape}"
+            )
+        (p, q), (q2, r) = S
+        if abs(q - q2) > 1e-9 * (abs(p) + abs(r)):
+            raise EllipseError(f"the shape matrix must be symmetric, got {S.tolist()}")
+        # Eigen-decomposition of the symmetric 2x2 S in closed form: the a axis is
+        # at angle φ = ½ atan2(2q, p − r) in pixel coordinates, and γ = −φ.
+        mid, half = 0.5 * (p + r), math.hypot(0.5 * (p - r), q)
+        lo = mid - half
+        if not lo > 0.0:
+            raise EllipseError(f"the shape matrix must be positive definite, got {S.tolist()}")
+        gamma = -math.degrees(0.5 * math.atan2(2.0 * q, p - r))
+        if gamma <= -90.0:
+            gamma += 180.0
+        return cls(float(c[0]), float(c[1]), math.sqrt(mid + half), math.sqrt(lo), gamma, intensity)
+
+    def with_intensity(self, intensity: float) -> Ellipse:
+        """The same ellipse with another visibility score."""
+        return Ellipse(self.xc, self.yc, self.a, self.b, self.gamma_deg, intensity)
+
+    def shifted(self, dx: float, dy: float) -> Ellipse:
+        """The same ellipse moved by ``(dx, dy)`` pixels."""
+        return Ellipse(self.xc + dx, self.yc + dy, self.a, self.b, self.gamma_deg, self.intensity)
+
+    def shrunk(self, delta: float) -> Ellipse:
+        """Both semi-axes reduced by ``delta`` pixels (< the smaller semi-axis)."""
+        return Ellipse(
+            self.xc, self.yc, self.a - delta, self.b - delta, self.gamma_deg, self.intensity
         )
 
     @property
@@ -88,26 +135,77 @@ class Ellipse:
         return R.T @ np.diag([self.a, self.b]) @ R
 
     @property
+    def A_inv(self) -> NDArray[np.float64]:
+        """``A⁻¹ = R(γ)ᵀ P^{-1/2} R(γ)`` [1/pixels], exact for any aspect ratio."""
+        R = self.rotation
+        return R.T @ np.diag([1.0 / self.a, 1.0 / self.b]) @ R
+
+    @property
     def area(self) -> float:
         """Area ``π a b`` [pixels²]."""
         return float(np.pi * self.a * self.b)
 
+    def quadratic_form(self, grow: float = 0.0) -> tuple[float, float, float]:
+        """``(p, q, r)`` with ``S⁻¹ = [[p, q], [q, r]]``, the matrix of eq. (4)'s
+        quadratic form [1/pixels²], for the semi-axes grown by ``grow`` pixels."""
+        a, b = self.a + grow, self.b + grow
+        g = math.radians(self.gamma_deg)
+        c, s = math.cos(g), math.sin(g)
+        ia, ib = 1.0 / (a * a), 1.0 / (b * b)
+        return c * c * ia + s * s * ib, c * s * (ib - ia), s * s * ia + c * c * ib
+
+    def extents(self, grow: float = 0.0) -> tuple[float, float]:
+        """Half-width and half-height of the bounding box [pixels], semi-axes grown
+        by ``grow``: ``√S_xx`` and ``√S_yy``."""
+        a, b = self.a + grow, self.b + grow
+        g = math.radians(self.gamma_deg)
+        c, s = math.cos(g), math.sin(g)
+        return math.sqrt(c * c * a * a + s * s * b * b), math.sqrt(s * s * a * a + c * c * b * b)
+
     def level(self, pixels: ArrayLike) -> NDArray[np.float64]:
-        """The quadratic form of eq. (4) at ``pixels`` (≤ 1 inside), shape ``(n,)``."""
-        d = np.atleast_2d(np.asarray(pixels, dtype=float)) - self.center
-        Sinv = np.linalg.inv(self.shape_matrix)
-        return np.einsum("ni,ij,nj->n", d, Sinv, d)
+        """The quadratic form of eq. (4) at ``pixels`` (≤ 1 inside), shape ``(n,)``.
+
+        ``pixels`` has shape ``(2,)`` or ``(n, 2)`` [pixels].
+        """
+        d = np.atleast_2d(as_points("pixels", pixels, 2, EllipseError)) - self.center
+        p, q, r = self.quadratic_form()
+        return p * d[:, 0] ** 2 + 2.0 * q * d[:, 0] * d[:, 1] + r * d[:, 1] ** 2
 
     def contains(self, pixels: ArrayLike) -> NDArray[np.bool_]:
-        """Whether each pixel coordinate lies in the ellipse of eq. (4)."""
+        """Whether each pixel coordinate lies in the ellipse of eq. (4), shape ``(n,)``."""
         return self.level(pixels) <= 1.0
 
+    def pixels_inside(
+        self, shape: tuple[int, int], grow: float = 0.0
+    ) -> tuple[tuple[slice, slice], NDArray[np.bool_]]:
+        """The pixel centres of an ``(H, W)`` image that lie in the ellipse (eq. (4)).
+
+        Returns ``(box, inside)``: the row and column slices of the ellipse's
+        bounding box (semi-axes grown by ``grow`` pixels, clipped to the image) and
+        the boolean mask of the pixel centres in that box that lie inside. This is
+        the one inside test that detection, rendering and the tests share.
+        """
+        H, W = (int(v) for v in shape)
+        if self.a + grow <= 0.0 or self.b + grow <= 0.0:
+            return (slice(0, 0), slice(0, 0)), np.zeros((0, 0), bool)
+        ex, ey = self.extents(grow)
+        i0, i1 = max(0, math.ceil(self.xc - ex)), min(W - 1, math.floor(self.xc + ex))
+        j0, j1 = max(0, math.ceil(self.yc - ey)), min(H - 1, math.floor(self.yc + ey))
+        i1, j1 = max(i1, i0 - 1), max(j1, j0 - 1)
+        p, q, r = self.quadratic_form(grow)
+        dx = np.arange(i0, i1 + 1) - self.xc
+        dy = (np.arange(j0, j1 + 1) - self.yc)[:, None]
+        level = (p * dx) * dx + (2.0 * q * dx) * dy + r * dy * dy
+        return (slice(j0, j1 + 1), slice(i0, i1 + 1)), level <= 1.0
+
     def point(self, u: ArrayLike) -> NDArray[np.float64]:
-        """The parametric point ``x_c + A u`` of eq. (5) [pixels]."""
-        u = np.asarray(u, dtype=float)
+        """The parametric point ``x_c + A u`` of eq. (5) [pixels], ``u`` of shape
+        ``(2,)`` or ``(n, 2)``."""
+        u = as_points("u", u, 2, EllipseError)
         return self.center + u @ self.A.T
 
     def boundary(self, n: int = 64) -> NDArray[np.float64]:
         """``n`` points on the boundary, shape ``(n, 2)`` [pixels]."""
+        n = as_int("n", n, 1, EllipseError)
         t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
         return self.point(np.stack([np.cos(t), np.sin(t)], axis=1))

@@ -1,7 +1,7 @@
 """The convex model of one cone: eqs. (8)–(13) as a DPP-compliant cvxpy problem.
 
-For a cone with apex ``X̂t``, SOC matrix ``H``, optical axis ``n`` and
-axial gradient ``c`` (see :mod:`conic_planner.cone`), the problem is
+For a cone with apex ``X̂t``, SOC matrix ``H``, optical axis ``n``, axial
+gradient ``c = n / D`` and stand-off σ (see :mod:`conic_planner.cone`), the problem is
 
 .. math::
 
@@ -10,37 +10,44 @@ axial gradient ``c`` (see :mod:`conic_planner.cone`), the problem is
         + \\frac{w_3 \\|v_t\\| \\sin φ}{v_{ref}}\\,
           \\frac{λ}{λ - \\|X - X_t\\|_2}
         + w_4 \\frac{I_{ref} - I}{I_{ref}} \\\\
-    \\text{s.t.}\\; &\\|H (X - \\hat X_t)\\|_2 \\le -n^T (X - \\hat X_t)
+    \\text{s.t.}\\; &\\|H (X - \\hat X_t)\\|_2 \\le -n^T (X - \\hat X_t),
+        \\qquad n^T (X - \\hat X_t) \\le -σ
 
 with ``v(X) = cᵀ(X − X̂t) ≤ 0`` (so ``|v| = −v`` and eq. (10) is linear). The
 proximity term (9) is an SOC; the rate ratio of eq. (11) is written
 ``inv_pos(1 − r/λ)`` with ``r ≥ ‖X − Xt‖``, convex and non-decreasing in r. Where
-``w3 ‖vt‖ sin φ = 0`` the rate term is left out of the model altogether, so its
-domain ``‖X − Xt‖ < λ`` does not constrain the solution.
+``w3 ‖vt‖ sin φ = 0`` the rate term is left out of the model altogether
+(:func:`~conic_planner.costs.rate_term_present`), so its domain
+``‖X − Xt‖ < λ`` does not constrain the solution. The stand-off row keeps
+``‖X − X̂t‖ ≥ |nᵀ(X − X̂t)| ≥ σ``.
 
-Each model is built once with cvxpy Parameters and checked with
-``is_dcp(dpp=True)``; new data only updates the parameter values.
+This is the readable model: cvxpy checks it (``is_dcp(dpp=True)``) when the
+first :class:`~conic_planner.Planner` is built, and :meth:`Planner.model` returns
+it to print or solve. The planner's own solves go through the same problem
+written directly in Clarabel's standard form (:mod:`conic_planner.solver`); the
+tests check that both give the same optimum. When printed, cvxpy names the SOC
+forms of ``norm`` and ``inv_pos`` ``PnormApprox``/``PowerApprox``: these are exact
+second-order-cone representations, not approximations of the model.
 """
 
 from __future__ import annotations
 
 import cvxpy as cp
 import numpy as np
-from numpy.typing import ArrayLike
 
 from .cone import EllipticCone
-from .costs import References, Weights, rate_speed
+from .costs import References, Weights, transverse_speed
 from .exceptions import ModelError
+from .solver import SolveOutcome
 
-__all__ = ["ConeModel"]
+__all__ = ["ConeModel", "check_models", "solve_with_cvxpy"]
 
 
 class ConeModel:
     """The parametrised cvxpy problem for one cone (with or without the rate term).
 
-    Build it once, then call :meth:`update` with each cone's data. The problem is
-    exposed as :attr:`problem` so that it can be printed, inspected and solved
-    directly.
+    Build it, then call :meth:`update` with a cone's data. The problem is exposed
+    as :attr:`problem` so that it can be printed, inspected and solved directly.
 
     Args:
         with_rate: Whether the model includes the rate term of eq. (11).
@@ -52,31 +59,36 @@ class ConeModel:
     def __init__(self, with_rate: bool) -> None:
         self.with_rate = bool(with_rate)
         self.X = cp.Variable(3, name="X")
+        names = {
+            "host": 3,
+            "proximity_weight": (),
+            "robust_gradient": 3,
+            "offset": (),
+            "H": (2, 3),
+            "H_apex": 2,
+            "normal": 3,
+            "normal_apex": (),
+            "standoff": (),
+        }
         p = {
-            "host": cp.Parameter(3, name="host"),
-            "prox_weight": cp.Parameter(nonneg=True, name="w1_over_dref"),
-            "linear": cp.Parameter(3, name="robust_gradient"),
-            "offset": cp.Parameter(name="offset"),
-            "H": cp.Parameter((2, 3), name="H"),
-            "H_apex": cp.Parameter(2, name="H_apex"),
-            "normal": cp.Parameter(3, name="normal"),
-            "normal_apex": cp.Parameter(name="normal_apex"),
+            name: cp.Parameter(shape, name=name, nonneg=name in ("proximity_weight", "standoff"))
+            for name, shape in names.items()
         }
         X = self.X
         # Epigraph variables keep the products "parameter x convex term" DPP.
         self.distance = cp.Variable(nonneg=True, name="distance_to_host")
-        objective = p["prox_weight"] * self.distance + p["linear"] @ X + p["offset"]
+        objective = p["proximity_weight"] * self.distance + p["robust_gradient"] @ X + p["offset"]
         constraints = [
             cp.norm(X - p["host"], 2) <= self.distance,
             cp.norm(p["H"] @ X - p["H_apex"], 2) <= p["normal_apex"] - p["normal"] @ X,
+            p["normal"] @ X <= p["normal_apex"] - p["standoff"],
         ]
         if self.with_rate:
             p["rate_weight"] = cp.Parameter(nonneg=True, name="rate_weight")
             p["threat"] = cp.Parameter(3, name="threat")
             p["inv_lambda"] = cp.Parameter(pos=True, name="inv_lambda")
             # λ/(λ − ‖X − Xt‖) = 1/(1 − r/λ) with r ≥ ‖X − Xt‖: written this way the
-            # ratio is O(1), which keeps Clarabel's relative tolerances meaningful
-            # (λ·inv_pos(λ − r) asks it to resolve a quantity of size 1/λ).
+            # ratio is O(1), which keeps the solver's relative tolerances meaningful.
             self.threat_distance = cp.Variable(nonneg=True, name="threat_distance")
             self.rate_ratio = cp.Variable(nonneg=True, name="rate_ratio")
             objective = objective + p["rate_weight"] * self.rate_ratio
@@ -92,57 +104,102 @@ class ConeModel:
                 "please report this as a bug in conic_planner"
             )
 
-    @staticmethod
-    def needs_rate(cone: EllipticCone, threat_velocity: ArrayLike, weights: Weights) -> bool:
-        """Whether ``w3 ‖vt‖ sin φ > 0``, i.e. the rate term is present (eq. (11))."""
-        return weights.rate * rate_speed(cone.normal, threat_velocity) > 0.0
-
     def values(
         self,
         cone: EllipticCone,
-        host: ArrayLike,
-        threat: ArrayLike,
-        threat_velocity: ArrayLike,
+        host: np.ndarray,
+        threat: np.ndarray,
+        threat_velocity: np.ndarray,
         weights: Weights,
         refs: References,
-        speed: float | None = None,
+        min_standoff: float = 0.0,
     ) -> dict[str, np.ndarray | float]:
-        """The parameter values for ``cone``, keyed like :attr:`parameters`.
-
-        See the module docstring for the model they parametrise. ``speed`` is
-        ``‖vt‖ sin φ`` if already known (computed from ``threat_velocity`` if not).
-        """
+        """The parameter values for ``cone``, keyed like :attr:`parameters`."""
         grad = weights.robustness * cone.equivalent_radius / refs.r_ref * cone.axial_gradient
         visibility = weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
         H = np.asarray(cone.soc_matrix)
         values: dict[str, np.ndarray | float] = {
             "host": np.asarray(host, dtype=float),
-            "prox_weight": weights.proximity / refs.d_ref,
-            "linear": grad,
+            "proximity_weight": weights.proximity / refs.d_ref,
+            "robust_gradient": grad,
             "offset": weights.robustness - float(grad @ cone.apex) + visibility,
             "H": H,
             "H_apex": H @ cone.apex,
             "normal": np.asarray(cone.normal),
             "normal_apex": float(cone.normal @ cone.apex),
+            "standoff": float(min_standoff),
         }
         if self.with_rate:
-            lam = cone.background_range
-            if speed is None:
-                speed = rate_speed(cone.normal, threat_velocity)
+            speed = transverse_speed(cone.normal, threat_velocity)
             values["rate_weight"] = weights.rate * speed / refs.v_ref
             values["threat"] = np.asarray(threat, dtype=float)
-            values["inv_lambda"] = 1.0 / lam
+            values["inv_lambda"] = 1.0 / cone.background_range
         return values
 
     def update(
         self,
         cone: EllipticCone,
-        host: ArrayLike,
-        threat: ArrayLike,
-        threat_velocity: ArrayLike,
+        host: np.ndarray,
+        threat: np.ndarray,
+        threat_velocity: np.ndarray,
         weights: Weights,
         refs: References,
+        min_standoff: float = 0.0,
     ) -> None:
         """Set the cvxpy parameters for ``cone`` (see :meth:`values`)."""
-        for name, value in self.values(cone, host, threat, threat_velocity, weights, refs).items():
+        values = self.values(cone, host, threat, threat_velocity, weights, refs, min_standoff)
+        for name, value in values.items():
             self.parameters[name].value = value
+
+
+_CHECKED = False
+
+
+def check_models() -> None:
+    """Build both models once per process and check them (``is_dcp(dpp=True)``).
+
+    :class:`~conic_planner.Planner` calls this when it is built; it raises
+    :class:`~conic_planner.ModelError` if a model fails its check.
+    """
+    global _CHECKED
+    if not _CHECKED:
+        ConeModel(False)
+        ConeModel(True)
+        _CHECKED = True
+
+
+#: cvxpy's statuses mapped onto conic_planner's statuses.
+_CVXPY_STATUS = {
+    "optimal": "optimal",
+    "optimal_inaccurate": "inaccurate",
+    "unbounded": "unbounded",
+    "unbounded_inaccurate": "unbounded",
+    "infeasible": "infeasible",
+    "infeasible_inaccurate": "infeasible",
+    "user_limit": "max_iterations",
+    "solver_error": "solver_error",
+}
+
+
+def solve_with_cvxpy(problem: cp.Problem) -> SolveOutcome:
+    """Solve a problem of :meth:`Planner.model` with ``Problem.solve`` (Clarabel):
+    the reference route, which the tests compare with the planner's own.
+
+    The host position is the problem's variable named ``"X"``.
+    """
+    X = next(v for v in problem.variables() if v.name() == "X")
+    try:
+        problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exn:
+        return SolveOutcome.failure("solver_error", f"cvxpy raised SolverError: {exn}")
+    status = _CVXPY_STATUS.get(problem.status, "solver_error")
+    if status != "optimal":
+        return SolveOutcome.failure(status, f"cvxpy status {problem.status}")
+    stats = problem.solver_stats
+    return SolveOutcome(
+        status=status,
+        X=np.array(X.value),
+        objective=float(problem.value),
+        iterations=int(stats.num_iters or 0),
+        clarabel_time=float(stats.solve_time or 0.0),
+    )

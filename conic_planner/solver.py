@@ -1,12 +1,33 @@
-"""The solver path: each cone's SOCP solved by Clarabel, without per-call cvxpy cost.
+"""The solver path: each cone's SOCP in Clarabel's standard form, written out.
 
-cvxpy builds and checks each :class:`~conic_planner.model.ConeModel` once. Because
-the model is DPP, its Clarabel data ``(q, A, b)`` is an affine function of the
-parameter vector θ. :class:`CompiledConeModel` recovers that affine map once, from
-cvxpy's own compiled data (``Problem.get_problem_data``), and then solves each cone
-by one matrix–vector product and one call of Clarabel's ``update`` and ``solve``.
-:meth:`CompiledConeModel.solve_cvxpy` is the reference route through
-``Problem.solve``; the tests check that both agree.
+The model of :mod:`conic_planner.model` (checked by cvxpy) is written here
+directly as Clarabel's
+
+.. math::
+
+    \\min_x\\; q^T x \\quad \\text{s.t.}\\quad b - A x \\in \\mathcal{K},
+
+in coordinates centred on the apex and scaled by a length L,
+``X = X̂t + L·Y`` (L = max(‖Xh − X̂t‖, σ, 10⁻³ D)), so that the data stay of
+order one whatever the magnitudes of the scene. The variables are
+``x = (Y, t[, r, ρ])``:
+
+==========  =====  =======================================================
+rows        cone   meaning
+==========  =====  =======================================================
+0           ≥ 0    stand-off: ``nᵀY ≤ −σ/L``
+1–4         SOC 4  proximity epigraph ``‖Y − Yh‖ ≤ t`` (eq. (9))
+5–7         SOC 3  cone membership ``‖H Y‖ ≤ −nᵀY`` (eq. (12))
+8–11        SOC 4  ``‖Y − Yt‖ ≤ r`` (rate term only)
+12–14       SOC 3  ``ρ (1 − (L/λ) r) ≥ 1`` (rate term only, eq. (11))
+==========  =====  =======================================================
+
+That is 8 rows × 4 columns without the rate term and 15 × 6 with it, the
+smallest form of the model (cvxpy's own compilation of the same problem has
+22 × 10). The objective is ``(w1 L/d_ref) t + (w2 √(ab) L/r_ref) cᵀY +
+(w3 ‖vt‖ sin φ / v_ref) ρ`` plus the constant ``w2 + w4 (I_ref − I)/I_ref``,
+divided by its largest coefficient. Each :class:`ConeSolver` keeps one Clarabel
+solver and updates its data in place from one cone to the next.
 """
 
 from __future__ import annotations
@@ -15,17 +36,21 @@ import time
 from dataclasses import dataclass
 
 import clarabel
-import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from .cone import EllipticCone
+from .cone import ConeBatch
 from .costs import References, Weights
 from .exceptions import ModelError
-from .model import ConeModel
 
-__all__ = ["CompiledConeModel", "SolveOutcome", "clarabel_settings"]
+__all__ = [
+    "CLARABEL_STATUS",
+    "ConeProblemData",
+    "ConeSolver",
+    "SolveOutcome",
+    "clarabel_settings",
+    "cone_problem_data",
+]
 
 #: Clarabel's status names mapped onto conic_planner's statuses.
 CLARABEL_STATUS = {
@@ -41,22 +66,14 @@ CLARABEL_STATUS = {
     "InsufficientProgress": "insufficient_progress",
 }
 
-#: cvxpy's statuses mapped onto conic_planner's statuses.
-CVXPY_STATUS = {
-    cp.OPTIMAL: "optimal",
-    cp.OPTIMAL_INACCURATE: "inaccurate",
-    cp.UNBOUNDED: "unbounded",
-    cp.UNBOUNDED_INACCURATE: "unbounded",
-    cp.INFEASIBLE: "infeasible",
-    cp.INFEASIBLE_INACCURATE: "infeasible",
-    cp.USER_LIMIT: "max_iterations",
-    cp.SOLVER_ERROR: "solver_error",
-}
-
 
 def clarabel_settings(**overrides: object) -> clarabel.DefaultSettings:
     """Clarabel settings used by the planner: quiet, presolve off and explicit zeros
-    kept (so that the solver's data may be updated in place), and any ``overrides``."""
+    kept (so that the solver's data may be updated in place), and any ``overrides``.
+
+    Clarabel's tolerances are left at their defaults (10⁻⁸ relative gap and
+    feasibility); the certificates of :class:`~conic_planner.ConePlan` rely on them.
+    """
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.presolve_enable = False
@@ -81,21 +98,21 @@ class SolveOutcome:
         primal_residual: Clarabel's primal residual, or None.
         dual_residual: Clarabel's dual residual, or None.
         iterations: Interior-point iterations.
-        solver_time: Time spent inside Clarabel [s]: its ``update()`` (or set-up, on
-            the first call) and ``solve()``, measured around the calls. After
-            ``update()`` Clarabel's own ``solve_time`` also counts earlier work
-            (oxfordcontrol/Clarabel.rs#233), so it is not used.
+        clarabel_time: Time spent inside Clarabel [s]: its set-up or ``update()``
+            and ``solve()``, measured around the calls. (After ``update()``
+            Clarabel's own ``solve_time`` also counts earlier work,
+            oxfordcontrol/Clarabel.rs#233, so it is not used.)
         message: Human-readable detail for failures ("" when optimal).
     """
 
     status: str
-    X: NDArray[np.float64] | None
-    objective: float | None
-    dual_objective: float | None
-    primal_residual: float | None
-    dual_residual: float | None
-    iterations: int
-    solver_time: float
+    X: NDArray[np.float64] | None = None
+    objective: float | None = None
+    dual_objective: float | None = None
+    primal_residual: float | None = None
+    dual_residual: float | None = None
+    iterations: int = 0
+    clarabel_time: float = 0.0
     message: str = ""
 
     @property
@@ -105,230 +122,185 @@ class SolveOutcome:
             return None
         return abs(self.objective - self.dual_objective)
 
+    @classmethod
+    def failure(cls, status: str, message: str, **fields) -> SolveOutcome:
+        """A solve without a solution, with its status and why."""
+        return cls(status, message=message, **fields)
 
-def _cones_from_dims(dims) -> list:
-    cones = []
-    if dims.zero:
-        cones.append(clarabel.ZeroConeT(dims.zero))
-    if dims.nonneg:
-        cones.append(clarabel.NonnegativeConeT(dims.nonneg))
-    cones.extend(clarabel.SecondOrderConeT(k) for k in dims.soc)
-    if dims.exp or dims.psd or getattr(dims, "p3d", None) or getattr(dims, "pnd", None):
-        raise ModelError(
-            "internal error: the cone model compiled to cones other than zero, "
-            "non-negative and second-order; please report this as a bug"
-        )
-    return cones
+
+# -- the standard form ----------------------------------------------------------------
+
+
+def _layout(with_rate: bool):
+    """``(m, n, rows, cols, cones)``: the size, the fixed non-zero pattern of A in
+    CSC order, and Clarabel's cones, for the model with or without the rate term."""
+    n, m = (6, 15) if with_rate else (4, 8)
+    mask = np.zeros((m, n), bool)
+    mask[0, 0:3] = True  # stand-off
+    mask[1, 3] = True  # t
+    mask[2:5, 0:3] = np.eye(3, dtype=bool)  # Y − Yh
+    mask[5, 0:3] = True  # −nᵀY
+    mask[6:8, 0:3] = True  # H Y
+    cones = [
+        clarabel.NonnegativeConeT(1),
+        clarabel.SecondOrderConeT(4),
+        clarabel.SecondOrderConeT(3),
+    ]
+    if with_rate:
+        mask[8, 4] = True  # r
+        mask[9:12, 0:3] = np.eye(3, dtype=bool)  # Y − Yt
+        mask[12, 4:6] = True  # ρ + 1 − κ r
+        mask[14, 4:6] = True  # ρ − 1 + κ r
+        cones += [clarabel.SecondOrderConeT(4), clarabel.SecondOrderConeT(3)]
+    cols, rows = np.nonzero(mask.T)  # column-major: CSC order
+    return m, n, rows, cols, cones
+
+
+_LAYOUTS = {flag: _layout(flag) for flag in (False, True)}
 
 
 @dataclass(frozen=True)
-class _AffineMap:
-    """Clarabel's data ``f = constant + linear @ θ`` for one model structure.
+class ConeProblemData:
+    """Clarabel's data for k cones of one :class:`ConeBatch`, one row each.
 
-    ``f`` stacks ``q`` (n), the column-major dense ``A`` (m × n) and ``b`` (m);
-    ``slices`` place each named parameter in θ (column-major, like cvxpy).
+    Attributes:
+        with_rate: Whether the rate term (and its 7 rows, 2 columns) is present.
+        q: (k, n) objective, scaled by ``objective_scale``.
+        A_data: (k, nnz) the non-zeros of A in CSC order.
+        b: (k, m).
+        length: (k,) the length L of ``X = X̂t + L·Y`` [m].
+        objective_scale: (k,) what q was divided by.
+        objective_offset: (k,) the model's constant, ``w2 + w4 (I_ref − I)/I_ref``.
     """
 
-    linear: np.ndarray
-    constant: np.ndarray
-    slices: tuple[tuple[str, slice], ...]
-    n: int
-    m: int
-    A_index: np.ndarray  # positions in f of A's non-zeros, in CSC order
-    A_pattern: sp.csc_matrix
-    x_cols: int
-    cones: tuple
-
-    @classmethod
-    def probe(cls, model: ConeModel) -> _AffineMap:
-        """Recover the map from cvxpy's compiled data (``Problem.get_problem_data``).
-
-        DPP makes the data affine in θ: it is sampled at a valid base point θ0 and at
-        θ0 + eᵢ for every scalar parameter entry (positive parameters stay positive).
-        """
-        by_id = {p.id: name for name, p in model.parameters.items()}
-        params = list(model.problem.parameters())
-        base = [np.ones(p.shape) if p.attributes.get("pos") else np.zeros(p.shape) for p in params]
-        sizes = [int(np.prod(p.shape, dtype=int)) for p in params]
-
-        def sample(values):
-            for p, val in zip(params, values, strict=True):
-                p.value = val
-            data, _chain, _inv = model.problem.get_problem_data(cp.CLARABEL)
-            A = data["A"].toarray()
-            f = np.concatenate([data["c"], A.reshape(-1, order="F"), data["b"]])
-            return f, A.shape, data["dims"], data["param_prob"].var_id_to_col[model.X.id]
-
-        f0, (m, n), dims, x_cols = sample(base)
-        columns = []
-        for k, p in enumerate(params):
-            for j in range(sizes[k]):
-                values = [b.copy() for b in base]
-                flat = values[k].reshape(-1, order="F")
-                flat[j] += 1.0
-                values[k] = flat.reshape(p.shape, order="F")
-                columns.append(sample(values)[0] - f0)
-        linear = np.column_stack(columns)
-        theta0 = np.concatenate([b.reshape(-1, order="F") for b in base])
-        constant = f0 - linear @ theta0
-        # Fixed sparsity pattern of A: every entry that any θ can make non-zero.
-        block = slice(n, n + m * n)
-        mask = (np.abs(linear[block]).sum(axis=1) > 0) | (constant[block] != 0)
-        cols, rows = np.nonzero(mask.reshape((m, n), order="F").T)  # CSC order
-        offsets = np.cumsum([0, *sizes])
-        return cls(
-            linear=linear,
-            constant=constant,
-            slices=tuple(
-                (by_id[p.id], slice(int(a), int(b)))
-                for p, a, b in zip(params, offsets[:-1], offsets[1:], strict=True)
-            ),
-            n=n,
-            m=m,
-            A_index=n + rows + cols * m,
-            A_pattern=sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(m, n)),
-            x_cols=int(x_cols),
-            cones=tuple(_cones_from_dims(dims)),
-        )
+    with_rate: bool
+    q: NDArray[np.float64]
+    A_data: NDArray[np.float64]
+    b: NDArray[np.float64]
+    length: NDArray[np.float64]
+    objective_scale: NDArray[np.float64]
+    objective_offset: NDArray[np.float64]
 
 
-#: One affine map per model structure (with and without the rate term), shared by
-#: every CompiledConeModel: probing costs tens of milliseconds, and the structure
-#: does not depend on the camera, the ellipses or the weights.
-_MAPS: dict[bool, _AffineMap] = {}
+def cone_problem_data(
+    batch: ConeBatch,
+    index: NDArray[np.intp],
+    host: NDArray[np.float64],
+    threat: NDArray[np.float64],
+    transverse_speed: float,
+    weights: Weights,
+    refs: References,
+    min_standoff: float,
+    with_rate: bool,
+) -> ConeProblemData:
+    """Clarabel's data for the cones ``batch[index]``, built for all at once.
+
+    See the module docstring for the rows; inputs are trusted (validated by the
+    planner).
+    """
+    m, n, rows, cols, _ = _LAYOUTS[with_rate]
+    k = len(index)
+    apex, normal, D = batch.apex, batch.normal, batch.plane_distance
+    yh = host - apex
+    L = np.full(k, max(float(np.sqrt(yh @ yh)), min_standoff, 1e-3 * D))
+    A = np.zeros((k, m, n))
+    b = np.zeros((k, m))
+    A[:, 0, 0:3] = normal
+    b[:, 0] = -min_standoff / L
+    A[:, 1, 3] = -1.0
+    A[:, 2:5, 0:3] = -np.eye(3)
+    b[:, 2:5] = -yh[None, :] / L[:, None]
+    A[:, 5, 0:3] = normal
+    A[:, 6:8, 0:3] = -batch.soc_matrices[index]
+    q = np.zeros((k, n))
+    q[:, 0:3] = (
+        (weights.robustness / refs.r_ref / D) * (batch.equivalent_radii[index] * L)[:, None]
+    ) * normal
+    q[:, 3] = weights.proximity / refs.d_ref * L
+    if with_rate:
+        kappa = L / batch.background_range
+        A[:, 8, 4] = -1.0
+        A[:, 9:12, 0:3] = -np.eye(3)
+        b[:, 9:12] = -(threat - apex)[None, :] / L[:, None]
+        A[:, 12, 4], A[:, 12, 5], b[:, 12] = kappa, -1.0, 1.0
+        b[:, 13] = 2.0
+        A[:, 14, 4], A[:, 14, 5], b[:, 14] = -kappa, -1.0, -1.0
+        q[:, 5] = weights.rate * transverse_speed / refs.v_ref
+    scale = np.max(np.abs(q), axis=1)
+    scale[scale == 0.0] = 1.0  # only w4: a feasibility problem
+    q /= scale[:, None]
+    offset = weights.robustness + weights.visibility * (
+        (refs.I_ref - batch.intensities[index]) / refs.I_ref
+    )
+    return ConeProblemData(with_rate, q, A[:, rows, cols], b, L, scale, offset)
 
 
-class CompiledConeModel:
-    """A :class:`ConeModel` compiled once to Clarabel's standard form.
+class ConeSolver:
+    """One Clarabel solver for the cone SOCP of :mod:`conic_planner.solver`.
 
-    The affine map from parameters to Clarabel's data is derived from cvxpy's
-    compiled problem once per process and model structure; each instance keeps
-    its own Clarabel solver, updated in place from one solve to the next. An
-    instance is not thread-safe.
+    Set up on the first :meth:`solve`, then updated in place (``update(q=, A=,
+    b=)``: the sparsity pattern is fixed). Not thread-safe: give each thread its
+    own (each :class:`~conic_planner.Planner` has its own two).
 
     Args:
-        model: The cvxpy model to compile.
+        with_rate: Whether the model has the rate term of eq. (11).
         settings: Clarabel settings (default :func:`clarabel_settings`).
     """
 
-    def __init__(self, model: ConeModel, settings: clarabel.DefaultSettings | None = None):
-        self.model = model
+    def __init__(self, with_rate: bool, settings: clarabel.DefaultSettings | None = None):
+        self.with_rate = bool(with_rate)
         self.settings = settings if settings is not None else clarabel_settings()
-        if model.with_rate not in _MAPS:
-            _MAPS[model.with_rate] = _AffineMap.probe(model)
-        self._map = _MAPS[model.with_rate]
-        self._theta = np.empty(self._map.linear.shape[1])
-        self._P = sp.csc_matrix((self._map.n, self._map.n))
-        self._solver: clarabel.DefaultSolver | None = None
+        m, n, rows, cols, cones = _LAYOUTS[self.with_rate]
+        self.shape = (m, n)
+        self._rows, self._cols, self._cones = rows, cols, cones
+        self._solver = None
 
-    def _data(self, values: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Clarabel's ``q``, the non-zeros of ``A`` (CSC order) and ``b`` for ``values``."""
-        mp, theta = self._map, self._theta
-        for name, sl in mp.slices:
-            theta[sl] = np.ravel(values[name], order="F")
-        f = mp.constant + mp.linear @ theta
-        return f[: mp.n], f[mp.A_index], f[mp.n + mp.m * mp.n :]
-
-    def solve(
-        self,
-        cone: EllipticCone,
-        host: ArrayLike,
-        threat: ArrayLike,
-        threat_velocity: ArrayLike,
-        weights: Weights,
-        refs: References,
-        speed: float | None = None,
-    ) -> SolveOutcome:
-        """Solve this cone's SOCP through Clarabel directly (the fast path).
-
-        ``speed`` is ``‖vt‖ sin φ`` (:func:`~conic_planner.costs.rate_speed`) when the
-        caller has it already; it is the same for every cone of one plan.
-        """
-        values = self.model.values(cone, host, threat, threat_velocity, weights, refs, speed)
-        q, A_data, b = self._data(values)
+    def solve(self, data: ConeProblemData, k: int, apex: NDArray[np.float64]) -> SolveOutcome:
+        """Solve cone ``k`` of ``data`` (apex ``X̂t``); failures are statuses, not raises."""
+        q, A_data, b = data.q[k], data.A_data[k], data.b[k]
         t0 = time.perf_counter()
         try:
             if self._solver is None:
-                A = self._map.A_pattern.copy()
-                A.data = A_data
+                import scipy.sparse as sp  # only when the first solver is set up
+
+                m, n = self.shape
+                A = sp.csc_matrix((A_data, (self._rows, self._cols)), shape=(m, n))
                 self._solver = clarabel.DefaultSolver(
-                    self._P, q, A, b, list(self._map.cones), self.settings
+                    sp.csc_matrix((n, n)), q, A, b, self._cones, self.settings
                 )
             else:
                 self._solver.update(q=q, A=A_data, b=b)
             sol = self._solver.solve()
-            solve_wall = time.perf_counter() - t0
         except Exception as exn:  # reported in the status, never raised
             self._solver = None
-            return SolveOutcome(
+            return SolveOutcome.failure(
                 "solver_error",
-                None,
-                None,
-                None,
-                None,
-                None,
-                0,
-                0.0,
                 f"Clarabel raised {type(exn).__name__}: {exn}",
+                clarabel_time=time.perf_counter() - t0,
             )
+        elapsed = time.perf_counter() - t0
         status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
-        solved = status == "optimal"
-        k = self._map.x_cols
-        X = np.array(sol.x[k : k + 3]) if solved else None
-        if solved and not np.all(np.isfinite(X)):
-            status, X, solved = "numerical_error", None, False
-        # cvxpy moves the model's one constant, the "offset" parameter, out of
-        # Clarabel's objective; add it back.
-        offset = float(values["offset"])
+        if status != "optimal":
+            return SolveOutcome.failure(
+                status,
+                f"Clarabel status {sol.status}",
+                iterations=int(sol.iterations),
+                clarabel_time=elapsed,
+            )
+        L, scale, offset = data.length[k], data.objective_scale[k], data.objective_offset[k]
+        x = sol.x
+        X = apex + L * np.array(x[:3])
+        if not np.all(np.isfinite(X)):
+            return SolveOutcome.failure(
+                "numerical_error", "Clarabel returned a non-finite point", clarabel_time=elapsed
+            )
         return SolveOutcome(
             status=status,
             X=X,
-            objective=float(sol.obj_val) + offset if solved else None,
-            dual_objective=float(sol.obj_val_dual) + offset if solved else None,
-            primal_residual=float(sol.r_prim) if solved else None,
-            dual_residual=float(sol.r_dual) if solved else None,
+            objective=float(sol.obj_val) * scale + offset,
+            dual_objective=float(sol.obj_val_dual) * scale + offset,
+            primal_residual=float(sol.r_prim),
+            dual_residual=float(sol.r_dual),
             iterations=int(sol.iterations),
-            solver_time=solve_wall,
-            message="" if solved else f"Clarabel status {sol.status}",
-        )
-
-    def solve_cvxpy(
-        self,
-        cone: EllipticCone,
-        host: ArrayLike,
-        threat: ArrayLike,
-        threat_velocity: ArrayLike,
-        weights: Weights,
-        refs: References,
-    ) -> SolveOutcome:
-        """Solve the same SOCP through ``cvxpy.Problem.solve`` (reference route)."""
-        self.model.update(cone, host, threat, threat_velocity, weights, refs)
-        problem = self.model.problem
-        try:
-            problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError as exn:
-            return SolveOutcome(
-                "solver_error",
-                None,
-                None,
-                None,
-                None,
-                None,
-                0,
-                0.0,
-                f"cvxpy raised SolverError: {exn}",
-            )
-        status = CVXPY_STATUS.get(problem.status, "solver_error")
-        solved = status == "optimal"
-        stats = problem.solver_stats
-        return SolveOutcome(
-            status=status,
-            X=np.array(self.model.X.value) if solved else None,
-            objective=float(problem.value) if solved else None,
-            dual_objective=None,
-            primal_residual=None,
-            dual_residual=None,
-            iterations=int(stats.num_iters or 0),
-            solver_time=float(stats.solve_time or 0.0),
-            message="" if solved else f"cvxpy status {problem.status}",
+            clarabel_time=elapsed,
         )

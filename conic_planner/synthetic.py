@@ -58,15 +58,16 @@ def ellipse_coverage(shape: tuple[int, int], ellipse: Ellipse) -> NDArray[np.flo
     T = np.diag([1.0 / e.a, 1.0 / e.b]) @ e.rotation  # pixel offset → unit disc
     half_diag = np.linalg.norm(T, 2) * np.sqrt(0.5)
     cover = np.zeros((H, W))
-    # Only the ellipse's bounding box can be covered.
-    ext = np.sqrt(np.diag(e.shape_matrix)) + 1.0
-    i0, i1 = max(0, int(np.floor(e.xc - ext[0]))), min(W, int(np.ceil(e.xc + ext[0])) + 1)
-    j0, j1 = max(0, int(np.floor(e.yc - ext[1]))), min(H, int(np.ceil(e.yc + ext[1])) + 1)
+    # Only the ellipse's bounding box, grown by a pixel, can be covered.
+    ex, ey = e.extents()
+    i0, i1 = max(0, int(np.floor(e.xc - ex - 1))), min(W, int(np.ceil(e.xc + ex + 1)) + 1)
+    j0, j1 = max(0, int(np.floor(e.yc - ey - 1))), min(H, int(np.ceil(e.yc + ey + 1)) + 1)
     if i0 >= i1 or j0 >= j1:
         return cover
     jj, ii = np.mgrid[j0:j1, i0:i1]
     dx, dy = ii - e.xc, jj - e.yc
-    r = np.hypot(T[0, 0] * dx + T[0, 1] * dy, T[1, 0] * dx + T[1, 1] * dy)
+    p, q, rr = e.quadratic_form()
+    r = np.sqrt(p * dx * dx + 2.0 * q * dx * dy + rr * dy * dy)  # √ of eq. (4)'s level
     box = cover[j0:j1, i0:i1]
     box[r + half_diag <= 1.0] = 1.0
     edge = (r - half_diag < 1.0) & (r + half_diag > 1.0)

@@ -137,7 +137,7 @@ def test_paper_examples_nlp_matches_socp():
             assert b.status == "optimal" and b.method == "nlp-slsqp"
             assert a.cost <= b.cost + NEVER_WORSE
             assert abs(a.cost - b.cost) <= AGREE
-            assert b.iterations > 0 and b.solve_time > 0
+            assert b.iterations > 0 and b.wall_time > 0
 
 
 def test_axis_start_is_the_axis_point_off_the_apex():
@@ -176,7 +176,7 @@ def test_every_socp_plan_carries_its_certificate():
             # Clarabel's own optimality evidence, at its default tolerances (1e-8).
             assert 0.0 <= plan.duality_gap <= 1e-6
             assert plan.primal_residual <= 1e-6 and plan.dual_residual <= 1e-6
-            assert plan.verified and plan.iterations > 0 and plan.solver_time > 0.0
+            assert plan.verified and plan.iterations > 0 and plan.clarabel_time > 0.0
             assert "in its cone" in plan.verification and "duality gap" in plan.verification
 
 

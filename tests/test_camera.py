@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_camera
 
 from conic_planner import Camera, Ellipse
+from conic_planner.scenarios import random_camera
 
 
 @pytest.mark.parametrize("seed", range(10))

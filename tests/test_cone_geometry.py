@@ -1,36 +1,36 @@
 """The cone of eq. (12) as an exact SOC, on random non-identity poses and intrinsics.
 
 Every check compares conic_planner's cone with the parametric form (7)/(12)
-re-derived in conftest.py from eqs. (4)–(6) alone.
+re-derived in reference.py from eqs. (4)–(6) alone.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import (
+from reference import (
     ellipse_level,
     inverse_parametric,
     parametric_points,
     pixel_of_world_point,
-    random_scenario,
     sample_disc,
 )
 
 from conic_planner import EllipticCone
+from conic_planner.scenarios import random_scenario
 
 N_POSES = 25
 N_POINTS = 400
 
 
 def make_cone(s) -> EllipticCone:
-    return EllipticCone.from_ellipse(s.camera, s.ellipse, s.lam, s.apex)
+    return EllipticCone.from_ellipse(s.camera, s.ellipse, s.background_range, s.apex)
 
 
 def margin_tol(s) -> float:
     # The margin is in metres on a problem of size λ; float64 round-off in the
     # maps of eq. (6) is ~1e-13 relative, so 1e-9·λ is a generous bound.
-    return 1e-9 * s.lam
+    return 1e-9 * s.background_range
 
 
 @pytest.mark.parametrize("seed", range(N_POSES))
@@ -42,13 +42,17 @@ def test_world_ellipse_projects_back_onto_pixel_ellipse(seed):
     u = np.column_stack([np.cos(t), np.sin(t)])
     X_ell = cone.center + u @ cone.directrix.T
     # On the background plane …
-    np.testing.assert_allclose((X_ell - s.camera.position) @ s.camera.R[2], s.lam, rtol=1e-12)
+    np.testing.assert_allclose(
+        (X_ell - s.camera.position) @ s.camera.R[2], s.background_range, rtol=1e-12
+    )
     # … and on the boundary of the pixel ellipse of eq. (4).
     level = ellipse_level(s.ellipse, pixel_of_world_point(s.camera, X_ell))
     np.testing.assert_allclose(level, 1.0, rtol=1e-9)
     # √(ab) of the world ellipse: the pixel area scales by λ² / (f² sx sy).
     c = s.camera
-    expected = np.sqrt(s.ellipse.a * s.ellipse.b) * s.lam / (c.f * np.sqrt(c.sx * c.sy))
+    expected = (
+        np.sqrt(s.ellipse.a * s.ellipse.b) * s.background_range / (c.f * np.sqrt(c.sx * c.sy))
+    )
     assert cone.equivalent_radius == pytest.approx(expected, rel=1e-12)
 
 

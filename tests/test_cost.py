@@ -1,7 +1,7 @@
 """The reported cost is honest and globally optimal.
 
 ``independent_cost`` evaluates eqs. (8)–(11) and (13) in plain NumPy with the axial
-parameter v from a ray–plane intersection (conftest.inverse_parametric) and
+parameter v from a ray–plane intersection (reference.inverse_parametric) and
 √(ab) from the pixel-to-plane area scale, sharing no code with conic_planner.
 """
 
@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import inverse_parametric, parametric_points, random_scenario, sample_disc
+from reference import inverse_parametric, parametric_points, sample_disc
 
-from conic_planner import Planner, References, paper
+from conic_planner import DEFAULT_MIN_STANDOFF, Planner, References, paper
+from conic_planner.scenarios import random_scenario
 
 REFS = References()
 
@@ -21,17 +22,25 @@ def independent_cost(s, X, weights, refs=REFS):
     X = np.atleast_2d(X)
     _, v = inverse_parametric(s, X)
     c = s.camera
-    sqrt_ab = np.sqrt(s.ellipse.a * s.ellipse.b) * s.lam / (c.f * np.sqrt(c.sx * c.sy))
+    sqrt_ab = np.sqrt(s.ellipse.a * s.ellipse.b) * s.background_range / (c.f * np.sqrt(c.sx * c.sy))
     prox = np.linalg.norm(X - s.host, axis=1)  # eq. (9)
     robust = -np.abs(v) * sqrt_ab  # eq. (10)
-    speed = np.linalg.norm(s.velocity)
+    speed = np.linalg.norm(s.threat_velocity)
     if speed > 0 and w3 > 0:  # the term is present only where w3 ‖vt‖ sin φ > 0
-        phi = np.arccos(np.clip(c.R[2] @ s.velocity / speed, -1, 1))  # eq. (11)
+        phi = np.arccos(np.clip(c.R[2] @ s.threat_velocity / speed, -1, 1))  # eq. (11)
         dist = np.linalg.norm(X - s.threat, axis=1)
         # Eq. (11) is defined for ‖X − Xt‖ < λ; beyond, the host would be behind
         # the background, and the term is +inf (outside its domain).
         with np.errstate(divide="ignore"):
-            rate = np.where(dist < s.lam, s.lam / (s.lam - dist), np.inf) * speed * np.sin(phi)
+            rate = (
+                np.where(
+                    dist < s.background_range,
+                    s.background_range / (s.background_range - dist),
+                    np.inf,
+                )
+                * speed
+                * np.sin(phi)
+            )
     else:
         rate = np.zeros(len(X))
     vis = -s.ellipse.intensity
@@ -44,8 +53,8 @@ def independent_cost(s, X, weights, refs=REFS):
 
 
 def plan_one(s, weights):
-    planner = Planner(s.camera, s.lam, weights)
-    return planner.plan([s.ellipse], s.host, s.threat, s.velocity, s.dt).cones[0]
+    planner = Planner(s.camera, s.background_range, weights)
+    return planner.plan([s.ellipse], s.host, s.threat, s.threat_velocity, s.dt).cones[0]
 
 
 @pytest.mark.parametrize("seed", range(30))
@@ -60,7 +69,7 @@ def test_reported_cost_equals_numpy_evaluation_and_is_global(seed):
         # The rate term grows without bound, so only a model without it can be
         # unbounded; and then the cost must really fall without bound along
         # some generator of the cone.
-        assert weights[2] * np.linalg.norm(np.cross(s.camera.R[2], s.velocity)) == 0.0
+        assert weights[2] * np.linalg.norm(np.cross(s.camera.R[2], s.threat_velocity)) == 0.0
         u = np.vstack([sample_disc(rng, 200), sample_disc(rng, 200, (1.0, 1.0))])
         near = independent_cost(s, parametric_points(s, u, np.full(len(u), -1e2)), weights)
         far = independent_cost(s, parametric_points(s, u, np.full(len(u), -1e5)), weights)
@@ -78,7 +87,9 @@ def test_reported_cost_equals_numpy_evaluation_and_is_global(seed):
     # same J: the model is exact and well scaled. Clarabel stops at a 1e-8 relative
     # gap measured on the terms before they cancel, so two solves agree to about
     # 1e-8 of Σ|wᵢ·termᵢ|; 1e-7 of it is the bound.
-    problem = Planner(s.camera, s.lam, weights).model(plan.cone, s.host, s.threat, s.velocity)
+    problem = Planner(s.camera, s.background_range, weights).model(
+        plan.cone, s.host, s.threat, s.threat_velocity
+    )
     problem.solve(solver="CLARABEL")
     scale = 1.0 + sum(abs(w * term) for w, term in zip(weights, plan.terms, strict=True))
     assert problem.value == pytest.approx(plan.cost, abs=1e-7 * scale)
@@ -88,14 +99,19 @@ def test_reported_cost_equals_numpy_evaluation_and_is_global(seed):
     v = -np.abs(plan.cone.axial_parameter(plan.position)) * rng.uniform(0.0, 3.0, 4000)
     samples = parametric_points(s, u, v)
     j = independent_cost(s, samples, weights)
-    assert plan.cost <= np.nanmin(j) + 1e-7
+    # Only points that keep the planner's stand-off compete: σ in front of the
+    # predicted threat along the optical axis.
+    keeps = (s.apex - samples) @ s.camera.R[2] >= DEFAULT_MIN_STANDOFF
+    assert plan.cost <= np.nanmin(j[keeps]) + 1e-7
     # Points near the optimum, perturbed inside the cone, are not cheaper either.
     u0, v0 = inverse_parametric(s, plan.position[None, :])
     du = rng.normal(0, 0.02, (500, 2))
     un = u0 + du
     un /= np.maximum(1.0, np.linalg.norm(un, axis=1))[:, None]
     vn = np.minimum(0.0, v0 + rng.normal(0, 0.02 * abs(v0[0]) + 1e-6, 500))
-    assert plan.cost <= independent_cost(s, parametric_points(s, un, vn), weights).min() + 1e-7
+    near = parametric_points(s, un, vn)
+    keeps = (s.apex - near) @ s.camera.R[2] >= DEFAULT_MIN_STANDOFF
+    assert plan.cost <= independent_cost(s, near[keeps], weights).min() + 1e-7
 
 
 def test_solver_objective_agrees_with_numpy_cost():

@@ -21,8 +21,10 @@ from conic_planner import (
     paper,
     score_map,
 )
-from conic_planner.detection import ellipse_from_shape
+
 from conic_planner.synthetic import ellipse_coverage, render_ellipses
+
+ellipse_from_shape = Ellipse.from_shape
 
 
 def angle_error(g1: float, g2: float) -> float:
@@ -346,7 +348,7 @@ def test_no_spurious_regions_in_noise_and_small_specks_dropped():
         (np.full((8, 8), np.nan), r"NaN or infinite"),
         (np.zeros((8, 8, 2), np.uint8), r"must have shape \(H, W\), \(H, W, 1\)"),
         (np.zeros(8, np.uint8), r"must have shape"),
-        ("not an image", r"must have shape .* got \(\)"),
+        ("not an image", r"the image must be a NumPy array \(uint8 or float\), got 'not an image'"),
     ],
 )
 def test_bad_images(image, match):

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import parametric_points, random_scenario, world_point_of_pixel
+from reference import parametric_points, world_point_of_pixel
 
-from conic_planner import Ellipse, Planner, paper
+from conic_planner import DEFAULT_MIN_STANDOFF, Ellipse, Planner, paper
+from conic_planner.scenarios import random_scenario
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -14,16 +15,21 @@ def test_host_inside_cone_gets_the_nearest_axis_point(seed):
     rng = np.random.default_rng(500 + seed)
     s = random_scenario(rng)
     # |v| ≤ 0.3 keeps the host within λ of the threat (the rate term's domain).
-    s.host = parametric_points(s, np.array([[0.3, -0.4]]), np.array([-rng.uniform(0.02, 0.3)]))[0]
-    planner = Planner(s.camera, s.lam, (0.25, 0.25, 0.25, 0.25))
-    plan = planner.plan([s.ellipse], s.host, s.threat, s.velocity, s.dt).cones[0]
+    s = s.with_host(
+        parametric_points(s, np.array([[0.3, -0.4]]), np.array([-rng.uniform(0.02, 0.3)]))[0]
+    )
+    planner = Planner(s.camera, s.background_range, (0.25, 0.25, 0.25, 0.25))
+    plan = planner.plan([s.ellipse], s.host, s.threat, s.threat_velocity, s.dt).cones[0]
     assert plan.inside and plan.method == "axis" and plan.status == "optimal"
     # Independent axis: from the apex through the world point of the ellipse centre.
-    p0 = world_point_of_pixel(s.camera, s.lam, np.array([[s.ellipse.xc, s.ellipse.yc]]))[0]
+    p0 = world_point_of_pixel(
+        s.camera, s.background_range, np.array([[s.ellipse.xc, s.ellipse.yc]])
+    )[0]
     d = p0 - s.apex
-    v = min(0.0, d @ (s.host - s.apex) / (d @ d))
+    # The axis point keeps the stand-off σ: v ≤ −σ / (nᵀd).
+    v = min(-DEFAULT_MIN_STANDOFF / (s.camera.R[2] @ d), d @ (s.host - s.apex) / (d @ d))
     np.testing.assert_allclose(plan.position, s.apex + v * d, rtol=1e-10, atol=1e-9)
-    cost, _ = planner.evaluate(plan.position, plan.cone, s.host, s.threat, s.velocity)
+    cost, _ = planner.evaluate(plan.position, plan.cone, s.host, s.threat, s.threat_velocity)
     assert plan.cost == pytest.approx(cost, abs=1e-12)
     assert plan.cone_margin > 0.0
 

@@ -44,7 +44,7 @@ def test_every_error_is_a_value_error():
         ({"threat": [0, 0, np.inf]}, r"threat must be finite"),
         ({"vt": "fast"}, r"threat_velocity must be a sequence of 3 finite numbers"),
         ({"vt": [1, 2, 3, 4]}, r"threat_velocity must have shape \(3,\)"),
-        ({"dt": -0.5}, r"dt \(the prediction step ΔT\) must be ≥ 0 s, got -0.5"),
+        ({"dt": -0.5}, r"dt \(the prediction step ΔT\) must be ≥ 0 s and ≤ 10000 s, got -0.5"),
         ({"dt": np.nan}, r"dt must be finite"),
         ({"dt": "1"}, r"dt must be a finite number, got '1'"),  # no silent parsing
         ({"vt": ["0", "0", "2"]}, r"threat_velocity must be a sequence of 3 finite numbers"),
@@ -90,7 +90,9 @@ def test_threat_depth_uses_the_camera_pose():
 
 @pytest.mark.parametrize("lam", [0.0, -5.0, np.nan, np.inf, "far"])
 def test_non_positive_background_range(lam):
-    with pytest.raises(GeometryError, match=r"background_range must be"):
+    with pytest.raises(
+        GeometryError, match=r"background_range must (be|lie in \[0.001, 1e\+07\] m)"
+    ):
         Planner(paper.CAMERA, lam)
 
 

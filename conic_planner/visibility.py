@@ -1,4 +1,4 @@
-"""Visibility metrics: per-pixel score maps of how well a black threat would stand out.
+"""Visibility score maps: per pixel, how well a black threat would stand out there.
 
 §III.A leaves the metric open: the planner accepts any scalar metric computed per
 pixel. A metric here is any callable ``metric(image) -> score`` that takes the
@@ -13,6 +13,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from ._validation import as_in_range, as_int
+from .exceptions import InputError
 
 __all__ = ["clutter_penalized_intensity", "grayscale", "intensity"]
 
@@ -56,10 +59,10 @@ def clutter_penalized_intensity(
         window: Side of the box [pixels], odd, ≥ 3.
         weight: Penalty per gray level of local standard deviation, ≥ 0.
     """
-    if int(window) != window or window < 3 or window % 2 == 0:
-        from .exceptions import InputError
-
-        raise InputError(f"window must be an odd whole number of pixels ≥ 3, got {window!r}")
+    window = as_int("window", window, 3)
+    if window % 2 == 0:
+        raise InputError(f"window must be an odd whole number of pixels ≥ 3, got {window}")
+    weight = as_in_range("weight", weight, 0.0, np.inf)
     gray = grayscale(image)
     k = (int(window), int(window))
     mean = cv2.blur(gray, k, borderType=cv2.BORDER_REFLECT)

@@ -1,0 +1,174 @@
+"""The largest inscribed ellipse of a thresholded region, in bounded time.
+
+For a region that is not a sharp-edged ellipse (a skyline, a gradient, a blob
+with a hole, a smooth-edged blob, a region cut by the image border) the detector
+returns the largest-area ellipse whose pixel centres pass the threshold, so that
+a line of sight through it lands on good background.
+
+The search works on the region's *edge points*, halfway between each pixel
+outside the region and each of its 8 neighbours inside. For a centre c, an
+orientation θ and an aspect ``e^{2ρ}``, the largest admissible scale is
+``t² = min_q (u² e^{−2ρ} + v² e^{2ρ})`` over the edge points q (u, v their
+offsets from c along the axes), and the area is ``π t²``. Its cost is bounded:
+
+1. one distance transform of the region's ROI gives the largest inscribed disc
+   (radius r0, centre c0). An ellipse of semi-minor axis b holds a disc of radius
+   b, so a region with ``r0 − ½ < min_axis`` is dropped, and no ellipse with
+   ``a/b ≤`` :data:`ASPECT_MAX` reaches farther than ``ASPECT_MAX · r0`` from its
+   centre: only the edge points in that window around the candidate centres
+   count, whatever the region's size;
+2. a fixed grid of candidates (2 centres × 8 orientations × 4 aspects, from the
+   region's own moments) is scored at once;
+3. a pattern search refines the best, at most :data:`MAX_ITERATIONS` rounds of 8
+   moves, each round one vectorised evaluation over the window's edge points;
+4. a bisection on a common shrink of both semi-axes (at most 12 steps, each a
+   pass over the ellipse's bounding box) makes sure that ``fraction`` of the
+   pixel centres inside pass.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..ellipse import Ellipse
+from ..exceptions import EllipseError
+from .regions import pass_fraction
+
+__all__ = ["ASPECT_MAX", "MAX_ITERATIONS", "inscribed_ellipse", "shrink_to_pass"]
+
+#: Largest axis ratio a/b searched. It bounds the search window (see the module
+#: docstring); a region longer than this relative to its width (a long horizon
+#: band) gets an ellipse of this ratio.
+ASPECT_MAX = 16.0
+
+#: Rounds of the pattern search (each halves the steps when no move improves).
+MAX_ITERATIONS = 40
+
+_RHO_MAX = 0.5 * math.log(ASPECT_MAX)
+
+
+def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Edge points (x, y) of ``region``: halfway between each pixel outside the
+    region (or outside the array) and each of its 8 neighbours inside it."""
+    framed = np.pad(region, 1)
+    points = []
+    for dj, di in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
+        neighbour_in = np.roll(framed, (-dj, -di), axis=(0, 1))
+        oj, oi = np.nonzero(neighbour_in & ~framed)
+        points.append(np.column_stack([oi - 1.0 + 0.5 * di, oj - 1.0 + 0.5 * dj]))
+    return np.unique(np.vstack(points), axis=0)
+
+
+def inscribed_ellipse(
+    region: NDArray[np.bool_], fraction: float, min_axis: float
+) -> Ellipse | None:
+    """The largest inscribed ellipse of ``region`` (array coordinates), or None when
+    the region cannot hold one of semi-minor axis ≥ ``min_axis`` pixels.
+
+    ``fraction`` of the pixel centres inside the result pass (are in ``region``).
+    """
+    H, W = region.shape
+    dist = cv2.distanceTransform(
+        np.pad(region.view(np.uint8), 1), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+    )[1:-1, 1:-1]
+    j0, i0 = np.unravel_index(int(np.argmax(dist)), dist.shape)
+    r0 = float(dist[j0, i0])  # distance to the nearest pixel centre outside
+    if r0 - 0.5 < min_axis:
+        return None  # a line, a speck, a thin ring: no ellipse of b ≥ min_axis fits
+    centres = [(float(i0), float(j0))]
+    theta_m, rho_m = 0.0, 0.0
+    m = cv2.moments(region.view(np.uint8), binaryImage=True)
+    if m["m00"] > 0:
+        fx, fy = m["m10"] / m["m00"], m["m01"] / m["m00"]
+        cov = [[m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]]]
+        cov.append([cov[0][1], m["mu02"] / m["m00"] + 1 / 12])
+        try:
+            shape = Ellipse.from_shape((0.0, 0.0), cov)
+            theta_m = math.radians(shape.gamma_deg)
+            rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
+        except EllipseError:
+            pass
+        jf, i_f = round(fy), round(fx)
+        if 0 <= jf < H and 0 <= i_f < W and dist[jf, i_f] >= 0.5 * r0:
+            centres.append((fx, fy))
+    # The window: no admissible ellipse reaches beyond ASPECT_MAX · r0 of its centre.
+    reach = ASPECT_MAX * r0 + 2.0
+    xs, ys = [c[0] for c in centres], [c[1] for c in centres]
+    wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
+    wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
+    window = region[wj0:wj1, wi0:wi1]
+    edge = _edge_points(window)
+    ox, oy = edge[:, 0] + wi0, edge[:, 1] + wj0
+
+    def t2(params: NDArray[np.float64]) -> NDArray[np.float64]:
+        cx, cy, rho, th = (params[:, k : k + 1] for k in range(4))
+        c, s = np.cos(th), np.sin(th)
+        dx, dy = ox - cx, oy - cy
+        u = c * dx - s * dy
+        v = s * dx + c * dy
+        out = np.min(u * u * np.exp(-2.0 * rho) + v * v * np.exp(2.0 * rho), axis=1)
+        # The centre must lie on a region pixel (else the ellipse may sit in a hole).
+        ci = np.clip(np.rint(params[:, 0]).astype(int), 0, W - 1)
+        cj = np.clip(np.rint(params[:, 1]).astype(int), 0, H - 1)
+        inside = region[cj, ci] & (np.abs(params[:, 2]) <= _RHO_MAX)
+        return np.where(inside, out, 0.0)
+
+    grid = [
+        (cx, cy, rho, theta_m + k * math.pi / 8)
+        for cx, cy in centres
+        for rho in {0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)}
+        for k in range(8)
+    ]
+    params = np.array(grid, dtype=float)
+    scores = t2(params)
+    best, best_t2 = params[int(np.argmax(scores))].copy(), float(np.max(scores))
+    steps = np.array([0.5 * r0, 0.5 * r0, 0.25, 0.2])
+    moves = np.vstack([np.diag(np.ones(4)), -np.diag(np.ones(4))])
+    for _ in range(MAX_ITERATIONS):
+        trial = best + moves * steps
+        scores = t2(trial)
+        k = int(np.argmax(scores))
+        if scores[k] > best_t2 * (1.0 + 1e-9):
+            best, best_t2 = trial[k], float(scores[k])
+        else:
+            steps *= 0.5
+            if steps[0] < 0.01:
+                break
+    if best_t2 <= 0.0:
+        return None
+    t = math.sqrt(best_t2) * (1.0 - 1e-9)
+    cx, cy, rho, theta = best
+    a, b = t * math.exp(rho), t * math.exp(-rho)
+    if a < b:
+        a, b, theta = b, a, theta + math.pi / 2
+    if b < min_axis:
+        return None
+    gamma = (math.degrees(theta) + 90.0) % 180.0 - 90.0
+    e = Ellipse(cx, cy, a, b, gamma if gamma != -90.0 else 90.0, 0.0)
+    # Edge points bound the ellipse to within a pixel's leak; make sure.
+    e = shrink_to_pass(e, region, fraction)
+    return e if e.b >= min_axis else None
+
+
+def shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> Ellipse:
+    """``e`` with both semi-axes reduced by the smallest common δ (found by
+    bisection to 0.01 px, at most 12 steps; δ < ½ b) such that ``fraction`` of the
+    pixel centres inside it pass (``mask``)."""
+    if pass_fraction(e, mask) >= fraction:
+        return e
+    lo, hi = 0.0, 0.5 * e.b
+    if pass_fraction(e.shrunk(hi), mask) < fraction:
+        return e.shrunk(hi)
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        if pass_fraction(e.shrunk(mid), mask) >= fraction:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo < 0.01:
+            break
+    return e.shrunk(hi)

@@ -1,0 +1,179 @@
+"""The sub-pixel moment fit of a sharp-edged elliptic region.
+
+Anti-aliased edge pixels hold the fraction of the pixel the region covers,
+``c = (score − background) / (region level − background)``, with the region level
+the mean score well inside the region and the background a plane fitted to a
+ring just outside it. For a uniform elliptic region of shape matrix ``S``
+(eq. (4)) the area-weighted covariance is ``S / 4``; the pixel-centre sums are
+corrected by Sheppard's ``1/12`` pixel² term.
+
+The fit holds only where the region's edge is a sharp step. Its residual, the
+RMS difference between the observed coverage of the edge band and the coverage
+the fitted ellipse predicts, says whether it is: a smooth edge (a blurred or
+Gaussian blob) leaves a residual well above :data:`SHARP_EDGE_RESIDUAL`, and the
+detector then falls back to the inscribed ellipse of the thresholded region.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from ..ellipse import Ellipse
+from ..exceptions import EllipseError
+from .regions import Region, pixel_stats
+
+__all__ = ["SHARP_EDGE_RESIDUAL", "MomentFit", "is_region_ellipse", "moment_fit"]
+
+_KERNEL = np.ones((3, 3), np.uint8)
+
+#: Largest RMS coverage residual of the edge band for a sharp-edged region. The
+#: predicted coverage is a one-pixel linear ramp across the fitted boundary; an
+#: exact-coverage step fits it to about 0.05 (the ramp is exact for an edge along
+#: a pixel axis and off by up to 0.125 at 45°), σ = 6 noise on a contrast of 100
+#: adds 0.06; a Gaussian edge of σ ≥ 2 px leaves 0.2 or more.
+SHARP_EDGE_RESIDUAL = 0.12
+
+#: Contrast below which a region is not a fit candidate: the region's level must
+#: exceed the background plane by this much everywhere in the ROI [score units].
+MIN_CONTRAST = 1.0
+
+#: Ring pixels needed to fit the background plane (three unknowns, with margin).
+MIN_RING = 8
+
+
+class MomentFit:
+    """A moment fit (ROI coordinates) and its edge-band coverage residual."""
+
+    def __init__(self, ellipse: Ellipse, residual: float):
+        self.ellipse = ellipse
+        self.residual = residual
+
+    @property
+    def sharp(self) -> bool:
+        """Whether the region's edge is the sharp step the fit assumes."""
+        return self.residual <= SHARP_EDGE_RESIDUAL
+
+
+def _plane(ring: np.ndarray, S: np.ndarray):
+    """Least-squares plane ``b0 + b1 x + b2 y`` of ``S`` over ``ring``, or None."""
+    mr = cv2.moments(ring.view(np.uint8), binaryImage=True)
+    if mr["m00"] < MIN_RING:
+        return None
+    ms = cv2.moments(S * ring)
+    G = np.array(
+        [
+            [mr["m00"], mr["m10"], mr["m01"]],
+            [mr["m10"], mr["m20"], mr["m11"]],
+            [mr["m01"], mr["m11"], mr["m02"]],
+        ]
+    )
+    rhs = np.array([ms["m00"], ms["m10"], ms["m01"]])
+    # The ring surrounds the region, so G is well conditioned unless the ring is
+    # degenerate (collinear); refuse it then rather than extrapolate.
+    if not abs(np.linalg.det(G)) > 1e-12 * G[0, 0] * G[1, 1] * G[2, 2]:
+        return None
+    return np.linalg.solve(G, rhs)
+
+
+def moment_fit(reg: Region) -> MomentFit | None:
+    """Coverage-weighted moment ellipse of ``reg`` (ROI coordinates), or None when
+    the model cannot apply (a region cut by the image border, no contrast, a
+    degenerate background ring or singular moments)."""
+    if reg.touches_border:
+        return None  # cut by the image border: not a whole region
+    S = reg.score
+    region = reg.region.view(np.uint8)
+    free = reg.labels == 0
+    inner = cv2.erode(region, _KERNEL, iterations=2)
+    grown2 = cv2.dilate(region, _KERNEL, iterations=2)
+    grown4 = cv2.dilate(grown2, _KERNEL, iterations=2)
+    ring = (grown4 > grown2) & free
+    band = (grown2 > inner) & (free | reg.region)
+    plane = _plane(ring, S)
+    if plane is None:
+        return None
+    b0, b1, b2 = plane
+    # The region's level: its mean score at least 2 px inside.
+    level = cv2.mean(S, mask=inner if inner.any() else region)[0]
+    h, w = S.shape
+    corners = b0 + b1 * np.array([0, w - 1, 0, w - 1]) + b2 * np.array([0, 0, h - 1, h - 1])
+    if level - corners.max() < MIN_CONTRAST:
+        return None  # the region is not brighter than its surroundings everywhere
+    bg = (b0 + b1 * np.arange(w, dtype=np.float32))[None, :] + (
+        b2 * np.arange(h, dtype=np.float32)
+    )[:, None]
+    cover = S - bg
+    cover /= level - bg
+    np.clip(cover, -0.25, 1.25, out=cover)
+    cover[~band] = 0.0
+    cover[inner.view(bool)] = 1.0
+    m = cv2.moments(cover)
+    if not m["m00"] > 0.0:
+        return None
+    # Central moments, with Sheppard's 1/12 pixel² for the pixels' own extent.
+    cxx = m["mu20"] / m["m00"] + 1.0 / 12.0
+    cyy = m["mu02"] / m["m00"] + 1.0 / 12.0
+    cxy = m["mu11"] / m["m00"]
+    if not (cxx > 0.0 and cxx * cyy - cxy * cxy > 1e-6 * cxx * cyy):
+        return None  # singular: a line or a point
+    center = (m["m10"] / m["m00"], m["m01"] / m["m00"])
+    try:
+        e = Ellipse.from_shape(center, [[4.0 * cxx, 4.0 * cxy], [4.0 * cxy, 4.0 * cyy]])
+    except EllipseError:
+        return None
+    return MomentFit(e, _band_residual(e, cover, band))
+
+
+def _band_residual(e: Ellipse, cover: np.ndarray, band: np.ndarray) -> float:
+    """RMS of observed − predicted coverage over the edge band.
+
+    The prediction is a one-pixel ramp ``clip(½ − s, 0, 1)`` of the signed
+    distance ``s`` [pixels] from the pixel centre to the fitted boundary, with
+    ``s ≈ (√ℓ − 1)/‖∇√ℓ‖`` for the quadratic form ℓ of eq. (4).
+    """
+    jj, ii = np.nonzero(band)
+    if len(ii) == 0:
+        return math.inf
+    p, q, r = e.quadratic_form()
+    dx, dy = ii - e.xc, jj - e.yc
+    level = np.maximum(p * dx * dx + 2 * q * dx * dy + r * dy * dy, 1e-12)
+    root = np.sqrt(level)
+    gx, gy = (p * dx + q * dy) / root, (q * dx + r * dy) / root
+    s = (root - 1.0) / np.maximum(np.hypot(gx, gy), 1e-12)
+    predicted = np.clip(0.5 - s, 0.0, 1.0)
+    observed = np.clip(cover[jj, ii], 0.0, 1.0)
+    return float(np.sqrt(np.mean((observed - predicted) ** 2)))
+
+
+def is_region_ellipse(fit: Ellipse, reg: Region, fraction: float) -> float | None:
+    """If the region is the moment ellipse ``fit`` to within a pixel, its intensity.
+
+    Sub-pixel fitting puts the ellipse's boundary through partly covered pixels,
+    some of which fall below the threshold; so the test allows one pixel each
+    way: the ellipse shrunk by 1 px must pass (``fraction`` of its pixels), and the
+    ellipse grown by 1 px must hold ``fraction`` of the region's pixels. A region
+    that is not an ellipse (corners, a skyline, a hole, a spike) fails one of them.
+
+    Returns the mean score of the shrunk ellipse's pixels (those fully inside the
+    region) when the test passes, else None.
+    """
+    if min(fit.a, fit.b) <= 1.5 or not _in_image(fit, reg.image_shape, reg.offset):
+        return None
+    n, n_pass, core_mean = pixel_stats(fit, reg.mask, reg.score, grow=-1.0)
+    if n == 0 or n_pass < fraction * n:
+        return None
+    box, inside = fit.pixels_inside(reg.region.shape, grow=1.0)
+    if np.count_nonzero(reg.region[box] & inside) < fraction * reg.area:
+        return None
+    return core_mean
+
+
+def _in_image(e: Ellipse, shape: tuple[int, int], offset=(0, 0)) -> bool:
+    """Whether ``e`` (shifted by ``offset`` pixels) lies inside an image of ``shape``."""
+    H, W = shape
+    ex, ey = e.extents()
+    x, y = e.xc + offset[0], e.yc + offset[1]
+    return x - ex >= -0.5 and x + ex <= W - 0.5 and y - ey >= -0.5 and y + ey <= H - 0.5

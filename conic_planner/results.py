@@ -1,0 +1,153 @@
+"""What a plan returns: one :class:`ConePlan` per cone and the :class:`PlanResult`.
+
+Every plan carries its status, its cost broken down by the terms of eq. (13),
+and how it was verified (:attr:`ConePlan.verification`). The statuses, and what
+a caller should do on each, are listed in the README ("Statuses").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .cone import EllipticCone
+from .costs import CostTerms
+
+__all__ = ["ConePlan", "PlanResult", "select_best"]
+
+
+@dataclass(frozen=True)
+class ConePlan:
+    """The plan for one cone.
+
+    Attributes:
+        index: 0-based position of the ellipse in the input list.
+        status: ``"optimal"`` when a minimiser was found; ``"unbounded"`` when the
+            cost is unbounded below on the cone (robustness outweighs proximity);
+            otherwise a named failure (``"infeasible"``, ``"inaccurate"``,
+            ``"max_iterations"``, ``"numerical_error"``, ``"solver_error"``, …),
+            or ``"outside_rate_domain"`` for a host inside the cone whose axis
+            point lies ‖X − Xt‖ ≥ λ from the threat.
+        cost: The normalised J of eqs. (8) and (13) at :attr:`position`, evaluated
+            in NumPy; None unless ``status == "optimal"``.
+        position: The proposed host position X [m]; None unless optimal.
+        terms: The four normalised terms of eq. (13); None unless optimal.
+        inside: Whether the host was already inside this cone (§III.E). Then the
+            plan is the nearest point of the cone's axis ray and no SOCP is solved.
+        method: ``"socp"`` (solved by Clarabel), ``"axis"`` (the §III.E rule), or
+            ``"nlp-slsqp"``/``"nlp-trust-constr"`` (:mod:`conic_planner.baselines`).
+        wall_time: Wall time attributable to this cone [s]: its Clarabel calls plus an
+            equal share of the plan's batched work (cones, data, checks).
+        clarabel_time: Time spent inside Clarabel, data update and solve [s] (0
+            for ``"axis"``).
+        iterations: Interior-point iterations (0 for ``"axis"``).
+        cone_margin: ``EllipticCone.margin`` at the position [m], checked in NumPy
+            after solving; at least ``−EllipticCone.margin_tolerance`` for a plan in
+            its cone (see :attr:`verified`). None unless optimal.
+        duality_gap: ``|primal − dual|`` objective gap reported by Clarabel; None
+            for ``"axis"`` plans and failures.
+        primal_residual: Clarabel's primal residual, None when not solved.
+        dual_residual: Clarabel's dual residual, None when not solved.
+        message: Why the cone has no plan ("" when optimal).
+        cone: The cone itself (eq. (12)).
+    """
+
+    index: int
+    status: str
+    cone: EllipticCone = field(repr=False)
+    method: str = "socp"
+    wall_time: float = 0.0
+    cost: float | None = None
+    position: NDArray[np.float64] | None = None
+    terms: CostTerms | None = None
+    inside: bool = False
+    clarabel_time: float = 0.0
+    iterations: int = 0
+    cone_margin: float | None = None
+    duality_gap: float | None = None
+    primal_residual: float | None = None
+    dual_residual: float | None = None
+    message: str = ""
+
+    @property
+    def found(self) -> bool:
+        """True when the cone has a plan (``status == "optimal"``)."""
+        return self.status == "optimal"
+
+    @property
+    def verification(self) -> str:
+        """How the plan was verified, in words (empty-handed plans say why not)."""
+        if not self.found:
+            return f"no plan to verify ({self.status})"
+        tol = float(self.cone.margin_tolerance(self.position))
+        where = "in its cone" if self.cone_margin >= -tol else "NOT in its cone"
+        text = (
+            f"position {where}: SOC margin {self.cone_margin:+.3g} m "
+            f"(NumPy check, tolerance {tol:.1g} m)"
+        )
+        if self.duality_gap is not None:
+            text += (
+                f"; Clarabel duality gap {self.duality_gap:.2g}, primal residual "
+                f"{self.primal_residual:.2g}, dual residual {self.dual_residual:.2g}"
+            )
+        elif self.method == "axis":
+            text += "; §III.E axis point, no solver involved"
+        return text
+
+    @property
+    def verified(self) -> bool:
+        """True when the position was checked to lie in its cone (in NumPy)."""
+        return (
+            self.found
+            and self.cone_margin is not None
+            and self.cone_margin >= -self.cone.margin_tolerance(self.position)
+        )
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """All cones' plans and the selected one.
+
+    Attributes:
+        cones: One :class:`ConePlan` per input ellipse, in input order.
+        best_index: Index of the cheapest optimal cone, or None.
+        status: ``"optimal"`` when a cone was selected, ``"no_ellipses"`` for an
+            empty input, ``"no_usable_cone"`` when no cone has an optimal plan.
+        message: Why there is no best plan ("" when there is one).
+        wall_time: Wall time of the whole :meth:`Planner.plan` call [s].
+        predicted_threat: ``X̂t = Xt + ΔT vt`` (eq. (12)) [m].
+    """
+
+    cones: tuple[ConePlan, ...]
+    best_index: int | None
+    status: str
+    message: str
+    wall_time: float
+    predicted_threat: NDArray[np.float64]
+
+    @property
+    def best(self) -> ConePlan | None:
+        """The selected cone's plan, or None."""
+        return None if self.best_index is None else self.cones[self.best_index]
+
+    @property
+    def position(self) -> NDArray[np.float64] | None:
+        """The selected host position [m], or None."""
+        best = self.best
+        return None if best is None else best.position
+
+
+def select_best(plans: Sequence[ConePlan]) -> tuple[int | None, str, str]:
+    """``(best_index, status, message)``: the cheapest cone whose status is
+    ``"optimal"`` (ties: the lowest index), or why there is none."""
+    if not plans:
+        return None, "no_ellipses", "no ellipses were given, so there is no cone to plan in"
+    usable = [p for p in plans if p.found]
+    if not usable:
+        reasons = "; ".join(f"cone {p.index}: {p.status}" for p in plans)
+        return None, "no_usable_cone", f"no cone has an optimal plan ({reasons})"
+    best = min(usable, key=lambda p: (p.cost, p.index))
+    return best.index, "optimal", ""

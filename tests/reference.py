@@ -1,0 +1,85 @@
+"""An independent model of the paper's geometry, for the tests (not conftest).
+
+These helpers re-derive eqs. (4)–(7) and (12) with plain NumPy, without calling
+conic_planner's geometry, so that tests compare the package against an
+independent implementation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conic_planner import Camera, Ellipse
+from conic_planner.scenarios import Scenario
+
+
+def intrinsic_matrix(cam: Camera) -> np.ndarray:
+    """K of eq. (6), written out again."""
+    return np.array(
+        [[cam.f * cam.sx, cam.f * cam.skew, cam.ox], [0.0, cam.f * cam.sy, cam.oy], [0, 0, 1.0]]
+    )
+
+
+def world_point_of_pixel(cam: Camera, lam: float, px: np.ndarray) -> np.ndarray:
+    """Invert eq. (6) for pixels ``px`` (n, 2) on the plane at depth λ."""
+    K = intrinsic_matrix(cam)
+    h = np.column_stack([px, np.ones(len(px))])
+    Xc = lam * np.linalg.solve(K, h.T).T  # camera coordinates, z = λ
+    return cam.position + Xc @ cam.R  # Rᵀ Xc, row-wise
+
+
+def pixel_of_world_point(cam: Camera, X: np.ndarray) -> np.ndarray:
+    """Eq. (6) forward: world points (n, 3) to pixels (n, 2)."""
+    Xc = (X - cam.position) @ cam.R.T
+    h = Xc @ intrinsic_matrix(cam).T
+    return h[:, :2] / h[:, 2:3]
+
+
+def ellipse_A(e: Ellipse) -> np.ndarray:
+    """A = (R(γ)ᵀ P R(γ))^{1/2} of eq. (5), via an eigendecomposition."""
+    g = np.deg2rad(e.gamma_deg)
+    R = np.array([[np.cos(g), -np.sin(g)], [np.sin(g), np.cos(g)]])
+    S = R.T @ np.diag([e.a**2, e.b**2]) @ R
+    w, V = np.linalg.eigh(S)
+    return V @ np.diag(np.sqrt(w)) @ V.T
+
+
+def ellipse_level(e: Ellipse, px: np.ndarray) -> np.ndarray:
+    """The quadratic form of eq. (4) (≤ 1 inside)."""
+    g = np.deg2rad(e.gamma_deg)
+    R = np.array([[np.cos(g), -np.sin(g)], [np.sin(g), np.cos(g)]])
+    M = R.T @ np.diag([1 / e.a**2, 1 / e.b**2]) @ R
+    d = px - np.array([e.xc, e.yc])
+    return np.einsum("ni,ij,nj->n", d, M, d)
+
+
+def parametric_points(s: Scenario, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Eq. (12): X̂t + v (X_ell(u) − X̂t), X_ell the world point of pixel x_c + A u."""
+    px = np.array([s.ellipse.xc, s.ellipse.yc]) + u @ ellipse_A(s.ellipse).T
+    X_ell = world_point_of_pixel(s.camera, s.background_range, px)
+    return s.apex + v[:, None] * (X_ell - s.apex)
+
+
+def inverse_parametric(s: Scenario, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Recover (u, v) of eq. (12) for world points X by ray–plane intersection.
+
+    The line from X through the apex meets the background plane at
+    X_ell = X + t (X̂t − X); then v = 1 / (1 − t) and u = A⁻¹ (pixel(X_ell) − x_c).
+    """
+    n = s.camera.R[2]
+    depth_X = (X - s.camera.position) @ n
+    depth_apex = (s.apex - s.camera.position) @ n
+    with np.errstate(divide="ignore", invalid="ignore"):  # X level with the apex
+        t = (s.background_range - depth_X) / (depth_apex - depth_X)
+        X_ell = X + t[:, None] * (s.apex - X)
+        v = 1.0 / (1.0 - t)
+    px = pixel_of_world_point(s.camera, X_ell)
+    u = np.linalg.solve(ellipse_A(s.ellipse), (px - [s.ellipse.xc, s.ellipse.yc]).T).T
+    return u, v
+
+
+def sample_disc(rng: np.random.Generator, n: int, radius=(0.0, 1.0)) -> np.ndarray:
+    """n points u with radius(‖u‖) drawn uniformly in area between the radii."""
+    r = np.sqrt(rng.uniform(radius[0] ** 2, radius[1] ** 2, n))
+    t = rng.uniform(0.0, 2 * np.pi, n)
+    return np.column_stack([r * np.cos(t), r * np.sin(t)])
