@@ -21,7 +21,6 @@ from conic_planner import (
     paper,
     score_map,
 )
-
 from conic_planner.synthetic import ellipse_coverage, render_ellipses
 
 ellipse_from_shape = Ellipse.from_shape
