@@ -33,10 +33,10 @@ from .._validation import as_bool, as_choice, as_in_range, as_int, as_positive, 
 from ..ellipse import Ellipse
 from ..exceptions import InputError
 from .canny import detect_canny
-from .image import Metric, prepare_image, score_map
+from .image import Metric, detection_score, prepare_image, score_map
 from .inscribed import inscribed_ellipse, shrink_to_pass
 from .moments import is_region_ellipse, moment_fit
-from .regions import label_regions, pass_fraction, region_intensity
+from .regions import label_regions, region_intensity
 
 __all__ = ["MIN_PASS_FRACTION", "detect_ellipses", "prepare_image", "score_map"]
 
@@ -120,7 +120,9 @@ def detect_ellipses(
     canny_high = as_in_range("canny_high", canny_high, 0.0, np.inf)
     if canny_high < canny_low:
         raise InputError(f"canny_high ({canny_high:g}) must be ≥ canny_low ({canny_low:g})")
-    score = score_map(image, metric, color_order)
+    if not isinstance(color_order, str) or color_order not in ("rgb", "bgr"):
+        prepare_image(image, color_order)  # raises the ImageError for color_order
+    score = detection_score(image, metric, color_order)
     if method == "canny":
         return detect_canny(score, threshold, min_area, min_axis, canny_low, canny_high)
     return _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction, strict)
@@ -133,16 +135,19 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
         e = level = None
         fit = moment_fit(reg)
         if fit is not None and fit.sharp:
-            core = is_region_ellipse(fit.ellipse, reg, fraction)
+            core = is_region_ellipse(fit, reg, fraction)
             if core is not None:
-                e = shrink_to_pass(fit.ellipse, reg.mask, fraction if strict else guarantee)
-                level = core
+                need = fraction if strict else guarantee
+                e, passed, level = fit.ellipse, fit.pass_share, core
+                if passed < need:
+                    e, passed = shrink_to_pass(e, reg.mask, need)
         if e is None:
-            e = inscribed_ellipse(reg.region, fraction, min_axis)
-            if e is None:
+            found = inscribed_ellipse(reg.region, fraction, min_axis)
+            if found is None:
                 continue
+            e, passed = found
             level = region_intensity(e, reg.mask, reg.score)
-        if e.b < min_axis or e.area < min_area or pass_fraction(e, reg.mask) < guarantee:
+        if e.b < min_axis or e.area < min_area or passed < guarantee:
             continue
         out.append(reg.to_image(e, level))
     return out

@@ -20,7 +20,7 @@ MIN_CHAIN = 20
 
 def detect_canny(score, threshold, min_area, min_axis, canny_low, canny_high) -> list[Ellipse]:
     """Ellipses fitted to the Canny edge chains of ``score`` that bound bright regions."""
-    img8 = np.clip(np.rint(score), 0, 255).astype(np.uint8)
+    img8 = score if score.dtype == np.uint8 else np.clip(np.rint(score), 0, 255).astype(np.uint8)
     edges = cv2.Canny(img8, canny_low, canny_high, L2gradient=True)
     _, labels = cv2.connectedComponents(edges, connectivity=8)
     rows, cols = np.nonzero(labels)

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import ImageError, InputError
 from ..visibility import intensity
 
-__all__ = ["Metric", "prepare_image", "score_map"]
+__all__ = ["Metric", "detection_score", "prepare_image", "score_map"]
 
 Metric = Callable[[NDArray[np.float32]], ArrayLike]
 
@@ -89,3 +89,16 @@ def score_map(
     if not np.all(np.isfinite(score)):
         raise ImageError("the metric returned NaN or infinite scores")
     return np.ascontiguousarray(score)
+
+
+def detection_score(
+    image: ArrayLike, metric: Metric | None = None, color_order: str = "rgb"
+) -> NDArray:
+    """:func:`score_map`, except that a uint8 gray image under the default metric is
+    returned as it is (its intensity *is* its score): detection then converts only
+    the regions of interest to float, not the whole frame."""
+    if metric is None and isinstance(image, np.ndarray) and image.dtype == np.uint8:
+        gray = image[:, :, 0] if image.ndim == 3 and image.shape[2] == 1 else image
+        if gray.ndim == 2 and gray.size > 0:
+            return np.ascontiguousarray(gray)
+    return score_map(image, metric, color_order)

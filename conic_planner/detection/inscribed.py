@@ -48,6 +48,10 @@ ASPECT_MAX = 16.0
 #: Rounds of the pattern search (each halves the steps when no move improves).
 MAX_ITERATIONS = 40
 
+#: The pattern search stops when its centre step falls below this [pixels]; the
+#: final shrink makes the result safe whatever is left.
+STEP_TOLERANCE = 0.05
+
 _RHO_MAX = 0.5 * math.log(ASPECT_MAX)
 
 
@@ -60,16 +64,18 @@ def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
         neighbour_in = np.roll(framed, (-dj, -di), axis=(0, 1))
         oj, oi = np.nonzero(neighbour_in & ~framed)
         points.append(np.column_stack([oi - 1.0 + 0.5 * di, oj - 1.0 + 0.5 * dj]))
-    return np.unique(np.vstack(points), axis=0)
+    return np.vstack(points)  # duplicates are harmless: only the minimum counts
 
 
 def inscribed_ellipse(
     region: NDArray[np.bool_], fraction: float, min_axis: float
-) -> Ellipse | None:
-    """The largest inscribed ellipse of ``region`` (array coordinates), or None when
-    the region cannot hold one of semi-minor axis ≥ ``min_axis`` pixels.
+) -> tuple[Ellipse, float] | None:
+    """The largest inscribed ellipse of ``region`` (array coordinates) and the share
+    of its pixel centres in ``region``, or None when the region cannot hold one of
+    semi-minor axis ≥ ``min_axis`` pixels.
 
-    ``fraction`` of the pixel centres inside the result pass (are in ``region``).
+    At least ``fraction`` of the pixel centres inside the result are in ``region``
+    whenever a shrink of under half its semi-minor axis achieves it.
     """
     H, W = region.shape
     dist = cv2.distanceTransform(
@@ -95,49 +101,14 @@ def inscribed_ellipse(
         jf, i_f = round(fy), round(fx)
         if 0 <= jf < H and 0 <= i_f < W and dist[jf, i_f] >= 0.5 * r0:
             centres.append((fx, fy))
-    # The window: no admissible ellipse reaches beyond ASPECT_MAX · r0 of its centre.
-    reach = ASPECT_MAX * r0 + 2.0
-    xs, ys = [c[0] for c in centres], [c[1] for c in centres]
-    wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
-    wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
-    window = region[wj0:wj1, wi0:wi1]
-    edge = _edge_points(window)
-    ox, oy = edge[:, 0] + wi0, edge[:, 1] + wj0
-
-    def t2(params: NDArray[np.float64]) -> NDArray[np.float64]:
-        cx, cy, rho, th = (params[:, k : k + 1] for k in range(4))
-        c, s = np.cos(th), np.sin(th)
-        dx, dy = ox - cx, oy - cy
-        u = c * dx - s * dy
-        v = s * dx + c * dy
-        out = np.min(u * u * np.exp(-2.0 * rho) + v * v * np.exp(2.0 * rho), axis=1)
-        # The centre must lie on a region pixel (else the ellipse may sit in a hole).
-        ci = np.clip(np.rint(params[:, 0]).astype(int), 0, W - 1)
-        cj = np.clip(np.rint(params[:, 1]).astype(int), 0, H - 1)
-        inside = region[cj, ci] & (np.abs(params[:, 2]) <= _RHO_MAX)
-        return np.where(inside, out, 0.0)
-
-    grid = [
-        (cx, cy, rho, theta_m + k * math.pi / 8)
-        for cx, cy in centres
-        for rho in {0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)}
-        for k in range(8)
-    ]
-    params = np.array(grid, dtype=float)
-    scores = t2(params)
-    best, best_t2 = params[int(np.argmax(scores))].copy(), float(np.max(scores))
-    steps = np.array([0.5 * r0, 0.5 * r0, 0.25, 0.2])
-    moves = np.vstack([np.diag(np.ones(4)), -np.diag(np.ones(4))])
-    for _ in range(MAX_ITERATIONS):
-        trial = best + moves * steps
-        scores = t2(trial)
-        k = int(np.argmax(scores))
-        if scores[k] > best_t2 * (1.0 + 1e-9):
-            best, best_t2 = trial[k], float(scores[k])
-        else:
-            steps *= 0.5
-            if steps[0] < 0.01:
-                break
+    # The window: no admissible ellipse reaches beyond ASPECT_MAX · r0 of its
+    # centre. Search a window of a quarter of that first; only if the ellipse found
+    # comes near the window's edge (which counts as region edge) widen it.
+    full = ASPECT_MAX * r0 + 2.0
+    for reach in (min(4.0 * r0 + 2.0, full), full):
+        best, best_t2, limit = _search(region, centres, reach, r0, theta_m, rho_m)
+        if best_t2 <= 0.0 or math.sqrt(best_t2) * math.exp(abs(best[2])) < limit - 1.0:
+            break
     if best_t2 <= 0.0:
         return None
     t = math.sqrt(best_t2) * (1.0 - 1e-9)
@@ -150,25 +121,102 @@ def inscribed_ellipse(
     gamma = (math.degrees(theta) + 90.0) % 180.0 - 90.0
     e = Ellipse(cx, cy, a, b, gamma if gamma != -90.0 else 90.0, 0.0)
     # Edge points bound the ellipse to within a pixel's leak; make sure.
-    e = shrink_to_pass(e, region, fraction)
-    return e if e.b >= min_axis else None
+    e, passed = shrink_to_pass(e, region, fraction)
+    return (e, passed) if e.b >= min_axis else None
 
 
-def shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> Ellipse:
+def _search(region, centres, reach, r0, theta_m, rho_m):
+    """Grid and pattern search for the largest inscribed ellipse within ``reach``
+    pixels of the candidate centres: ``(params, t², limit)``, ``limit`` the
+    distance from the best centre to the nearest window edge not on the array's
+    own border."""
+    H, W = region.shape
+    xs, ys = [c[0] for c in centres], [c[1] for c in centres]
+    wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
+    wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
+    edge = _edge_points(region[wj0:wj1, wi0:wi1])
+    ox, oy = edge[:, 0] + wi0, edge[:, 1] + wj0
+
+    def t2(params: NDArray[np.float64], px, py) -> NDArray[np.float64]:
+        th, rho = params[:, 3:4], params[:, 2:3]
+        c, s = np.cos(th), np.sin(th)
+        dx, dy = px - params[:, 0:1], py - params[:, 1:2]
+        u = c * dx - s * dy
+        v = s * dx + c * dy
+        u *= u
+        u *= np.exp(-2.0 * rho)
+        v *= v
+        v *= np.exp(2.0 * rho)
+        u += v
+        out = u.min(axis=1)
+        # The centre must lie on a region pixel (else the ellipse may sit in a hole).
+        ci = np.minimum(np.maximum(np.rint(params[:, 0]).astype(np.intp), 0), W - 1)
+        cj = np.minimum(np.maximum(np.rint(params[:, 1]).astype(np.intp), 0), H - 1)
+        inside = region[cj, ci] & (np.abs(params[:, 2]) <= _RHO_MAX)
+        return np.where(inside, out, 0.0)
+
+    grid = [
+        (cx, cy, rho, theta_m + k * math.pi / 8)
+        for cx, cy in centres
+        for rho in sorted({0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)})
+        for k in range(1 if rho == 0.0 else 8)
+    ]
+    params = np.array(grid, dtype=float)
+    scores = t2(params, ox, oy)
+    best, best_t2 = params[int(np.argmax(scores))].copy(), float(np.max(scores))
+    # The pattern search moves the ellipse by a fraction of its size: only the edge
+    # points within twice its scale can bound it. The final value is over all.
+    th, rho = best[3], best[2]
+    u = math.cos(th) * (ox - best[0]) - math.sin(th) * (oy - best[1])
+    v = math.sin(th) * (ox - best[0]) + math.cos(th) * (oy - best[1])
+    near = u * u * math.exp(-2 * rho) + v * v * math.exp(2 * rho) <= 4.0 * max(best_t2, r0 * r0)
+    px, py = ox[near], oy[near]
+    steps = np.array([0.5 * r0, 0.5 * r0, 0.25, 0.2])
+    moves = np.vstack([np.diag(np.ones(4)), -np.diag(np.ones(4))])
+    for _ in range(MAX_ITERATIONS):
+        trial = best + moves * steps
+        scores = t2(trial, px, py)
+        k = int(np.argmax(scores))
+        if scores[k] > best_t2 * (1.0 + 1e-9):
+            best, best_t2 = trial[k], float(scores[k])
+        else:
+            steps *= 0.5
+            if steps[0] < STEP_TOLERANCE:
+                break
+    best_t2 = float(t2(best[None, :], ox, oy)[0])
+    cx, cy = best[0], best[1]
+    cuts = [
+        cx - wi0 if wi0 > 0 else math.inf,
+        wi1 - 1 - cx if wi1 < W else math.inf,
+        cy - wj0 if wj0 > 0 else math.inf,
+        wj1 - 1 - cy if wj1 < H else math.inf,
+    ]
+    return best, best_t2, min(cuts)
+
+
+def shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> tuple[Ellipse, float]:
     """``e`` with both semi-axes reduced by the smallest common δ (found by
-    bisection to 0.01 px, at most 12 steps; δ < ½ b) such that ``fraction`` of the
-    pixel centres inside it pass (``mask``)."""
-    if pass_fraction(e, mask) >= fraction:
-        return e
+    bisection to 0.01 px, at most 12 steps; δ ≤ ½ b) such that ``fraction`` of the
+    pixel centres inside it pass (``mask``), and the share that passes.
+
+    If even δ = ½ b does not reach ``fraction``, that ellipse is returned with its
+    (lower) share, for the caller to drop.
+    """
+    passed = pass_fraction(e, mask)
+    if passed >= fraction:
+        return e, passed
     lo, hi = 0.0, 0.5 * e.b
-    if pass_fraction(e.shrunk(hi), mask) < fraction:
-        return e.shrunk(hi)
+    best = (e.shrunk(hi), pass_fraction(e.shrunk(hi), mask))
+    if best[1] < fraction:
+        return best
     for _ in range(12):
         mid = 0.5 * (lo + hi)
-        if pass_fraction(e.shrunk(mid), mask) >= fraction:
-            hi = mid
+        trial = e.shrunk(mid)
+        share = pass_fraction(trial, mask)
+        if share >= fraction:
+            hi, best = mid, (trial, share)
         else:
             lo = mid
         if hi - lo < 0.01:
             break
-    return e.shrunk(hi)
+    return best

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..ellipse import Ellipse
 from ..exceptions import EllipseError
-from .regions import Region, pixel_stats
+from .regions import Region
 
 __all__ = ["SHARP_EDGE_RESIDUAL", "MomentFit", "is_region_ellipse", "moment_fit"]
 
@@ -45,37 +45,62 @@ MIN_RING = 8
 
 
 class MomentFit:
-    """A moment fit (ROI coordinates) and its edge-band coverage residual."""
+    """A moment fit (ROI coordinates) with what the detector checks of it, all
+    from one evaluation of eq. (4)'s quadratic form ℓ over the ROI.
 
-    def __init__(self, ellipse: Ellipse, residual: float):
+    ``s ≈ (√ℓ − 1)/‖∇√ℓ‖`` is the signed distance of a pixel centre to the fitted
+    boundary [pixels] (first order; exact in sign).
+
+    Attributes:
+        ellipse: The fit.
+        residual: RMS of observed − predicted coverage over the edge band.
+        core: ``(n, n_pass, mean score)`` of the pixel centres with ``s ≤ −1``
+            (at least a pixel inside).
+        grown_hold: Pixels of the region with ``s ≤ 1`` (within a pixel outside).
+        inside: ``(n, n_pass)`` of the pixel centres with ``ℓ ≤ 1``.
+    """
+
+    def __init__(self, ellipse, residual, core, grown_hold, inside):
         self.ellipse = ellipse
         self.residual = residual
+        self.core = core
+        self.grown_hold = grown_hold
+        self.inside = inside
 
     @property
     def sharp(self) -> bool:
         """Whether the region's edge is the sharp step the fit assumes."""
         return self.residual <= SHARP_EDGE_RESIDUAL
 
+    @property
+    def pass_share(self) -> float:
+        """Share of the pixel centres inside the fit that pass the threshold."""
+        n, n_pass = self.inside
+        return n_pass / n if n else 0.0
+
 
 def _plane(ring: np.ndarray, S: np.ndarray):
-    """Least-squares plane ``b0 + b1 x + b2 y`` of ``S`` over ``ring``, or None."""
+    """Least-squares plane ``(b0, b1, b2)`` of ``S`` over ``ring`` (its normal
+    equations from the ring's moments, solved by Cramer's rule), or None."""
     mr = cv2.moments(ring.view(np.uint8), binaryImage=True)
     if mr["m00"] < MIN_RING:
         return None
     ms = cv2.moments(S * ring)
-    G = np.array(
-        [
-            [mr["m00"], mr["m10"], mr["m01"]],
-            [mr["m10"], mr["m20"], mr["m11"]],
-            [mr["m01"], mr["m11"], mr["m02"]],
-        ]
-    )
-    rhs = np.array([ms["m00"], ms["m10"], ms["m01"]])
+    a, b, c = mr["m00"], mr["m10"], mr["m01"]
+    d, e, f = mr["m20"], mr["m11"], mr["m02"]  # G = [[a, b, c], [b, d, e], [c, e, f]]
+    y0, y1, y2 = ms["m00"], ms["m10"], ms["m01"]
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * c00 + b * c01 + c * c02
     # The ring surrounds the region, so G is well conditioned unless the ring is
     # degenerate (collinear); refuse it then rather than extrapolate.
-    if not abs(np.linalg.det(G)) > 1e-12 * G[0, 0] * G[1, 1] * G[2, 2]:
+    if not abs(det) > 1e-12 * a * d * f:
         return None
-    return np.linalg.solve(G, rhs)
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    return (
+        (c00 * y0 + c01 * y1 + c02 * y2) / det,
+        (c01 * y0 + c11 * y1 + c12 * y2) / det,
+        (c02 * y0 + c12 * y1 + c22 * y2) / det,
+    )
 
 
 def moment_fit(reg: Region) -> MomentFit | None:
@@ -86,7 +111,7 @@ def moment_fit(reg: Region) -> MomentFit | None:
         return None  # cut by the image border: not a whole region
     S = reg.score
     region = reg.region.view(np.uint8)
-    free = reg.labels == 0
+    free = reg.free
     inner = cv2.erode(region, _KERNEL, iterations=2)
     grown2 = cv2.dilate(region, _KERNEL, iterations=2)
     grown4 = cv2.dilate(grown2, _KERNEL, iterations=2)
@@ -124,49 +149,64 @@ def moment_fit(reg: Region) -> MomentFit | None:
         e = Ellipse.from_shape(center, [[4.0 * cxx, 4.0 * cxy], [4.0 * cxy, 4.0 * cyy]])
     except EllipseError:
         return None
-    return MomentFit(e, _band_residual(e, cover, band))
+    return _evaluate(e, reg, cover, band)
 
 
-def _band_residual(e: Ellipse, cover: np.ndarray, band: np.ndarray) -> float:
-    """RMS of observed − predicted coverage over the edge band.
+def _evaluate(e: Ellipse, reg: Region, cover: np.ndarray, band: np.ndarray) -> MomentFit:
+    """ℓ and s over the ROI once, and every check of :class:`MomentFit` from them.
 
-    The prediction is a one-pixel ramp ``clip(½ − s, 0, 1)`` of the signed
-    distance ``s`` [pixels] from the pixel centre to the fitted boundary, with
-    ``s ≈ (√ℓ − 1)/‖∇√ℓ‖`` for the quadratic form ℓ of eq. (4).
+    The predicted coverage of the band is a one-pixel ramp ``clip(½ − s, 0, 1)``.
     """
-    jj, ii = np.nonzero(band)
-    if len(ii) == 0:
-        return math.inf
-    p, q, r = e.quadratic_form()
-    dx, dy = ii - e.xc, jj - e.yc
-    level = np.maximum(p * dx * dx + 2 * q * dx * dy + r * dy * dy, 1e-12)
-    root = np.sqrt(level)
-    gx, gy = (p * dx + q * dy) / root, (q * dx + r * dy) / root
-    s = (root - 1.0) / np.maximum(np.hypot(gx, gy), 1e-12)
-    predicted = np.clip(0.5 - s, 0.0, 1.0)
-    observed = np.clip(cover[jj, ii], 0.0, 1.0)
-    return float(np.sqrt(np.mean((observed - predicted) ** 2)))
+    h, w = cover.shape
+    p, q, r = (np.float32(v) for v in e.quadratic_form())
+    dx = np.arange(w, dtype=np.float32) - np.float32(e.xc)
+    dy = (np.arange(h, dtype=np.float32) - np.float32(e.yc))[:, None]
+    gx = p * dx + q * dy  # ½ ∇ℓ
+    gy = q * dx + r * dy
+    level = gx * dx + gy * dy
+    root = np.sqrt(np.maximum(level, np.float32(1e-12)))
+    s = (root - 1.0) * root / np.maximum(np.sqrt(gx * gx + gy * gy), np.float32(1e-12))
+    predicted = np.clip(0.5 - s[band], 0.0, 1.0)
+    observed = np.clip(cover[band], 0.0, 1.0)
+    residual = float(np.sqrt(np.mean((observed - predicted) ** 2))) if band.any() else math.inf
+    mask = reg.mask
+    core = s <= -1.0
+    n_core = int(np.count_nonzero(core))
+    core_pass = core & mask
+    n_core_pass = int(np.count_nonzero(core_pass))
+    core_mean = float(np.mean(reg.score[core])) if n_core else math.nan
+    grown_hold = int(np.count_nonzero((s <= 1.0) & reg.region))
+    inside = level <= 1.0
+    n_inside = int(np.count_nonzero(inside))
+    return MomentFit(
+        e,
+        residual,
+        (n_core, n_core_pass, core_mean),
+        grown_hold,
+        (n_inside, int(np.count_nonzero(inside & mask))),
+    )
 
 
-def is_region_ellipse(fit: Ellipse, reg: Region, fraction: float) -> float | None:
-    """If the region is the moment ellipse ``fit`` to within a pixel, its intensity.
+def is_region_ellipse(fit: MomentFit, reg: Region, fraction: float) -> float | None:
+    """If the region is the moment ellipse to within a pixel, its intensity.
 
     Sub-pixel fitting puts the ellipse's boundary through partly covered pixels,
     some of which fall below the threshold; so the test allows one pixel each
-    way: the ellipse shrunk by 1 px must pass (``fraction`` of its pixels), and the
-    ellipse grown by 1 px must hold ``fraction`` of the region's pixels. A region
-    that is not an ellipse (corners, a skyline, a hole, a spike) fails one of them.
+    way: the pixel centres at least 1 px inside the ellipse must pass
+    (``fraction`` of them), and the ellipse's 1 px neighbourhood must hold
+    ``fraction`` of the region's pixels. A region that is not an ellipse
+    (corners, a skyline, a hole, a spike) fails one of them.
 
-    Returns the mean score of the shrunk ellipse's pixels (those fully inside the
-    region) when the test passes, else None.
+    Returns the mean score of the pixels at least 1 px inside when the test
+    passes, else None.
     """
-    if min(fit.a, fit.b) <= 1.5 or not _in_image(fit, reg.image_shape, reg.offset):
+    e = fit.ellipse
+    if min(e.a, e.b) <= 1.5 or not _in_image(e, reg.image_shape, reg.offset):
         return None
-    n, n_pass, core_mean = pixel_stats(fit, reg.mask, reg.score, grow=-1.0)
+    n, n_pass, core_mean = fit.core
     if n == 0 or n_pass < fraction * n:
         return None
-    box, inside = fit.pixels_inside(reg.region.shape, grow=1.0)
-    if np.count_nonzero(reg.region[box] & inside) < fraction * reg.area:
+    if fit.grown_hold < fraction * reg.area:
         return None
     return core_mean
 

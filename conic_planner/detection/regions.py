@@ -2,21 +2,31 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from ..ellipse import Ellipse
 
-__all__ = ["Region", "label_regions", "pass_fraction", "pixel_stats"]
+__all__ = [
+    "Region",
+    "label_regions",
+    "pass_fraction",
+    "pixel_stats",
+    "region_intensity",
+    "threshold_mask",
+]
 
 
 class Region:
     """One connected region that passes the threshold, in its region of interest.
 
-    ``score``, ``mask`` (all passing pixels) and ``region`` (this region's pixels)
-    are views or masks of the ROI: the region's bounding box grown by :attr:`PAD`
-    pixels, clipped to the image; ``offset`` is the ROI's top-left pixel (x, y).
+    ``score`` (float32), ``mask`` (all passing pixels) and ``region`` (this
+    region's pixels, 8-connected) cover the ROI: the region's bounding box grown
+    by :attr:`PAD` pixels, clipped to the image; ``offset`` is the ROI's top-left
+    pixel (x, y).
     """
 
     #: Margin of the ROI around the region's bounding box [pixels]. The moment fit's
@@ -24,7 +34,7 @@ class Region:
     #: more), and one more pixel keeps that ring off the ROI's own edge.
     PAD = 5
 
-    def __init__(self, score, mask8, labels, label: int, bbox, area: int):
+    def __init__(self, score, mask8, bbox, first):
         H, W = score.shape
         x, y, w, h = (int(v) for v in bbox)
         self.touches_border = x == 0 or y == 0 or x + w == W or y + h == H
@@ -32,12 +42,18 @@ class Region:
         i1, j1 = min(W, x + w + self.PAD), min(H, y + h + self.PAD)
         self.offset = (i0, j0)
         self.image_shape = (H, W)
-        self.score = score[j0:j1, i0:i1]
-        self.mask = mask8[j0:j1, i0:i1].view(bool)
-        self.labels = labels[j0:j1, i0:i1]
-        self.label = label
-        self.region = self.labels == label
-        self.area = int(area)
+        self.score = np.asarray(score[j0:j1, i0:i1], dtype=np.float32)
+        mask_roi = mask8[j0:j1, i0:i1]
+        self.mask = mask_roi.view(bool)
+        # Label the ROI alone: the region is the component through its first pixel.
+        _, labels = cv2.connectedComponents(mask_roi, connectivity=8)
+        self.region = labels == labels[first[1] - j0, first[0] - i0]
+        self.area = int(np.count_nonzero(self.region))
+
+    @property
+    def free(self) -> NDArray[np.bool_]:
+        """The ROI's pixels that do not pass the threshold."""
+        return ~self.mask
 
     def to_image(self, e: Ellipse, intensity: float) -> Ellipse:
         """``e`` (ROI coordinates) in image coordinates, with ``intensity``."""
@@ -46,8 +62,18 @@ class Region:
         )
 
 
+def threshold_mask(score: NDArray, threshold: float) -> NDArray[np.uint8]:
+    """0/1 uint8 mask of ``score ≥ threshold`` (score uint8 or float32)."""
+    if score.dtype == np.uint8:
+        level = math.ceil(threshold)  # integer scores: s ≥ t ⇔ s ≥ ⌈t⌉
+        if level > 255:
+            return np.zeros(score.shape, np.uint8)
+        return (score >= max(level, 0)).view(np.uint8)
+    return cv2.compare(score, float(threshold), cv2.CMP_GE) // 255
+
+
 def label_regions(
-    score: NDArray[np.float32],
+    score: NDArray,
     threshold: float,
     min_area: float,
     max_regions: int | None,
@@ -56,31 +82,34 @@ def label_regions(
     ``min_area`` pixels each, in raster order of their first pixel.
 
     With ``max_regions``, only the best that many are kept, by ``area × mean
-    score`` (their order stays the raster order).
+    score`` (their order stays the raster order). The outer contours (OpenCV's
+    ``findContours``, islands inside holes included) give each region's box and
+    first pixel; each region is then labelled within its own ROI, so no pass
+    over the whole frame is made beyond the threshold and the contours.
     """
-    mask8 = cv2.compare(score, float(threshold), cv2.CMP_GE) // 255  # 0/1 uint8
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask8, connectivity=8)
-    if count <= 1:
+    mask8 = threshold_mask(score, threshold)
+    contours, hierarchy = cv2.findContours(mask8, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
         return []
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    keep = np.flatnonzero(areas >= max(min_area, 1.0)) + 1
-    if max_regions is not None and len(keep) > max_regions:
-        sums = np.bincount(labels.ravel(), weights=score.ravel(), minlength=count)
-        merit = sums[keep]  # area × mean score = the region's score sum
-        keep = keep[np.argsort(-merit, kind="stable")[:max_regions]]
-    # Raster order of each region's first pixel: its top row, then the first
-    # column of that row that carries its label.
-    tops = stats[keep, cv2.CC_STAT_TOP]
-    firsts = []
-    for k, top in zip(keep, tops, strict=True):
-        left, width = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_WIDTH]
-        row = labels[top, left : left + width]
-        firsts.append(left + int(np.argmax(row == k)))
-    order = np.lexsort((np.asarray(firsts), tops))
-    return [
-        Region(score, mask8, labels, int(keep[n]), stats[keep[n], :4], stats[keep[n], 4])
-        for n in order
-    ]
+    outer = [n for n in range(len(contours)) if hierarchy[0, n, 3] < 0]
+    candidates = []
+    for n in outer:
+        c = contours[n]
+        bbox = cv2.boundingRect(c)
+        if bbox[2] * bbox[3] < min_area:
+            continue  # the region lies inside its box: it is smaller still
+        candidates.append((int(c[0, 0, 1]), int(c[0, 0, 0]), bbox))
+    candidates.sort()  # raster order of the first pixel (findContours starts there)
+    regions = []
+    for y, x, bbox in candidates:
+        reg = Region(score, mask8, bbox, (x, y))
+        if reg.area >= max(min_area, 1):
+            regions.append(reg)
+    if max_regions is not None and len(regions) > max_regions:
+        merit = [float(np.sum(r.score, where=r.region)) for r in regions]  # area × mean
+        best = sorted(np.argsort(merit, kind="stable")[::-1][:max_regions])
+        regions = [regions[k] for k in best]
+    return regions
 
 
 def pixel_stats(e: Ellipse, mask: NDArray[np.bool_], score=None, grow: float = 0.0):
