@@ -11,6 +11,7 @@ constants, so that every public entry point refuses the same magnitudes.
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,9 @@ MIN_RANGE, MAX_RANGE = 1e-3, 1e7
 #: skew magnitude [pixels].
 MIN_FOCAL_PX, MAX_FOCAL_PX = 1e-2, 1e8
 MAX_PIXEL = 1e8
+
+#: The largest finite float: ``|x| ≤ _FLOAT_MAX`` is False for ±inf and NaN.
+_FLOAT_MAX = sys.float_info.max
 
 
 def _numeric_array(name: str, value: Any, what: str, error: type[InputError]) -> np.ndarray:
@@ -55,6 +59,22 @@ def as_vector(
 
     ``limit``, when given, bounds every component's magnitude.
     """
+    # Fast path (the planner's per-frame inputs): a float or int array or a
+    # list/tuple of plain numbers of the right size; one reduction checks both
+    # finiteness and the limit (NaN fails every comparison).
+    if type(value) is np.ndarray and value.shape == (size,) and value.dtype.kind in "fiu":
+        arr = value.astype(float)
+        bound = _FLOAT_MAX if limit is None else limit
+        if float(abs(arr).max()) <= bound:
+            return arr
+    elif (
+        type(value) in (list, tuple)
+        and len(value) == size
+        and all(type(v) in (float, int) for v in value)
+    ):
+        bound = _FLOAT_MAX if limit is None else limit
+        if all(abs(v) <= bound for v in value):
+            return np.array(value, dtype=float)
     arr = _numeric_array(name, value, f"a sequence of {size} finite numbers", error)
     if arr.shape != (size,):
         raise error(f"{name} must have shape ({size},), got an array of shape {arr.shape}")

@@ -25,6 +25,7 @@ which also implies ``v ≤ 0``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -80,35 +81,48 @@ def check_ellipses(ellipses: object) -> list[Ellipse]:
     return items
 
 
-@dataclass(frozen=True, eq=False)
 class ConeBatch:
-    """The cones of k ellipses that share one camera, λ and apex, as arrays.
+    """The cones of k ellipses that share one camera, λ and apex.
 
-    The planner works on these arrays (every per-cone quantity at once);
-    :meth:`cones` gives the :class:`EllipticCone` objects, which are views of them.
+    Built in scalar arithmetic (the arrays are 2x2 and 3x2: NumPy's per-call cost
+    would dominate), it holds the :class:`EllipticCone` of each ellipse and, for
+    the planner's hot path, the same quantities as plain floats.
 
     Attributes:
-        apex: ``X̂t`` (3,) [m].
-        normal: ``n`` (3,), the unit optical axis.
+        cones: One :class:`EllipticCone` per ellipse, in input order.
+        apex: ``X̂t`` as a tuple (x, y, z) [m].
+        normal: ``n``, the unit optical axis, as a tuple.
         background_range: λ [m].
-        plane_distance: ``D = nᵀd`` [m], the same for every cone (all ``p0`` lie on
-            the plane).
-        centers: ``p0`` (k, 3) [m].
-        directrices: ``M`` (k, 3, 2) [m].
-        soc_matrices: ``H`` (k, 2, 3).
-        equivalent_radii: ``√(ab)`` (k,) [m].
-        intensities: (k,).
+        plane_distance: ``D = nᵀd`` [m], the same for every cone (every ``p0`` lies
+            on the plane).
+        soc_rows: Per cone, ``H`` as six floats (row-major).
+        axes: Per cone, ``d = p0 − X̂t`` as three floats [m].
+        equivalent_radii: Per cone, ``√(ab)`` [m].
+        intensities: Per cone, the region's score.
     """
 
-    apex: NDArray[np.float64]
-    normal: NDArray[np.float64]
-    background_range: float
-    plane_distance: float
-    centers: NDArray[np.float64]
-    directrices: NDArray[np.float64]
-    soc_matrices: NDArray[np.float64]
-    equivalent_radii: NDArray[np.float64]
-    intensities: NDArray[np.float64]
+    __slots__ = (
+        "apex",
+        "axes",
+        "background_range",
+        "cones",
+        "equivalent_radii",
+        "intensities",
+        "normal",
+        "plane_distance",
+        "soc_rows",
+    )
+
+    def __init__(self, cones, apex, normal, lam, D, soc_rows, axes, radii, intensities):
+        self.cones = cones
+        self.apex = apex
+        self.normal = normal
+        self.background_range = lam
+        self.plane_distance = D
+        self.soc_rows = soc_rows
+        self.axes = axes
+        self.equivalent_radii = radii
+        self.intensities = intensities
 
     @classmethod
     def build(
@@ -117,14 +131,16 @@ class ConeBatch:
         ellipses: Sequence[Ellipse],
         background_range: float,
         apex: ArrayLike,
+        apex_name: str = "cone apex (predicted threat)",
     ) -> ConeBatch:
-        """Map pixel ellipses to their cones, eqs. (4)–(7) and (12), all at once.
+        """Map pixel ellipses to their cones, eqs. (4)–(7) and (12).
 
         Args:
             camera: The current camera (its pose defines the background plane).
             ellipses: The pixel ellipses of eq. (4).
             background_range: λ [m], depth of the background plane, in [10⁻³, 10⁷].
             apex: The cones' apex, normally the predicted threat ``X̂t`` [m].
+            apex_name: What error messages call the apex.
 
         Raises:
             GeometryError: if the apex is not strictly between the camera and the
@@ -136,49 +152,79 @@ class ConeBatch:
         lam = as_in_range(
             "background_range", background_range, MIN_RANGE, MAX_RANGE, GeometryError, " m"
         )
-        apex = as_vector("apex", apex, 3, GeometryError, MAX_COORDINATE)
-        depth = check_between(camera, apex, lam, "cone apex (predicted threat)")
-        k = len(ellipses)
+        apex_arr = as_vector("apex", apex, 3, GeometryError, MAX_COORDINATE)
+        depth = check_between(camera, apex_arr, lam, apex_name)
         origin, J = camera.plane_map(lam)
-        n = _readonly(camera.R[2])
-        centers = np.array([[e.xc, e.yc] for e in ellipses]).reshape(k, 2)
-        A = np.array([e.A for e in ellipses]).reshape(k, 2, 2)
-        A_inv = np.array([e.A_inv for e in ellipses]).reshape(k, 2, 2)
-        p0 = origin + centers @ J.T  # (k, 3)
-        M = np.einsum("ij,kjl->kil", J, A)  # (k, 3, 2)
-        # M⁺ = A⁻¹ J⁺ with J⁺ = (JᵀJ)⁻¹ Jᵀ: exact for any ellipse aspect ratio.
-        JtJ = J.T @ J
-        M_pinv = np.einsum("kij,jl->kil", A_inv, np.linalg.solve(JtJ, J.T))  # (k, 2, 3)
-        d = p0 - apex
-        nd = lam - depth  # nᵀd, the same for every cone
-        # H = nd · M⁺ (I − d nᵀ / nd) = nd M⁺ − (M⁺ d) nᵀ.
-        H = nd * M_pinv - np.einsum("kij,kj->ki", M_pinv, d)[:, :, None] * n[None, None, :]
+        (j00, j01), (j10, j11), (j20, j21) = J.tolist()
+        o0, o1, o2 = origin.tolist()
+        n = camera.R[2].tolist()
+        a0, a1, a2 = apex = apex_arr.tolist()
+        D = lam - depth  # nᵀd, the same for every cone
+        # J⁺ = (JᵀJ)⁻¹ Jᵀ (2x3), written out.
+        g00 = j00 * j00 + j10 * j10 + j20 * j20
+        g01 = j00 * j01 + j10 * j11 + j20 * j21
+        g11 = j01 * j01 + j11 * j11 + j21 * j21
+        det = g00 * g11 - g01 * g01
+        i00, i01, i11 = g11 / det, -g01 / det, g00 / det
+        p00, p01, p02 = i00 * j00 + i01 * j01, i00 * j10 + i01 * j11, i00 * j20 + i01 * j21
+        p10, p11, p12 = i01 * j00 + i11 * j01, i01 * j10 + i11 * j11, i01 * j20 + i11 * j21
         # √(ab) of the world ellipse: det(MᵀM)^{1/4} = √(ab)_pixels · det(JᵀJ)^{1/4}.
-        scale = float(np.linalg.det(JtJ)) ** 0.25
-        radii = np.array([np.sqrt(e.a * e.b) for e in ellipses]).reshape(k) * scale
-        intensities = np.array([e.intensity for e in ellipses], dtype=float).reshape(k)
-        for arr in (p0, M, H, radii, intensities):
-            arr.setflags(write=False)
-        return cls(_readonly(apex), n, lam, nd, p0, M, H, radii, intensities)
+        world_scale = det**0.25
+        normal = _readonly(n)
+        apex_ro = _readonly(apex)
+        cones, soc_rows, axes, radii, intensities = [], [], [], [], []
+        for e in ellipses:
+            g = math.radians(e.gamma_deg)
+            c, s = math.cos(g), math.sin(g)
+            cc, ss, cs = c * c, s * s, c * s
+            # A = R(γ)ᵀ diag(a, b) R(γ) and A⁻¹ (the same with 1/a, 1/b), eq. (5).
+            A00, A01, A11 = e.a * cc + e.b * ss, (e.b - e.a) * cs, e.a * ss + e.b * cc
+            ia, ib = 1.0 / e.a, 1.0 / e.b
+            B00, B01, B11 = ia * cc + ib * ss, (ib - ia) * cs, ia * ss + ib * cc
+            # p0 = origin + J x_c and M = J A (3x2).
+            x, y = e.xc, e.yc
+            p0 = (o0 + j00 * x + j01 * y, o1 + j10 * x + j11 * y, o2 + j20 * x + j21 * y)
+            M = (
+                (j00 * A00 + j01 * A01, j00 * A01 + j01 * A11),
+                (j10 * A00 + j11 * A01, j10 * A01 + j11 * A11),
+                (j20 * A00 + j21 * A01, j20 * A01 + j21 * A11),
+            )
+            # M⁺ = A⁻¹ J⁺: exact for any ellipse aspect ratio.
+            m0 = (B00 * p00 + B01 * p10, B00 * p01 + B01 * p11, B00 * p02 + B01 * p12)
+            m1 = (B01 * p00 + B11 * p10, B01 * p01 + B11 * p11, B01 * p02 + B11 * p12)
+            d = (p0[0] - a0, p0[1] - a1, p0[2] - a2)
+            # H = D M⁺ − (M⁺ d) nᵀ.
+            w0 = m0[0] * d[0] + m0[1] * d[1] + m0[2] * d[2]
+            w1 = m1[0] * d[0] + m1[1] * d[1] + m1[2] * d[2]
+            H = (
+                D * m0[0] - w0 * n[0],
+                D * m0[1] - w0 * n[1],
+                D * m0[2] - w0 * n[2],
+                D * m1[0] - w1 * n[0],
+                D * m1[1] - w1 * n[1],
+                D * m1[2] - w1 * n[2],
+            )
+            radius = math.sqrt(e.a * e.b) * world_scale
+            soc_rows.append(H)
+            axes.append(d)
+            radii.append(radius)
+            intensities.append(e.intensity)
+            cones.append(
+                EllipticCone(
+                    apex_ro,
+                    _readonly(p0),
+                    _readonly(M),
+                    normal,
+                    lam,
+                    e.intensity,
+                    _readonly(H).reshape(2, 3),
+                    radius,
+                )
+            )
+        return cls(cones, tuple(apex), tuple(n), lam, D, soc_rows, axes, radii, intensities)
 
     def __len__(self) -> int:
-        return len(self.centers)
-
-    def cones(self) -> list[EllipticCone]:
-        """One :class:`EllipticCone` per ellipse, in input order."""
-        return [
-            EllipticCone(
-                self.apex,
-                self.centers[k],
-                self.directrices[k],
-                self.normal,
-                self.background_range,
-                float(self.intensities[k]),
-                self.soc_matrices[k],
-                float(self.equivalent_radii[k]),
-            )
-            for k in range(len(self))
-        ]
+        return len(self.cones)
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,7 +287,7 @@ class EllipticCone:
 
         Same arguments as :meth:`from_ellipse`, with a sequence of ellipses.
         """
-        return ConeBatch.build(camera, ellipses, background_range, apex).cones()
+        return ConeBatch.build(camera, ellipses, background_range, apex).cones
 
     @cached_property
     def axis(self) -> NDArray[np.float64]:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from ._validation import MAX_COORDINATE, MAX_SPEED, as_positive, as_scalar, as_vector
 from .cone import EllipticCone
@@ -21,14 +21,16 @@ __all__ = [
     "CostTerms",
     "References",
     "Weights",
-    "cost_term_matrix",
+    "cost_term_values",
     "cost_terms",
+    "cross_speed",
     "proximity_cost",
     "rate_cost",
     "rate_term_present",
     "robustness_cost",
     "transverse_speed",
     "visibility_cost",
+    "weighted_total",
 ]
 
 
@@ -110,7 +112,13 @@ class CostTerms(NamedTuple):
         A term whose weight is zero is absent, even where its value is infinite
         (the rate term outside its domain ``‖X − Xt‖ < λ``).
         """
-        return float(sum(w * t for w, t in zip(weights, self, strict=True) if w != 0.0))
+        return weighted_total(weights, self)
+
+
+def weighted_total(weights: Weights, terms) -> float:
+    """Eq. (8): ``Σ wᵢ·termᵢ`` over the four terms; a term of zero weight is absent,
+    even where its value is infinite."""
+    return float(sum(w * t for w, t in zip(weights, terms, strict=True) if w != 0.0))
 
 
 def _distance(p: ArrayLike, q: ArrayLike) -> float:
@@ -139,11 +147,15 @@ def transverse_speed(optical_axis: ArrayLike, threat_velocity: ArrayLike) -> flo
     axis = as_vector("optical_axis", optical_axis)
     if not np.any(axis):
         raise InputError("optical_axis must be a non-zero vector")
+    velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
+    return cross_speed(axis, velocity)
+
+
+def cross_speed(axis, velocity) -> float:
+    """``‖axis × v‖ / ‖axis‖`` for trusted 3-vectors (tuples or arrays), in scalar
+    arithmetic: :func:`transverse_speed` without its checks."""
     ax, ay, az = (float(c) for c in axis)
-    vx, vy, vz = (
-        float(c) for c in as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
-    )
-    # ‖axis × vt‖ / ‖axis‖, written out (np.cross is slow on 3-vectors).
+    vx, vy, vz = (float(c) for c in velocity)
     cx, cy, cz = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx
     return math.sqrt(cx * cx + cy * cy + cz * cz) / math.sqrt(ax * ax + ay * ay + az * az)
 
@@ -185,42 +197,35 @@ def visibility_cost(intensity: float) -> float:
     return -as_scalar("intensity", intensity)
 
 
-def cost_term_matrix(
-    X: NDArray[np.float64],
-    host: NDArray[np.float64],
-    threat: NDArray[np.float64],
-    axial: NDArray[np.float64],
-    equivalent_radius: NDArray[np.float64],
-    intensity: NDArray[np.float64],
-    background_range: NDArray[np.float64] | float,
+def cost_term_values(
+    X: tuple[float, float, float],
+    host: tuple[float, float, float],
+    threat: tuple[float, float, float],
+    axial: float,
+    equivalent_radius: float,
+    intensity: float,
+    background_range: float,
     transverse_speed: float,
     refs: References,
-) -> NDArray[np.float64]:
-    """The normalised terms of eq. (13) for k positions at once, shape ``(k, 4)``.
+) -> tuple[float, float, float, float]:
+    """The normalised terms of eq. (13) of position ``X`` in a cone with axial
+    parameter ``axial`` (v of eq. (7), ≤ 0), ``√(ab)`` and intensity: (proximity,
+    robustness, rate, visibility).
 
-    Row i is (proximity, robustness, rate, visibility) of position ``X[i]`` in a
-    cone with axial parameter ``axial[i]`` (v of eq. (7), ≤ 0), ``√(ab)`` and
-    intensity. The rate column is ``+inf`` outside its domain ``‖X − Xt‖ < λ``
-    (and 0 wherever ``transverse_speed`` is 0). Inputs are trusted arrays: this is
-    the vectorised evaluation behind :func:`cost_terms` and the planner.
+    The rate term is ``+inf`` outside its domain ``‖X − Xt‖ < λ`` (and 0
+    wherever ``transverse_speed`` is 0). Inputs are trusted floats: this is the
+    scalar evaluation behind :func:`cost_terms` and the planner's hot path.
     """
-    dh = X - host
-    dt = X - threat
-    dist_host = np.sqrt(np.einsum("ij,ij->i", dh, dh))
-    dist_threat = np.sqrt(np.einsum("ij,ij->i", dt, dt))
-    out = np.empty((len(X), 4))
-    out[:, 0] = dist_host / refs.d_ref
-    out[:, 1] = (refs.r_ref - np.abs(axial) * equivalent_radius) / refs.r_ref
-    lam = np.broadcast_to(np.asarray(background_range, dtype=float), dist_threat.shape)
+    dx, dy, dz = X[0] - host[0], X[1] - host[1], X[2] - host[2]
+    proximity = math.sqrt(dx * dx + dy * dy + dz * dz) / refs.d_ref
+    robustness = (refs.r_ref - abs(axial) * equivalent_radius) / refs.r_ref
     if transverse_speed == 0.0:
-        out[:, 2] = 0.0
+        rate = 0.0
     else:
-        gap = lam - dist_threat
-        inside = gap > 0.0
-        out[:, 2] = np.inf
-        out[inside, 2] = lam[inside] / gap[inside] * transverse_speed / refs.v_ref
-    out[:, 3] = (refs.I_ref - intensity) / refs.I_ref
-    return out
+        dx, dy, dz = X[0] - threat[0], X[1] - threat[1], X[2] - threat[2]
+        gap = background_range - math.sqrt(dx * dx + dy * dy + dz * dz)
+        rate = background_range / gap * transverse_speed / refs.v_ref if gap > 0 else math.inf
+    return proximity, robustness, rate, (refs.I_ref - intensity) / refs.I_ref
 
 
 def cost_terms(
@@ -251,15 +256,15 @@ def cost_terms(
     host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
     threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
     speed = transverse_speed(cone.normal, threat_velocity)
-    row = cost_term_matrix(
-        X[None, :],
-        host,
-        threat,
-        np.array([float((X - cone.apex) @ cone.axial_gradient)]),
-        np.array([cone.equivalent_radius]),
-        np.array([cone.intensity]),
+    terms = cost_term_values(
+        tuple(X.tolist()),
+        tuple(host.tolist()),
+        tuple(threat.tolist()),
+        float((X - cone.apex) @ cone.axial_gradient),
+        cone.equivalent_radius,
+        cone.intensity,
         cone.background_range,
         speed,
         refs,
-    )[0]
-    return CostTerms(*(float(t) for t in row))
+    )
+    return CostTerms(*terms)

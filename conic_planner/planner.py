@@ -16,6 +16,7 @@ compiled depends on them, so a loop keeps one Planner.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -39,10 +40,12 @@ from .costs import (
     CostTerms,
     References,
     Weights,
-    cost_term_matrix,
+    cost_term_values,
     cost_terms,
+    cross_speed,
     rate_term_present,
     transverse_speed,
+    weighted_total,
 )
 from .ellipse import Ellipse
 from .exceptions import CameraError, GeometryError, InputError, WeightsError
@@ -50,6 +53,9 @@ from .results import ConePlan, PlanResult, select_best
 from .solver import ConeSolver, SolveOutcome, cone_problem_data
 
 __all__ = ["DEFAULT_MIN_STANDOFF", "Planner"]
+
+#: How the apex's errors name it: the cone apex is the predicted threat.
+PREDICTED = "predicted threat Xt + dt·vt"
 
 #: Default minimum stand-off σ between a planned position and the predicted
 #: threat [m]. The paper's plans (Table 4) lie 35–50 m from the threat.
@@ -124,7 +130,9 @@ class Planner:
     ) -> NDArray[np.float64]:
         """``X̂t = Xt + ΔT vt`` of eq. (12) [m], with the inputs validated."""
         cam, lam = self._frame(camera, background_range)
-        return self._check_threat(cam, lam, threat, threat_velocity, dt)[3]
+        predicted = self._check_threat(cam, lam, threat, threat_velocity, dt)[3]
+        check_between(cam, predicted, lam, PREDICTED)
+        return predicted
 
     def cones(
         self,
@@ -141,7 +149,7 @@ class Planner:
         """
         cam, lam = self._frame(camera, background_range)
         apex = self._check_threat(cam, lam, threat, threat_velocity, dt)[3]
-        return ConeBatch.build(cam, ellipses, lam, apex).cones()
+        return ConeBatch.build(cam, ellipses, lam, apex, PREDICTED).cones
 
     def rate_term_present(self, cone: EllipticCone, threat_velocity: ArrayLike) -> bool:
         """Whether this planner's model of ``cone`` has the rate term (eq. (11))."""
@@ -227,9 +235,8 @@ class Planner:
             else as_vector("host", host, 3, InputError, MAX_COORDINATE)
         )
         threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
-        batch = ConeBatch.build(cam, ellipses, lam, apex)
-        cones = batch.cones()
-        plans = self._plan_batch(batch, cones, host, threat, velocity, t_start)
+        batch = ConeBatch.build(cam, ellipses, lam, apex, PREDICTED)
+        plans = self._plan_batch(batch, host, threat, velocity, t_start)
         best_index, status, message = select_best(plans)
         return PlanResult(
             cones=plans,
@@ -237,7 +244,7 @@ class Planner:
             status=status,
             message=message,
             wall_time=time.perf_counter() - t_start,
-            predicted_threat=batch.apex,
+            predicted_threat=apex,
         )
 
     def axis_plan(
@@ -278,8 +285,10 @@ class Planner:
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
         terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
         method = method or ("axis" if inside else "socp")
+        margin = float(cone.margin(X))
+        cost = weighted_total(self.weights, terms)
         plan = _make_plan(
-            index, cone, X, np.array(terms), self.weights, inside, method, outcome, wall_time
+            index, cone, tuple(X.tolist()), terms, cost, margin, inside, method, outcome, wall_time
         )
         return replace(plan, iterations=iterations) if iterations else plan
 
@@ -299,75 +308,83 @@ class Planner:
             raise GeometryError(
                 f"dt (the prediction step ΔT) must be ≥ 0 s and ≤ {MAX_DT:g} s, got {dt}"
             )
-        predicted = threat + dt * velocity
         check_between(cam, threat, lam, "threat")
-        check_between(cam, predicted, lam, "predicted threat Xt + dt·vt")
-        return threat, velocity, dt, predicted
+        return threat, velocity, dt, threat + dt * velocity
 
-    def _plan_batch(self, batch, cones, host, threat, velocity, t_start) -> tuple[ConePlan, ...]:
+    def _plan_batch(self, batch, host, threat, velocity, t_start) -> tuple[ConePlan, ...]:
         """Every cone's plan: §III.E for the cones that hold the host, one SOCP for
-        each of the others, then the costs and cone margins of all, vectorised."""
-        k = len(cones)
+        each of the others; then each position's cost and cone margin.
+
+        Scalar arithmetic throughout (3-vectors and 2x3 matrices): NumPy's
+        per-call cost would exceed the work."""
+        k = len(batch)
         if k == 0:
             return ()
         apex, n, D = batch.apex, batch.normal, batch.plane_distance
-        sigma = self.min_standoff
-        speed = transverse_speed(n, velocity)  # ‖vt‖ sin φ, eq. (11)
+        a0, a1, a2 = apex
+        n0, n1, n2 = n
+        sigma, lam, refs = self.min_standoff, batch.background_range, self.refs
+        host_t, threat_t = tuple(host.tolist()), tuple(threat.tolist())
+        speed = cross_speed(n, velocity)  # ‖vt‖ sin φ, eq. (11)
         with_rate = rate_term_present(self.weights, speed)
-        H = batch.soc_matrices
-        axes = batch.centers - apex  # d (k, 3)
-        yh = host - apex
-        w = H @ yh  # (k, 2)
-        inside = -(n @ yh) - np.sqrt(np.einsum("ij,ij->i", w, w)) >= 0.0
-        X = np.full((k, 3), np.nan)
-        # §III.E: the nearest axis point, v ≤ −σ/D (the stand-off), of the cones
-        # that already hold the host.
-        v_axis = np.minimum(-sigma / D, (axes @ yh) / np.einsum("ij,ij->i", axes, axes))
-        X[inside] = apex + v_axis[inside, None] * axes[inside]
-        outcomes: list[SolveOutcome | None] = [None] * k
-        outside = np.flatnonzero(~inside)
-        if len(outside):
-            data = cone_problem_data(
-                batch, outside, host, threat, speed, self.weights, self.refs, sigma, with_rate
-            )
-            solver = self._solvers[with_rate]
-            for j, i in enumerate(outside):
-                outcome = solver.solve(data, j, apex)
-                outcomes[i] = outcome
-                if outcome.status == "optimal":
-                    X[i] = outcome.X
-        found = np.all(np.isfinite(X), axis=1)
-        Xf = np.where(found[:, None], X, apex)
-        terms = cost_term_matrix(
-            Xf,
-            host,
-            threat,
-            ((Xf - apex) @ n) / D,
-            batch.equivalent_radii,
-            batch.intensities,
-            batch.background_range,
-            speed,
-            self.refs,
-        )
+        solver = self._solvers[with_rate]
+        yh = (host_t[0] - a0, host_t[1] - a1, host_t[2] - a2)
+        v_standoff = -sigma / D
+        found = []
+        for i in range(k):
+            H = batch.soc_rows[i]
+            inside = _margin(H, n, yh) >= 0.0
+            outcome = None
+            if inside:
+                # §III.E: the nearest axis point, v ≤ −σ/D (the stand-off).
+                d0, d1, d2 = batch.axes[i]
+                v = (d0 * yh[0] + d1 * yh[1] + d2 * yh[2]) / (d0 * d0 + d1 * d1 + d2 * d2)
+                v = min(v_standoff, v)
+                X = (a0 + v * d0, a1 + v * d1, a2 + v * d2)
+            else:
+                q, A, b, L, scale, offset = cone_problem_data(
+                    batch, i, host_t, threat_t, speed, self.weights, refs, sigma, with_rate
+                )
+                outcome = solver.solve(q, A, b, apex, L, scale, offset)
+                X = None if outcome.X is None else tuple(outcome.X.tolist())
+            found.append((i, inside, X, outcome))
         share = (time.perf_counter() - t_start) / k
-        return tuple(
-            _make_plan(
-                i,
-                cones[i],
-                X[i] if found[i] else None,
-                terms[i],
-                self.weights,
-                bool(inside[i]),
-                "axis" if inside[i] else "socp",
-                outcomes[i],
-                share,
+        plans = []
+        for i, inside, X, outcome in found:
+            cone = batch.cones[i]
+            terms = cost = margin = None
+            if X is not None:
+                Y = (X[0] - a0, X[1] - a1, X[2] - a2)
+                terms = cost_term_values(
+                    X,
+                    host_t,
+                    threat_t,
+                    (n0 * Y[0] + n1 * Y[1] + n2 * Y[2]) / D,
+                    batch.equivalent_radii[i],
+                    batch.intensities[i],
+                    lam,
+                    speed,
+                    refs,
+                )
+                cost = weighted_total(self.weights, terms)
+                margin = _margin(batch.soc_rows[i], n, Y)
+            method = "axis" if inside else "socp"
+            plans.append(
+                _make_plan(i, cone, X, terms, cost, margin, inside, method, outcome, share)
             )
-            for i in range(k)
-        )
+        return tuple(plans)
 
 
-def _make_plan(index, cone, X, terms, weights, inside, method, outcome, share) -> ConePlan:
-    """A :class:`ConePlan` from a position (or None) and its terms row."""
+def _margin(H, n, Y) -> float:
+    """:meth:`EllipticCone.margin` of the offset ``Y`` from the apex, in scalars:
+    ``−nᵀY − ‖H Y‖`` (``H`` as six floats, row-major)."""
+    w0 = H[0] * Y[0] + H[1] * Y[1] + H[2] * Y[2]
+    w1 = H[3] * Y[0] + H[4] * Y[1] + H[5] * Y[2]
+    return -(n[0] * Y[0] + n[1] * Y[1] + n[2] * Y[2]) - math.sqrt(w0 * w0 + w1 * w1)
+
+
+def _make_plan(index, cone, X, terms, cost, margin, inside, method, outcome, share) -> ConePlan:
+    """A :class:`ConePlan` from a position (or None), its terms, cost and margin."""
     solved = {}
     if outcome is not None:
         solved = {
@@ -388,8 +405,7 @@ def _make_plan(index, cone, X, terms, weights, inside, method, outcome, share) -
         else:
             message = f"no plan for this cone: {outcome.message if outcome else status}"
         return ConePlan(index, status, cone, method, wall, inside=inside, message=message, **solved)
-    cost = float(sum(w * t for w, t in zip(weights, terms, strict=True) if w != 0.0))
-    if not np.isfinite(cost):
+    if not math.isfinite(cost):
         if inside:
             status = "outside_rate_domain"
             message = (
@@ -401,9 +417,6 @@ def _make_plan(index, cone, X, terms, weights, inside, method, outcome, share) -
         return ConePlan(index, status, cone, method, wall, inside=inside, message=message, **solved)
     X = np.array(X, dtype=float)
     X.setflags(write=False)
-    Y = X - cone.apex
-    wv = cone.soc_matrix @ Y
-    margin = float(-(cone.normal @ Y) - np.sqrt(wv @ wv))
     return ConePlan(
         index=index,
         status="optimal",
@@ -412,7 +425,7 @@ def _make_plan(index, cone, X, terms, weights, inside, method, outcome, share) -
         wall_time=wall,
         cost=cost,
         position=X,
-        terms=CostTerms(*(float(t) for t in terms)),
+        terms=CostTerms(*terms),
         inside=inside,
         cone_margin=margin,
         **solved,

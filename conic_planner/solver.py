@@ -32,6 +32,7 @@ solver and updates its data in place from one cone to the next.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -45,7 +46,6 @@ from .exceptions import ModelError
 
 __all__ = [
     "CLARABEL_STATUS",
-    "ConeProblemData",
     "ConeSolver",
     "SolveOutcome",
     "clarabel_settings",
@@ -133,7 +133,7 @@ class SolveOutcome:
 
 def _layout(with_rate: bool):
     """``(m, n, rows, cols, cones)``: the size, the fixed non-zero pattern of A in
-    CSC order, and Clarabel's cones, for the model with or without the rate term."""
+    CSC order and Clarabel's cones, for the model with or without the rate term."""
     n, m = (6, 15) if with_rate else (4, 8)
     mask = np.zeros((m, n), bool)
     mask[0, 0:3] = True  # stand-off
@@ -159,80 +159,68 @@ def _layout(with_rate: bool):
 _LAYOUTS = {flag: _layout(flag) for flag in (False, True)}
 
 
-@dataclass(frozen=True)
-class ConeProblemData:
-    """Clarabel's data for k cones of one :class:`ConeBatch`, one row each.
-
-    Attributes:
-        with_rate: Whether the rate term (and its 7 rows, 2 columns) is present.
-        q: (k, n) objective, scaled by ``objective_scale``.
-        A_data: (k, nnz) the non-zeros of A in CSC order.
-        b: (k, m).
-        length: (k,) the length L of ``X = X̂t + L·Y`` [m].
-        objective_scale: (k,) what q was divided by.
-        objective_offset: (k,) the model's constant, ``w2 + w4 (I_ref − I)/I_ref``.
-    """
-
-    with_rate: bool
-    q: NDArray[np.float64]
-    A_data: NDArray[np.float64]
-    b: NDArray[np.float64]
-    length: NDArray[np.float64]
-    objective_scale: NDArray[np.float64]
-    objective_offset: NDArray[np.float64]
-
-
 def cone_problem_data(
     batch: ConeBatch,
-    index: NDArray[np.intp],
-    host: NDArray[np.float64],
-    threat: NDArray[np.float64],
+    k: int,
+    host: tuple[float, float, float],
+    threat: tuple[float, float, float],
     transverse_speed: float,
     weights: Weights,
     refs: References,
     min_standoff: float,
     with_rate: bool,
-) -> ConeProblemData:
-    """Clarabel's data for the cones ``batch[index]``, built for all at once.
+) -> tuple[list[float], list[float], list[float], float, float, float]:
+    """Clarabel's data for cone ``k`` of ``batch``: ``(q, A_data, b, L, scale,
+    offset)``, with ``A_data`` the non-zeros of A in CSC order (the module
+    docstring's rows), L the length of ``X = X̂t + L·Y``, ``scale`` what q was
+    divided by and ``offset`` the model's constant ``w2 + w4 (I_ref − I)/I_ref``.
 
-    See the module docstring for the rows; inputs are trusted (validated by the
-    planner).
+    Written in scalar arithmetic: the problem has at most 15 rows and 6 columns.
+    Inputs are trusted (validated by the planner).
     """
-    m, n, rows, cols, _ = _LAYOUTS[with_rate]
-    k = len(index)
-    apex, normal, D = batch.apex, batch.normal, batch.plane_distance
-    yh = host - apex
-    L = np.full(k, max(float(np.sqrt(yh @ yh)), min_standoff, 1e-3 * D))
-    A = np.zeros((k, m, n))
-    b = np.zeros((k, m))
-    A[:, 0, 0:3] = normal
-    b[:, 0] = -min_standoff / L
-    A[:, 1, 3] = -1.0
-    A[:, 2:5, 0:3] = -np.eye(3)
-    b[:, 2:5] = -yh[None, :] / L[:, None]
-    A[:, 5, 0:3] = normal
-    A[:, 6:8, 0:3] = -batch.soc_matrices[index]
-    q = np.zeros((k, n))
-    q[:, 0:3] = (
-        (weights.robustness / refs.r_ref / D) * (batch.equivalent_radii[index] * L)[:, None]
-    ) * normal
-    q[:, 3] = weights.proximity / refs.d_ref * L
+    a0, a1, a2 = batch.apex
+    n0, n1, n2 = batch.normal
+    D = batch.plane_distance
+    h00, h01, h02, h10, h11, h12 = batch.soc_rows[k]
+    y0, y1, y2 = host[0] - a0, host[1] - a1, host[2] - a2
+    L = max(math.sqrt(y0 * y0 + y1 * y1 + y2 * y2), min_standoff, 1e-3 * D)
+    inv = 1.0 / L
+    g = weights.robustness * batch.equivalent_radii[k] * L / (refs.r_ref * D)
+    q = [g * n0, g * n1, g * n2, weights.proximity / refs.d_ref * L]
+    b = [-min_standoff * inv, 0.0, -y0 * inv, -y1 * inv, -y2 * inv, 0.0, 0.0, 0.0]
     if with_rate:
         kappa = L / batch.background_range
-        A[:, 8, 4] = -1.0
-        A[:, 9:12, 0:3] = -np.eye(3)
-        b[:, 9:12] = -(threat - apex)[None, :] / L[:, None]
-        A[:, 12, 4], A[:, 12, 5], b[:, 12] = kappa, -1.0, 1.0
-        b[:, 13] = 2.0
-        A[:, 14, 4], A[:, 14, 5], b[:, 14] = -kappa, -1.0, -1.0
-        q[:, 5] = weights.rate * transverse_speed / refs.v_ref
-    scale = np.max(np.abs(q), axis=1)
-    scale[scale == 0.0] = 1.0  # only w4: a feasibility problem
-    q /= scale[:, None]
+        A = [
+            *(n0, -1.0, n0, -h00, -h10, -1.0),
+            *(n1, -1.0, n1, -h01, -h11, -1.0),
+            *(n2, -1.0, n2, -h02, -h12, -1.0),
+            -1.0,
+            *(-1.0, kappa, -kappa),
+            *(-1.0, -1.0),
+        ]
+        b += [
+            0.0,
+            (a0 - threat[0]) * inv,
+            (a1 - threat[1]) * inv,
+            (a2 - threat[2]) * inv,
+            1.0,
+            2.0,
+            -1.0,
+        ]
+        q += [0.0, weights.rate * transverse_speed / refs.v_ref]
+    else:
+        A = [
+            *(n0, -1.0, n0, -h00, -h10),
+            *(n1, -1.0, n1, -h01, -h11),
+            *(n2, -1.0, n2, -h02, -h12),
+            -1.0,
+        ]
+    scale = max(abs(v) for v in q) or 1.0  # 0: only w4, a feasibility problem
+    q = [v / scale for v in q]
     offset = weights.robustness + weights.visibility * (
-        (refs.I_ref - batch.intensities[index]) / refs.I_ref
+        (refs.I_ref - batch.intensities[k]) / refs.I_ref
     )
-    return ConeProblemData(with_rate, q, A[:, rows, cols], b, L, scale, offset)
+    return q, A, b, L, scale, offset
 
 
 class ConeSolver:
@@ -255,9 +243,20 @@ class ConeSolver:
         self._rows, self._cols, self._cones = rows, cols, cones
         self._solver = None
 
-    def solve(self, data: ConeProblemData, k: int, apex: NDArray[np.float64]) -> SolveOutcome:
-        """Solve cone ``k`` of ``data`` (apex ``X̂t``); failures are statuses, not raises."""
-        q, A_data, b = data.q[k], data.A_data[k], data.b[k]
+    def solve(
+        self,
+        q: list[float],
+        A_data: list[float],
+        b: list[float],
+        apex: tuple[float, float, float],
+        length: float = 1.0,
+        scale: float = 1.0,
+        offset: float = 0.0,
+    ) -> SolveOutcome:
+        """Solve one cone's SOCP (data from :func:`cone_problem_data`): the host
+        position is ``X̂t + length·Y`` and J is ``scale·(qᵀx) + offset``. Failures
+        are statuses, not raises."""
+        q, A_data, b = np.array(q), np.array(A_data), np.array(b)
         t0 = time.perf_counter()
         try:
             if self._solver is None:
@@ -287,20 +286,19 @@ class ConeSolver:
                 iterations=int(sol.iterations),
                 clarabel_time=elapsed,
             )
-        L, scale, offset = data.length[k], data.objective_scale[k], data.objective_offset[k]
-        x = sol.x
-        X = apex + L * np.array(x[:3])
-        if not np.all(np.isfinite(X)):
+        y0, y1, y2 = sol.x[:3]
+        X = (apex[0] + length * y0, apex[1] + length * y1, apex[2] + length * y2)
+        if not all(math.isfinite(c) for c in X):
             return SolveOutcome.failure(
                 "numerical_error", "Clarabel returned a non-finite point", clarabel_time=elapsed
             )
         return SolveOutcome(
             status=status,
-            X=X,
-            objective=float(sol.obj_val) * scale + offset,
-            dual_objective=float(sol.obj_val_dual) * scale + offset,
-            primal_residual=float(sol.r_prim),
-            dual_residual=float(sol.r_dual),
-            iterations=int(sol.iterations),
+            X=np.array(X),
+            objective=sol.obj_val * scale + offset,
+            dual_objective=sol.obj_val_dual * scale + offset,
+            primal_residual=sol.r_prim,
+            dual_residual=sol.r_dual,
+            iterations=sol.iterations,
             clarabel_time=elapsed,
         )
