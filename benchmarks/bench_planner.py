@@ -145,9 +145,8 @@ def ex_v(repeat: int) -> None:
     print(f"  time inside Clarabel's calls (plan(), update + solve){clarabel_time * 1e3:8.3f} ms")
     print(f"  Clarabel alone, lean formulation, fresh solver/cone {lean * 1e3:8.3f} ms")
     ratio = t_plan / clarabel_time
-    print(
-        f"  plan() / time inside Clarabel = {ratio:.2f} (target ≤ 1.6: {verdict('Ex V plan/Clarabel', ratio <= 1.6)})"
-    )
+    mark = verdict("Ex V plan/Clarabel", ratio <= 1.6)
+    print(f"  plan() / time inside Clarabel = {ratio:.2f} (target ≤ 1.6: {mark})")
 
 
 def pose_per_call(repeat: int) -> None:
@@ -193,9 +192,8 @@ def growth(repeat: int, settings=None, label="default settings") -> dict:
     pool = pool_of_ellipses()
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, clarabel_settings=settings)
     print(f"\nGrowth with the number of cones (Ex V's threat motion, random ellipses; {label}):")
-    print(
-        f"  {'cones':>5} {'plan()':>10} {'per cone':>9} {'Clarabel':>10} {'lean':>10} {'plan/Clarabel':>14}"
-    )
+    head = ("cones", "plan()", "per cone", "Clarabel", "lean", "plan/Clarabel")
+    print("  " + " ".join(f"{h:>{w}}" for h, w in zip(head, (5, 10, 9, 10, 10, 14), strict=True)))
     print("  (Clarabel: inside plan()'s update + solve calls; lean: this script's own formulation,")
     print("   a fresh Clarabel solver per cone, its set-up + solve)")
     out = {}
@@ -219,17 +217,14 @@ def growth(repeat: int, settings=None, label="default settings") -> dict:
         target = 1.6 if n <= 2 else 1.3
         ratio = t / inside
         out[n] = (t, inside)
-        mark = (
-            verdict(f"plan/Clarabel, {n} cones ({label})", ratio <= target)
-            if settings is None
-            else ""
+        line = (
+            f"  {n:>5} {t * 1e3:8.3f}ms {t / n * 1e3:7.3f}ms {inside * 1e3:8.3f}ms"
+            f" {lean * 1e3:8.3f}ms {ratio:13.2f}"
         )
-        print(
-            f"  {n:>5} {t * 1e3:8.3f}ms {t / n * 1e3:7.3f}ms {inside * 1e3:8.3f}ms {lean * 1e3:8.3f}ms"
-            f" {ratio:13.2f}  (target ≤ {target:g}: {mark})"
-            if mark
-            else f"  {n:>5} {t * 1e3:8.3f}ms {t / n * 1e3:7.3f}ms {inside * 1e3:8.3f}ms {lean * 1e3:8.3f}ms {ratio:13.2f}"
-        )
+        if settings is None:  # the targets are for the default settings
+            mark = verdict(f"plan/Clarabel, {n} cones", ratio <= target)
+            line += f"  (target ≤ {target:g}: {mark})"
+        print(line)
     return out
 
 
@@ -277,9 +272,8 @@ def nlp_statistics(trials: int) -> None:
     for (method, starts), c in counts.items():
         runs = sum(c.values())
         cells = "".join(f"{c[k]:>8}" for k in ("agree", "worse", "failed", "better"))
-        print(
-            f"  {method + f', {starts} start(s)':<26}{runs:>6}{cells}  {shortfall[(method, starts)]:.3g}"
-        )
+        name = f"{method}, {starts} start(s)"
+        print(f"  {name:<26}{runs:>6}{cells}  {shortfall[(method, starts)]:.3g}")
     print("  agree: |J_nlp − J_socp| ≤ 1e-5; worse: J_nlp > J_socp + 1e-5 (stopped early);")
     print("  failed: no converged point; better: J_nlp < J_socp − 1e-6 (never expected).")
     if any(c["better"] for c in counts.values()):
