@@ -55,6 +55,8 @@ def axis_start(cone: EllipticCone, host: ArrayLike, min_standoff: float = 0.0) -
 
     ``v*`` is kept at most −10⁻³ so that the start is not the degenerate apex.
     """
+    if not isinstance(cone, EllipticCone):
+        raise InputError(f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}")
     v = cone.nearest_axis_parameter(host, min_standoff)
     return np.array([0.0, 0.0, min(-1e-3, v)])
 
@@ -109,8 +111,11 @@ def solve_cone_nlp(
 
     if not isinstance(planner, Planner):
         raise InputError(f"planner must be a conic_planner.Planner, got {type(planner).__name__}")
-    if method not in _METHODS:
+    if not isinstance(cone, EllipticCone):
+        raise InputError(f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}")
+    if not isinstance(method, str) or method not in _METHODS:
         raise InputError(f"method must be one of {_METHODS}, got {method!r}")
+    index = as_int("index", index, 0)
     starts = as_int("starts", starts, 1)
     maxiter = as_int("maxiter", maxiter, 1)
     seed = as_int("seed", seed, 0)
@@ -218,6 +223,10 @@ def plan_nlp(
     t0 = time.perf_counter()
     if not isinstance(planner, Planner):
         raise InputError(f"planner must be a conic_planner.Planner, got {type(planner).__name__}")
+    if not isinstance(method, str) or method not in _METHODS:
+        raise InputError(f"method must be one of {_METHODS}, got {method!r}")
+    as_int("starts", starts, 1)
+    as_int("seed", seed, 0)
     host = as_vector("host", host)
     velocity = as_vector("threat_velocity", threat_velocity)
     cones = planner.cones(ellipses, threat, velocity, dt)

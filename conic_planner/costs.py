@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._kernels import cost_term_values, cross_speed
 from ._validation import MAX_COORDINATE, MAX_SPEED, as_positive, as_scalar, as_vector
 from .cone import EllipticCone
 from .exceptions import InputError, WeightsError
@@ -21,9 +22,7 @@ __all__ = [
     "CostTerms",
     "References",
     "Weights",
-    "cost_term_values",
     "cost_terms",
-    "cross_speed",
     "proximity_cost",
     "rate_cost",
     "rate_term_present",
@@ -118,6 +117,10 @@ class CostTerms(NamedTuple):
 def weighted_total(weights: Weights, terms) -> float:
     """Eq. (8): ``Σ wᵢ·termᵢ`` over the four terms; a term of zero weight is absent,
     even where its value is infinite."""
+    if not isinstance(weights, Weights):
+        weights = Weights.coerce(weights)
+    if len(terms) != 4:
+        raise InputError(f"terms must be the four terms of eq. (13), got {len(terms)}")
     return float(sum(w * t for w, t in zip(weights, terms, strict=True) if w != 0.0))
 
 
@@ -151,15 +154,6 @@ def transverse_speed(optical_axis: ArrayLike, threat_velocity: ArrayLike) -> flo
     return cross_speed(axis, velocity)
 
 
-def cross_speed(axis, velocity) -> float:
-    """``‖axis × v‖ / ‖axis‖`` for trusted 3-vectors (tuples or arrays), in scalar
-    arithmetic: :func:`transverse_speed` without its checks."""
-    ax, ay, az = (float(c) for c in axis)
-    vx, vy, vz = (float(c) for c in velocity)
-    cx, cy, cz = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx
-    return math.sqrt(cx * cx + cy * cy + cz * cz) / math.sqrt(ax * ax + ay * ay + az * az)
-
-
 def rate_term_present(weights: Weights, transverse_speed: float) -> bool:
     """Whether the rate term of eq. (11) is part of the model: ``w3 ‖vt‖ sin φ > 0``.
 
@@ -167,7 +161,12 @@ def rate_term_present(weights: Weights, transverse_speed: float) -> bool:
     This is the one place that decides it, for the planner, the cvxpy model and
     the NLP baselines alike.
     """
-    return weights.rate * transverse_speed > 0.0
+    if not isinstance(weights, Weights):
+        weights = Weights.coerce(weights)
+    speed = as_scalar("transverse_speed", transverse_speed)
+    if speed < 0.0:
+        raise InputError(f"transverse_speed (‖vt‖ sin φ) must be ≥ 0 m/s, got {speed:g}")
+    return weights.rate * speed > 0.0
 
 
 def rate_cost(
@@ -195,37 +194,6 @@ def rate_cost(
 def visibility_cost(intensity: float) -> float:
     """``J_visibility = −intensity`` (§III.D.4), the region's visibility score."""
     return -as_scalar("intensity", intensity)
-
-
-def cost_term_values(
-    X: tuple[float, float, float],
-    host: tuple[float, float, float],
-    threat: tuple[float, float, float],
-    axial: float,
-    equivalent_radius: float,
-    intensity: float,
-    background_range: float,
-    transverse_speed: float,
-    refs: References,
-) -> tuple[float, float, float, float]:
-    """The normalised terms of eq. (13) of position ``X`` in a cone with axial
-    parameter ``axial`` (v of eq. (7), ≤ 0), ``√(ab)`` and intensity: (proximity,
-    robustness, rate, visibility).
-
-    The rate term is ``+inf`` outside its domain ``‖X − Xt‖ < λ`` (and 0
-    wherever ``transverse_speed`` is 0). Inputs are trusted floats: this is the
-    scalar evaluation behind :func:`cost_terms` and the planner's hot path.
-    """
-    dx, dy, dz = X[0] - host[0], X[1] - host[1], X[2] - host[2]
-    proximity = math.sqrt(dx * dx + dy * dy + dz * dz) / refs.d_ref
-    robustness = (refs.r_ref - abs(axial) * equivalent_radius) / refs.r_ref
-    if transverse_speed == 0.0:
-        rate = 0.0
-    else:
-        dx, dy, dz = X[0] - threat[0], X[1] - threat[1], X[2] - threat[2]
-        gap = background_range - math.sqrt(dx * dx + dy * dy + dz * dz)
-        rate = background_range / gap * transverse_speed / refs.v_ref if gap > 0 else math.inf
-    return proximity, robustness, rate, (refs.I_ref - intensity) / refs.I_ref
 
 
 def cost_terms(

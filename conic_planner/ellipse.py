@@ -106,6 +106,7 @@ class Ellipse:
 
     def shrunk(self, delta: float) -> Ellipse:
         """Both semi-axes reduced by ``delta`` pixels (< the smaller semi-axis)."""
+        delta = as_scalar("delta", delta, EllipseError)
         return Ellipse(
             self.xc, self.yc, self.a - delta, self.b - delta, self.gamma_deg, self.intensity
         )
@@ -147,8 +148,9 @@ class Ellipse:
 
     def quadratic_form(self, grow: float = 0.0) -> tuple[float, float, float]:
         """``(p, q, r)`` with ``S⁻¹ = [[p, q], [q, r]]``, the matrix of eq. (4)'s
-        quadratic form [1/pixels²], for the semi-axes grown by ``grow`` pixels."""
-        a, b = self.a + grow, self.b + grow
+        quadratic form [1/pixels²], for the semi-axes grown by ``grow`` pixels
+        (``grow`` > −b)."""
+        a, b = self._grown(grow)
         g = math.radians(self.gamma_deg)
         c, s = math.cos(g), math.sin(g)
         ia, ib = 1.0 / (a * a), 1.0 / (b * b)
@@ -156,11 +158,20 @@ class Ellipse:
 
     def extents(self, grow: float = 0.0) -> tuple[float, float]:
         """Half-width and half-height of the bounding box [pixels], semi-axes grown
-        by ``grow``: ``√S_xx`` and ``√S_yy``."""
-        a, b = self.a + grow, self.b + grow
+        by ``grow`` (> −b): ``√S_xx`` and ``√S_yy``."""
+        a, b = self._grown(grow)
         g = math.radians(self.gamma_deg)
         c, s = math.cos(g), math.sin(g)
         return math.sqrt(c * c * a * a + s * s * b * b), math.sqrt(s * s * a * a + c * c * b * b)
+
+    def _grown(self, grow: float) -> tuple[float, float]:
+        grow = as_scalar("grow", grow, EllipseError)
+        if not grow > -min(self.a, self.b):
+            raise EllipseError(
+                f"grow must be > −{min(self.a, self.b):g} pixels (minus the smaller "
+                f"semi-axis), got {grow:g}"
+            )
+        return self.a + grow, self.b + grow
 
     def level(self, pixels: ArrayLike) -> NDArray[np.float64]:
         """The quadratic form of eq. (4) at ``pixels`` (≤ 1 inside), shape ``(n,)``.
@@ -185,7 +196,8 @@ class Ellipse:
         the boolean mask of the pixel centres in that box that lie inside. This is
         the one inside test that detection, rendering and the tests share.
         """
-        H, W = (int(v) for v in shape)
+        H, W = _image_shape(shape)
+        grow = as_scalar("grow", grow, EllipseError)
         if self.a + grow <= 0.0 or self.b + grow <= 0.0:
             return (slice(0, 0), slice(0, 0)), np.zeros((0, 0), bool)
         ex, ey = self.extents(grow)
@@ -209,3 +221,12 @@ class Ellipse:
         n = as_int("n", n, 1, EllipseError)
         t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
         return self.point(np.stack([np.cos(t), np.sin(t)], axis=1))
+
+
+def _image_shape(shape) -> tuple[int, int]:
+    """``shape`` as ``(H, W)``, two whole numbers ≥ 0, or :class:`EllipseError`."""
+    try:
+        H, W = shape
+    except (TypeError, ValueError) as exn:
+        raise EllipseError(f"shape must be (H, W), two whole numbers, got {shape!r}") from exn
+    return as_int("shape H", H, 0, EllipseError), as_int("shape W", W, 0, EllipseError)

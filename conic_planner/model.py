@@ -35,9 +35,10 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
+from ._validation import as_bool, as_in_range, as_vector
 from .cone import EllipticCone
 from .costs import References, Weights, transverse_speed
-from .exceptions import ModelError
+from .exceptions import InputError, ModelError, WeightsError
 from .solver import SolveOutcome
 
 __all__ = ["ConeModel", "check_models", "solve_with_cvxpy"]
@@ -57,7 +58,7 @@ class ConeModel:
     """
 
     def __init__(self, with_rate: bool) -> None:
-        self.with_rate = bool(with_rate)
+        self.with_rate = as_bool("with_rate", with_rate)
         self.X = cp.Variable(3, name="X")
         names = {
             "host": 3,
@@ -115,6 +116,16 @@ class ConeModel:
         min_standoff: float = 0.0,
     ) -> dict[str, np.ndarray | float]:
         """The parameter values for ``cone``, keyed like :attr:`parameters`."""
+        if not isinstance(cone, EllipticCone):
+            raise InputError(
+                f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}"
+            )
+        if not isinstance(weights, Weights) or not isinstance(refs, References):
+            raise WeightsError("weights and refs must be a conic_planner Weights and References")
+        host = as_vector("host", host)
+        threat = as_vector("threat", threat)
+        threat_velocity = as_vector("threat_velocity", threat_velocity)
+        min_standoff = as_in_range("min_standoff", min_standoff, 0.0, np.inf, InputError, " m")
         grad = weights.robustness * cone.equivalent_radius / refs.r_ref * cone.axial_gradient
         visibility = weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
         H = np.asarray(cone.soc_matrix)
@@ -187,7 +198,11 @@ def solve_with_cvxpy(problem: cp.Problem) -> SolveOutcome:
 
     The host position is the problem's variable named ``"X"``.
     """
-    X = next(v for v in problem.variables() if v.name() == "X")
+    if not isinstance(problem, cp.Problem):
+        raise InputError(f"problem must be a cvxpy.Problem, got {type(problem).__name__}")
+    X = next((v for v in problem.variables() if v.name() == "X"), None)
+    if X is None:
+        raise InputError("problem has no variable named 'X': pass one of Planner.model()'s")
     try:
         problem.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exn:

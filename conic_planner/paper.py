@@ -148,7 +148,7 @@ def scene_ellipses(name: str, size: int = 256) -> tuple[Ellipse, ...]:
     coordinate maps as ``x' = (x + ½)·size/256 − ½`` and semi-axes scale by
     ``size/256`` [pixels].
     """
-    if name not in SCENES:
+    if not isinstance(name, str) or name not in SCENES:
         from .exceptions import InputError
 
         raise InputError(f"scene must be one of {sorted(SCENES)}, got {name!r}")
@@ -175,14 +175,12 @@ def scene_image(name: str, size: int = 256) -> np.ndarray:
     """
     from .synthetic import render_ellipses
 
-    ellipses = scene_ellipses(name, size)
+    ellipses = scene_ellipses(name, size)  # validates name and size
     image = render_ellipses((size, size), ellipses, background=0.0)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
 def _scene_scale(size: int) -> float:
-    from .exceptions import InputError
+    from ._validation import as_int
 
-    if isinstance(size, bool) or int(size) != size or size < 16:
-        raise InputError(f"size must be a whole number of pixels ≥ 16, got {size!r}")
-    return int(size) / 256.0
+    return as_int("size (pixels)", size, 16) / 256.0

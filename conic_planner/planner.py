@@ -24,6 +24,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._kernels import cone_problem_data, cost_term_values, cross_speed, soc_margin
 from ._validation import (
     MAX_COORDINATE,
     MAX_DT,
@@ -31,6 +32,7 @@ from ._validation import (
     MAX_SPEED,
     MIN_RANGE,
     as_in_range,
+    as_int,
     as_scalar,
     as_vector,
 )
@@ -40,9 +42,7 @@ from .costs import (
     CostTerms,
     References,
     Weights,
-    cost_term_values,
     cost_terms,
-    cross_speed,
     rate_term_present,
     transverse_speed,
     weighted_total,
@@ -50,7 +50,7 @@ from .costs import (
 from .ellipse import Ellipse
 from .exceptions import CameraError, GeometryError, InputError, WeightsError
 from .results import ConePlan, PlanResult, select_best
-from .solver import ConeSolver, SolveOutcome, cone_problem_data
+from .solver import ConeSolver, SolveOutcome
 
 __all__ = ["DEFAULT_MIN_STANDOFF", "Planner"]
 
@@ -257,6 +257,7 @@ class Planner:
     ) -> ConePlan:
         """§III.E for a host inside ``cone``: the nearest point of its axis ray that
         keeps the stand-off, with its cost and checks (``method="axis"``)."""
+        index = as_int("index", index, 0)
         _check_cone(cone)
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
         X = cone.nearest_axis_point(host, self.min_standoff)
@@ -280,6 +281,7 @@ class Planner:
         """The :class:`ConePlan` for a position ``X`` found in ``cone`` by any method:
         its cost evaluated in NumPy and its cone margin checked. Used by the
         planner's §III.E rule and by the NLP baselines."""
+        index = as_int("index", index, 0)
         _check_cone(cone)
         X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
@@ -333,7 +335,7 @@ class Planner:
         found = []
         for i in range(k):
             H = batch.soc_rows[i]
-            inside = _margin(H, n, yh) >= 0.0
+            inside = soc_margin(H, n, yh) >= 0.0
             outcome = None
             if inside:
                 # §III.E: the nearest axis point, v ≤ −σ/D (the stand-off).
@@ -367,20 +369,12 @@ class Planner:
                     refs,
                 )
                 cost = weighted_total(self.weights, terms)
-                margin = _margin(batch.soc_rows[i], n, Y)
+                margin = soc_margin(batch.soc_rows[i], n, Y)
             method = "axis" if inside else "socp"
             plans.append(
                 _make_plan(i, cone, X, terms, cost, margin, inside, method, outcome, share)
             )
         return tuple(plans)
-
-
-def _margin(H, n, Y) -> float:
-    """:meth:`EllipticCone.margin` of the offset ``Y`` from the apex, in scalars:
-    ``−nᵀY − ‖H Y‖`` (``H`` as six floats, row-major)."""
-    w0 = H[0] * Y[0] + H[1] * Y[1] + H[2] * Y[2]
-    w1 = H[3] * Y[0] + H[4] * Y[1] + H[5] * Y[2]
-    return -(n[0] * Y[0] + n[1] * Y[1] + n[2] * Y[2]) - math.sqrt(w0 * w0 + w1 * w1)
 
 
 def _make_plan(index, cone, X, terms, cost, margin, inside, method, outcome, share) -> ConePlan:

@@ -25,10 +25,22 @@ def overlay_ellipses(
     OpenCV's ellipse angle θ turns the first axis to ``(cos θ, sin θ)`` in pixel
     coordinates; eq. (4)'s ``a`` axis is ``(cos γ, −sin γ)``, so θ = −γ.
     """
-    img = np.asarray(image)
+    from .cone import check_ellipses
+    from .exceptions import ImageError
+
+    ellipses = check_ellipses(ellipses)
+    img = np.asarray(image) if isinstance(image, np.ndarray) else None
+    if img is None or img.size == 0 or img.ndim not in (2, 3) or img.dtype.kind not in "uf":
+        raise ImageError("image must be a non-empty uint8 or float array, gray or BGR(A)")
+    if img.ndim == 3 and img.shape[2] not in (1, 3, 4):
+        raise ImageError(f"image must have 1, 3 or 4 channels, got shape {img.shape}")
+    if img.dtype != np.uint8 and not np.all(np.isfinite(img)):
+        raise ImageError("image contains NaN or infinite values")
     if img.dtype != np.uint8:
         img = np.clip(np.rint(img * (255.0 if img.dtype.kind == "f" else 1.0)), 0, 255)
         img = img.astype(np.uint8)
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
     if img.ndim == 2:
         out = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
     elif img.shape[2] == 4:
@@ -56,6 +68,14 @@ def draw_ellipses(
 
 def cone_surface(cone, v_min: float = -0.08, n_u: int = 60, n_v: int = 8):
     """Grid points ``(X, Y, Z)`` of the cone's surface ``‖u‖ = 1`` for v ∈ [v_min, 0]."""
+    from ._validation import as_int, as_scalar
+    from .cone import EllipticCone
+    from .exceptions import InputError
+
+    if not isinstance(cone, EllipticCone):
+        raise InputError(f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}")
+    v_min = as_scalar("v_min", v_min)
+    n_u, n_v = as_int("n_u", n_u, 2), as_int("n_v", n_v, 2)
     t = np.linspace(0, 2 * np.pi, n_u)
     v = np.linspace(v_min, 0.0, n_v)
     u = np.stack([np.cos(t), np.sin(t)], axis=1)

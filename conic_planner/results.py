@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from .cone import EllipticCone
 from .costs import CostTerms
+from .exceptions import InputError
 
 __all__ = ["ConePlan", "PlanResult", "select_best"]
 
@@ -143,6 +144,12 @@ class PlanResult:
 def select_best(plans: Sequence[ConePlan]) -> tuple[int | None, str, str]:
     """``(best_index, status, message)``: the cheapest cone whose status is
     ``"optimal"`` (ties: the lowest index), or why there is none."""
+    try:
+        plans = None if isinstance(plans, str | bytes) else list(plans)
+    except TypeError:
+        plans = None
+    if plans is None or not all(isinstance(p, ConePlan) for p in plans):
+        raise InputError("plans must be a sequence of conic_planner.ConePlan")
     if not plans:
         return None, "no_ellipses", "no ellipses were given, so there is no cone to plan in"
     usable = [p for p in plans if p.found]

@@ -14,8 +14,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validation import as_in_range, as_int, as_vector
 from .camera import Camera
 from .ellipse import Ellipse
+from .exceptions import InputError
 
 __all__ = [
     "Scenario",
@@ -66,12 +68,22 @@ class Scenario:
 
     def with_host(self, host) -> Scenario:
         """The same scenario with another host position [m]."""
-        return replace(self, host=np.asarray(host, dtype=float))
+        return replace(self, host=as_vector("host", host))
+
+
+def _rng(rng) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(
+            "rng must be a numpy.random.Generator (np.random.default_rng(seed)), got "
+            f"{type(rng).__name__}"
+        )
+    return rng
 
 
 def random_rotation(rng: np.random.Generator) -> NDArray[np.float64]:
     """A rotation matrix drawn uniformly (Haar) from SO(3): a normalised Gaussian
     quaternion."""
+    rng = _rng(rng)
     w, x, y, z = (q := rng.normal(size=4)) / np.linalg.norm(q)
     return np.array(
         [
@@ -85,6 +97,7 @@ def random_rotation(rng: np.random.Generator) -> NDArray[np.float64]:
 def random_camera(rng: np.random.Generator) -> Camera:
     """A camera of random intrinsics (f·sx, f·sy of 15–160 px, some skew) and pose
     (uniform rotation, position within 50 m of the origin), for 256² images."""
+    rng = _rng(rng)
     f = rng.uniform(0.5, 2.0)
     sx = rng.uniform(30.0, 80.0)
     sy = rng.uniform(30.0, 80.0)
@@ -103,7 +116,8 @@ def random_camera(rng: np.random.Generator) -> Camera:
 def random_ellipse(rng: np.random.Generator, size: int = 256) -> Ellipse:
     """An ellipse in a ``size``² image: semi-axes 8–60 px (for 256²), any angle,
     intensity 100–255."""
-    k = size / 256.0
+    rng = _rng(rng)
+    k = as_int("size", size, 16) / 256.0
     return Ellipse(
         xc=rng.uniform(20, 236) * k,
         yc=rng.uniform(20, 236) * k,
@@ -125,6 +139,9 @@ def random_scenario(
         velocity_scale: Standard deviation of each threat velocity component [m/s].
         n_ellipses: How many ellipses.
     """
+    rng = _rng(rng)
+    velocity_scale = as_in_range("velocity_scale", velocity_scale, 0.0, 1e4, InputError, " m/s")
+    n_ellipses = as_int("n_ellipses", n_ellipses, 1)
     cam = random_camera(rng)
     lam = rng.uniform(300.0, 2000.0)
     # Threat at a random pixel near the principal point, at 2–15 % of λ.
@@ -145,6 +162,9 @@ def random_scenario(
 def host_past_threat(scenario: Scenario, rng: np.random.Generator) -> Scenario:
     """The scenario with the host moved past the predicted threat: deeper along the
     optical axis than ``X̂t`` (0–90 % of the way to the background), or onto it."""
+    if not isinstance(scenario, Scenario):
+        raise InputError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    rng = _rng(rng)
     cam, apex = scenario.camera, scenario.apex
     depth_apex = float(cam.optical_axis @ (apex - cam.position))
     gap = scenario.background_range - depth_apex

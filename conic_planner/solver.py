@@ -40,16 +40,14 @@ import clarabel
 import numpy as np
 from numpy.typing import NDArray
 
-from .cone import ConeBatch
-from .costs import References, Weights
-from .exceptions import ModelError
+from ._validation import as_bool
+from .exceptions import InputError
 
 __all__ = [
     "CLARABEL_STATUS",
     "ConeSolver",
     "SolveOutcome",
     "clarabel_settings",
-    "cone_problem_data",
 ]
 
 #: Clarabel's status names mapped onto conic_planner's statuses.
@@ -80,8 +78,11 @@ def clarabel_settings(**overrides: object) -> clarabel.DefaultSettings:
     settings.input_sparse_dropzeros = False  # keep A's pattern fixed for update()
     for key, value in overrides.items():
         if not hasattr(settings, key):
-            raise ModelError(f"unknown Clarabel setting {key!r}")
-        setattr(settings, key, value)
+            raise InputError(f"unknown Clarabel setting {key!r}")
+        try:
+            setattr(settings, key, value)
+        except (TypeError, ValueError, OverflowError) as exn:
+            raise InputError(f"Clarabel setting {key} cannot be {value!r}: {exn}") from exn
     return settings
 
 
@@ -159,70 +160,6 @@ def _layout(with_rate: bool):
 _LAYOUTS = {flag: _layout(flag) for flag in (False, True)}
 
 
-def cone_problem_data(
-    batch: ConeBatch,
-    k: int,
-    host: tuple[float, float, float],
-    threat: tuple[float, float, float],
-    transverse_speed: float,
-    weights: Weights,
-    refs: References,
-    min_standoff: float,
-    with_rate: bool,
-) -> tuple[list[float], list[float], list[float], float, float, float]:
-    """Clarabel's data for cone ``k`` of ``batch``: ``(q, A_data, b, L, scale,
-    offset)``, with ``A_data`` the non-zeros of A in CSC order (the module
-    docstring's rows), L the length of ``X = X̂t + L·Y``, ``scale`` what q was
-    divided by and ``offset`` the model's constant ``w2 + w4 (I_ref − I)/I_ref``.
-
-    Written in scalar arithmetic: the problem has at most 15 rows and 6 columns.
-    Inputs are trusted (validated by the planner).
-    """
-    a0, a1, a2 = batch.apex
-    n0, n1, n2 = batch.normal
-    D = batch.plane_distance
-    h00, h01, h02, h10, h11, h12 = batch.soc_rows[k]
-    y0, y1, y2 = host[0] - a0, host[1] - a1, host[2] - a2
-    L = max(math.sqrt(y0 * y0 + y1 * y1 + y2 * y2), min_standoff, 1e-3 * D)
-    inv = 1.0 / L
-    g = weights.robustness * batch.equivalent_radii[k] * L / (refs.r_ref * D)
-    q = [g * n0, g * n1, g * n2, weights.proximity / refs.d_ref * L]
-    b = [-min_standoff * inv, 0.0, -y0 * inv, -y1 * inv, -y2 * inv, 0.0, 0.0, 0.0]
-    if with_rate:
-        kappa = L / batch.background_range
-        A = [
-            *(n0, -1.0, n0, -h00, -h10, -1.0),
-            *(n1, -1.0, n1, -h01, -h11, -1.0),
-            *(n2, -1.0, n2, -h02, -h12, -1.0),
-            -1.0,
-            *(-1.0, kappa, -kappa),
-            *(-1.0, -1.0),
-        ]
-        b += [
-            0.0,
-            (a0 - threat[0]) * inv,
-            (a1 - threat[1]) * inv,
-            (a2 - threat[2]) * inv,
-            1.0,
-            2.0,
-            -1.0,
-        ]
-        q += [0.0, weights.rate * transverse_speed / refs.v_ref]
-    else:
-        A = [
-            *(n0, -1.0, n0, -h00, -h10),
-            *(n1, -1.0, n1, -h01, -h11),
-            *(n2, -1.0, n2, -h02, -h12),
-            -1.0,
-        ]
-    scale = max(abs(v) for v in q) or 1.0  # 0: only w4, a feasibility problem
-    q = [v / scale for v in q]
-    offset = weights.robustness + weights.visibility * (
-        (refs.I_ref - batch.intensities[k]) / refs.I_ref
-    )
-    return q, A, b, L, scale, offset
-
-
 class ConeSolver:
     """One Clarabel solver for the cone SOCP of :mod:`conic_planner.solver`.
 
@@ -236,7 +173,12 @@ class ConeSolver:
     """
 
     def __init__(self, with_rate: bool, settings: clarabel.DefaultSettings | None = None):
-        self.with_rate = bool(with_rate)
+        self.with_rate = as_bool("with_rate", with_rate)
+        if settings is not None and not isinstance(settings, clarabel.DefaultSettings):
+            raise InputError(
+                "settings must be clarabel.DefaultSettings (see conic_planner.solver."
+                f"clarabel_settings), got {type(settings).__name__}"
+            )
         self.settings = settings if settings is not None else clarabel_settings()
         m, n, rows, cols, cones = _LAYOUTS[self.with_rate]
         self.shape = (m, n)
@@ -256,13 +198,22 @@ class ConeSolver:
         """Solve one cone's SOCP (data from :func:`cone_problem_data`): the host
         position is ``X̂t + length·Y`` and J is ``scale·(qᵀx) + offset``. Failures
         are statuses, not raises."""
-        q, A_data, b = np.array(q), np.array(A_data), np.array(b)
+        m, n = self.shape
+        q, A_data, b = (
+            np.array(q, dtype=float),
+            np.array(A_data, dtype=float),
+            np.array(b, dtype=float),
+        )
+        if q.shape != (n,) or A_data.shape != (len(self._rows),) or b.shape != (m,):
+            raise InputError(
+                f"the cone SOCP takes q ({n},), A_data ({len(self._rows)},) and b ({m},); got "
+                f"{q.shape}, {A_data.shape} and {b.shape}"
+            )
         t0 = time.perf_counter()
         try:
             if self._solver is None:
                 import scipy.sparse as sp  # only when the first solver is set up
 
-                m, n = self.shape
                 A = sp.csc_matrix((A_data, (self._rows, self._cols)), shape=(m, n))
                 self._solver = clarabel.DefaultSolver(
                     sp.csc_matrix((n, n)), q, A, b, self._cones, self.settings

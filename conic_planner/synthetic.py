@@ -14,6 +14,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validation import as_int
+from .cone import check_ellipses
 from .ellipse import Ellipse
 from .exceptions import InputError
 
@@ -53,7 +55,9 @@ def _disc_polygon_area(px: NDArray, py: NDArray) -> NDArray:
 
 def ellipse_coverage(shape: tuple[int, int], ellipse: Ellipse) -> NDArray[np.float64]:
     """Exact fraction of each pixel covered by ``ellipse``, shape ``(H, W)``, in [0, 1]."""
-    H, W = (int(s) for s in shape)
+    if not isinstance(ellipse, Ellipse):
+        raise InputError(f"ellipse must be a conic_planner.Ellipse, got {type(ellipse).__name__}")
+    H, W = _shape(shape)
     e = ellipse
     T = np.diag([1.0 / e.a, 1.0 / e.b]) @ e.rotation  # pixel offset → unit disc
     half_diag = np.linalg.norm(T, 2) * np.sqrt(0.5)
@@ -97,11 +101,29 @@ def render_ellipses(
     Returns:
         A float64 image of shape ``(H, W)``; round and cast it for a uint8 image.
     """
-    H, W = (int(s) for s in shape)
-    if H <= 0 or W <= 0:
-        raise InputError(f"shape must be two positive sizes (H, W), got {shape!r}")
-    image = np.broadcast_to(np.asarray(background, dtype=float), (H, W)).copy()
+    H, W = _shape(shape)
+    ellipses = check_ellipses(ellipses)
+    try:
+        bg = np.asarray(background)
+        if bg.dtype.kind not in "uif":
+            raise TypeError("not numeric")
+        image = np.broadcast_to(bg.astype(float), (H, W)).copy()
+    except (TypeError, ValueError) as exn:
+        raise InputError(
+            f"background must be a number or an array of shape {(H, W)}, got {background!r}"
+        ) from exn
+    if not np.all(np.isfinite(image)):
+        raise InputError("background must be finite")
     for e in ellipses:
         c = ellipse_coverage((H, W), e)
         image += c * (e.intensity - image)
     return image
+
+
+def _shape(shape) -> tuple[int, int]:
+    try:
+        H, W = shape
+    except (TypeError, ValueError) as exn:
+        raise InputError(f"shape must be two positive sizes (H, W), got {shape!r}") from exn
+    H, W = as_int("shape H", H, 1), as_int("shape W", W, 1)
+    return H, W

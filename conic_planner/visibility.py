@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validation import as_in_range, as_int
-from .exceptions import InputError
+from .exceptions import ImageError, InputError
 
 __all__ = ["clutter_penalized_intensity", "grayscale", "intensity"]
 
@@ -25,12 +25,28 @@ LUMA_RGB = np.array([0.299, 0.587, 0.114], dtype=np.float32)
 
 def grayscale(image: NDArray) -> NDArray[np.float32]:
     """Gray levels of an RGB(A) or gray float image, BT.601 luma (alpha ignored)."""
-    image = np.asarray(image, dtype=np.float32)
+    image = _check_image(image)
     if image.ndim == 2:
         return image
     if image.shape[2] == 1:
         return image[:, :, 0]
     return image[:, :, :3] @ LUMA_RGB
+
+
+def _check_image(image) -> NDArray[np.float32]:
+    """A finite numeric image of shape (H, W) or (H, W, 1|3|4) as float32, or
+    :class:`ImageError`."""
+    if image is None or isinstance(image, str | bytes):
+        raise ImageError(f"the image must be a numeric array, got {image!r}")
+    arr = np.asarray(image)
+    if arr.dtype.kind not in "uif" or arr.size == 0:
+        raise ImageError(f"the image must be a non-empty numeric array, got dtype {arr.dtype}")
+    if arr.ndim not in (2, 3) or (arr.ndim == 3 and arr.shape[2] not in (1, 3, 4)):
+        raise ImageError(f"the image must have shape (H, W) or (H, W, 1|3|4), got {arr.shape}")
+    arr = arr.astype(np.float32, copy=False)
+    if not np.all(np.isfinite(arr)):
+        raise ImageError("the image contains NaN or infinite values")
+    return arr
 
 
 def intensity(image: NDArray) -> NDArray[np.float32]:
