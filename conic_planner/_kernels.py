@@ -77,6 +77,7 @@ def cone_problem_data(
     refs: References,
     min_standoff: float,
     with_rate: bool,
+    length: float | None = None,
 ) -> tuple[list[float], list[float], list[float], float, float, float]:
     """Clarabel's data for cone ``k`` of ``batch`` (the rows of
     :mod:`conic_planner.solver`): ``(q, A_data, b, L, scale,
@@ -85,14 +86,17 @@ def cone_problem_data(
     divided by and ``offset`` the model's constant ``w2 + w4 (I_ref − I)/I_ref``.
 
     Written in scalar arithmetic: the problem has at most 15 rows and 6 columns.
-    Inputs are trusted (validated by the planner).
+    Inputs are trusted (validated by the planner). ``length`` replaces
+    ``‖Xh − X̂t‖`` in ``L = max(‖Xh − X̂t‖, σ, 10⁻³ D)``.
     """
     a0, a1, a2 = batch.apex
     n0, n1, n2 = batch.normal
     D = batch.plane_distance
     h00, h01, h02, h10, h11, h12 = batch.soc_rows[k]
     y0, y1, y2 = host[0] - a0, host[1] - a1, host[2] - a2
-    L = max(math.sqrt(y0 * y0 + y1 * y1 + y2 * y2), min_standoff, 1e-3 * D)
+    if length is None:
+        length = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    L = max(length, min_standoff, 1e-3 * D)
     inv = 1.0 / L
     g = weights.robustness * batch.equivalent_radii[k] * L / (refs.r_ref * D)
     q = [g * n0, g * n1, g * n2, weights.proximity / refs.d_ref * L]

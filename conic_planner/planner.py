@@ -296,6 +296,39 @@ class Planner:
 
     # -- internals ------------------------------------------------------------------
 
+    def _solve_cone(self, solver, batch, i, host_t, threat_t, speed, with_rate) -> SolveOutcome:
+        """Cone ``i``'s SOCP through Clarabel (see :mod:`conic_planner.solver`).
+
+        Lengths are scaled by ``L = ‖Xh − X̂t‖``. A host far from a cone whose
+        optimum lies near its apex leaves that optimum at ``‖Y‖ ≪ 1``, where
+        Clarabel's tolerance of 10⁻⁸ in Y is coarse in metres: when the point then
+        misses its cone by more than :func:`_into_cone` repairs, the cone is
+        solved once more with L the optimum's own distance from the apex.
+        """
+
+        def solve(solver, length=None):
+            q, A, b, L, scale, offset = cone_problem_data(
+                batch,
+                i,
+                host_t,
+                threat_t,
+                speed,
+                self.weights,
+                self.refs,
+                self.min_standoff,
+                with_rate,
+                length,
+            )
+            return solver.solve(q, A, b, batch.apex, L, scale, offset)
+
+        first = solve(solver)
+        outcome = _into_cone(first, batch.cones[i], self.min_standoff)
+        if outcome.status == "inaccurate" and first.X is not None:
+            length = float(np.linalg.norm(first.X - batch.cones[i].apex))
+            again = _into_cone(solve(solver, length), batch.cones[i], self.min_standoff)
+            outcome = replace(again, clarabel_time=again.clarabel_time + first.clarabel_time)
+        return outcome
+
     def _frame(self, camera, background_range) -> tuple[Camera, float]:
         cam = self.camera if camera is None else _check_camera(camera)
         lam = self.background_range if background_range is None else _check_range(background_range)
@@ -344,10 +377,7 @@ class Planner:
                 v = min(v_standoff, v)
                 X = (a0 + v * d0, a1 + v * d1, a2 + v * d2)
             else:
-                q, A, b, L, scale, offset = cone_problem_data(
-                    batch, i, host_t, threat_t, speed, self.weights, refs, sigma, with_rate
-                )
-                outcome = solver.solve(q, A, b, apex, L, scale, offset)
+                outcome = self._solve_cone(solver, batch, i, host_t, threat_t, speed, with_rate)
                 X = None if outcome.X is None else tuple(outcome.X.tolist())
             found.append((i, inside, X, outcome))
         share = (time.perf_counter() - t_start) / k
@@ -375,6 +405,51 @@ class Planner:
                 _make_plan(i, cone, X, terms, cost, margin, inside, method, outcome, share)
             )
         return tuple(plans)
+
+
+def _into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) -> SolveOutcome:
+    """The solver's point, moved onto its cone and its stand-off when it lies just
+    outside them.
+
+    Clarabel meets its constraints to a relative tolerance (10⁻⁸ in scaled
+    variables), so an optimum on the cone's surface or on the stand-off plane can
+    miss it by that much times ``‖H‖``: millimetres on a narrow cone a kilometre
+    away. With ``X = X̂t + v (p0 + M u − X̂t)`` (eq. (7)) a miss of the cone is
+    ``‖u‖ = 1 + κ``; the point is moved to ``u/‖u‖`` at the same v, which keeps
+    ``nᵀ(X − X̂t)`` (``nᵀM = 0``). A miss of the stand-off is then mended by
+    scaling ``X − X̂t`` about the apex (the cone is a cone, so it stays inside).
+    Both moves are made only when they are below 10⁻⁶ of the distance to the apex;
+    a larger miss is reported as ``"inaccurate"``.
+    """
+    if outcome.X is None:
+        return outcome
+    Y = outcome.X - cone.apex
+    nY = float(cone.normal @ Y)
+    w = cone.soc_matrix @ Y
+    wn = math.sqrt(float(w @ w))
+    if nY >= 0.0:
+        return _inaccurate(outcome, "Clarabel's point lies on the far side of the apex")
+    if -nY - wn < 0.0:
+        u_norm = wn / -nY  # ‖u‖, from H Y = D v u and nᵀY = D v
+        if u_norm - 1.0 > 1e-6:
+            return _inaccurate(
+                outcome, f"Clarabel's point lies outside its cone by ‖u‖ − 1 = {u_norm - 1:.2g}"
+            )
+        v = nY / cone.plane_distance
+        u = w / (cone.plane_distance * v)
+        Y = Y - v * (cone.directrix @ (u - u / u_norm * (1.0 - 1e-12)))
+    if -nY < min_standoff:
+        stretch = min_standoff / -nY
+        if stretch - 1.0 > 1e-6:
+            return _inaccurate(
+                outcome, f"Clarabel's point misses the stand-off by {stretch - 1:.2g}"
+            )
+        Y = Y * (stretch * (1.0 + 1e-12))
+    return replace(outcome, X=cone.apex + Y)
+
+
+def _inaccurate(outcome: SolveOutcome, message: str) -> SolveOutcome:
+    return replace(outcome, status="inaccurate", X=None, message=message)
 
 
 def _make_plan(index, cone, X, terms, cost, margin, inside, method, outcome, share) -> ConePlan:

@@ -105,7 +105,7 @@ def test_scene_images_render_table_3():
     assert paper.scene_ellipses("B", 512)[0].a == pytest.approx(2 * 67)
     with pytest.raises(InputError, match="scene must be one of"):
         paper.scene_image("D")
-    with pytest.raises(InputError, match="size \(pixels\) must be a whole number ≥ 16"):
+    with pytest.raises(InputError, match=r"size \(pixels\) must be a whole number ≥ 16"):
         paper.scene_image("A", size=3.5)
 
 
