@@ -180,6 +180,51 @@ class Camera:
             self.position if position is None else position,
         )
 
+    def looking_at(self, target: ArrayLike, up: ArrayLike = (0.0, -1.0, 0.0)) -> Camera:
+        """The camera at the same position, with the same intrinsics, turned so that
+        its optical axis passes through ``target`` and it stays level (§II.A's
+        5-DOF gimballed camera: pitch and yaw only, no roll).
+
+        The rows of the new ``R`` are the camera's axes in world coordinates:
+        ``z = (target − position)/‖·‖`` (the optical axis), ``x = (−up × z)/‖·‖``
+        (image right, orthogonal to ``up``: no roll) and ``y = z × x`` (image
+        down).
+
+        Args:
+            target: The world point to look at [m].
+            up: The world direction that is image-up, default world −Y (the
+                image-up direction of ``R = I``). For ENU coordinates pass
+                ``(0, 0, 1)``; for NED, ``(0, 0, -1)``.
+
+        Raises:
+            GeometryError: if ``target`` is at the camera's position, or straight
+                along ``up`` (the roll is then undefined).
+        """
+        from .exceptions import GeometryError
+
+        target = as_vector("target", target, 3, GeometryError, MAX_COORDINATE)
+        up = as_vector("up", up, 3, GeometryError)
+        norm_up = float(np.linalg.norm(up))
+        if norm_up == 0.0:
+            raise GeometryError("up must be a non-zero direction")
+        z = target - self.position
+        dist = float(np.linalg.norm(z))
+        if dist <= 1e-9 * max(1.0, float(np.abs(self.position).max())):
+            raise GeometryError(
+                f"the target {target.tolist()} is at the camera's position: no direction to look"
+            )
+        z = z / dist
+        x = np.cross(-up / norm_up, z)
+        sin_angle = float(np.linalg.norm(x))
+        if sin_angle < 1e-9:
+            raise GeometryError(
+                "the target lies straight along up (or down) from the camera: a level "
+                "camera cannot look there (the roll is undefined)"
+            )
+        x /= sin_angle
+        y = np.cross(z, x)
+        return self.with_pose(R=np.vstack([x, y, z]))
+
     def to_camera(self, X: ArrayLike) -> NDArray[np.float64]:
         """Camera coordinates ``R (X − position)`` of world points ``X`` [m].
 

@@ -49,37 +49,93 @@ def paper_scenes():
     return paper.SCENES
 
 
-def _detect(args: argparse.Namespace) -> int:
-    import dataclasses
-    import json
+#: Image formats the overlay can be written in (OpenCV's encoders, by extension).
+OVERLAY_FORMATS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def _error(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _read_image(path_text: str):
+    """``(image, None)`` in OpenCV's BGR order, or ``(None, exit code)``."""
     from pathlib import Path
 
     import cv2
 
+    path = Path(path_text)
+    if not path.is_file():
+        return None, _error(f"cannot read {path}: no such file")
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return None, _error(f"cannot decode {path} as an image (PNG or JPEG expected)")
+    return image, None
+
+
+def _check_overlay(path_text: str | None) -> int | None:
+    """None if the overlay can be written there, else the exit code (2)."""
+    if path_text is None:
+        return None
+    from pathlib import Path
+
+    path = Path(path_text)
+    if path.suffix.lower() not in OVERLAY_FORMATS:
+        return _error(
+            f"cannot write the overlay to {path}: unknown image extension "
+            f"{path.suffix or '(none)'}; use one of {', '.join(OVERLAY_FORMATS)}"
+        )
+    if not path.parent.is_dir():
+        return _error(f"cannot write the overlay to {path}: no such directory {path.parent}")
+    return None
+
+
+def _write_overlay(path_text: str, image, ellipses) -> int | None:
+    import cv2
+
+    from .plotting import overlay_ellipses
+
+    try:
+        ok = cv2.imwrite(str(path_text), overlay_ellipses(image, ellipses))
+    except cv2.error:
+        ok = False
+    if not ok:
+        return _error(f"cannot write the overlay to {path_text}: the file could not be written")
+    return None
+
+
+def _detect_in(args, image) -> tuple[list, int | None]:
     from .detection import detect_ellipses
     from .exceptions import InputError
     from .visibility import clutter_penalized_intensity
 
-    path = Path(args.image)
-    if not path.is_file():
-        print(f"error: cannot read {path}: no such file", file=sys.stderr)
-        return 2
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        print(f"error: cannot decode {path} as an image (PNG or JPEG expected)", file=sys.stderr)
-        return 2
     metric = clutter_penalized_intensity if args.metric == "clutter" else None
     try:
-        ellipses = detect_ellipses(
+        found = detect_ellipses(
             image, args.threshold, metric, method=args.method, color_order="bgr"
         )
     except InputError as exn:
-        print(f"error: {path}: {exn}", file=sys.stderr)
-        return 2
+        return [], _error(f"{args.image}: {exn}")
+    return found, None
+
+
+def _detect(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    code = _check_overlay(args.overlay)
+    if code is not None:
+        return code
+    image, code = _read_image(args.image)
+    if code is not None:
+        return code
+    ellipses, code = _detect_in(args, image)
+    if code is not None:
+        return code
     if args.json:
         print(json.dumps([dataclasses.asdict(e) for e in ellipses], indent=2))
     else:
-        print(f"{len(ellipses)} ellipse(s) in {path} ({image.shape[1]}x{image.shape[0]} px)")
+        print(f"{len(ellipses)} ellipse(s) in {args.image} ({image.shape[1]}x{image.shape[0]} px)")
         print(f"{'#':>3} {'xc':>9} {'yc':>9} {'a':>8} {'b':>8} {'gamma°':>8} {'intensity':>9}")
         for i, e in enumerate(ellipses):
             print(
@@ -87,12 +143,131 @@ def _detect(args: argparse.Namespace) -> int:
                 f"{e.gamma_deg:8.2f} {e.intensity:9.1f}"
             )
     if args.overlay:
-        from .plotting import overlay_ellipses
-
-        if not cv2.imwrite(str(args.overlay), overlay_ellipses(image, ellipses)):
-            print(f"error: cannot write the overlay to {args.overlay}", file=sys.stderr)
-            return 2
+        return _write_overlay(args.overlay, image, ellipses) or 0
     return 0
+
+
+def _numbers(text: str, counts: tuple[int, ...], name: str) -> list[float]:
+    """``text`` ("1,2,3") as floats, one of ``counts`` of them, or InputError."""
+    import math
+
+    from .exceptions import InputError
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as exn:
+        raise InputError(f"--{name} must be comma-separated numbers, got {text!r}") from exn
+    if len(values) not in counts or not all(math.isfinite(v) for v in values):
+        want = " or ".join(str(c) for c in counts)
+        raise InputError(f"--{name} must be {want} finite numbers, got {text!r}")
+    return values
+
+
+def _camera_from(args):
+    """The camera of ``conic-planner plan``: intrinsics, then pose or look-at."""
+    import math
+
+    import numpy as np
+
+    from .camera import Camera
+
+    f, sx, sy, ox, oy, *skew = _numbers(args.camera, (5, 6), "camera")
+    cam = Camera(f, sx, sy, ox, oy, skew[0] if skew else 0.0)
+    if args.pose is not None:
+        pose = _numbers(args.pose, (5, 12), "pose")
+        if len(pose) == 12:
+            cam = cam.with_pose(R=np.reshape(pose[:9], (3, 3)), position=pose[9:])
+        else:  # yaw, pitch [degrees], then the position: a level camera (§II.A)
+            yaw, pitch = math.radians(pose[0]), math.radians(pose[1])
+            axis = [
+                math.sin(yaw) * math.cos(pitch),
+                -math.sin(pitch),
+                math.cos(yaw) * math.cos(pitch),
+            ]
+            cam = cam.with_pose(position=pose[2:])
+            cam = cam.looking_at(cam.position + np.array(axis))
+    if args.look_at is not None:
+        cam = cam.looking_at(_numbers(args.look_at, (3,), "look-at"))
+    return cam
+
+
+def _plan(args: argparse.Namespace) -> int:
+    import json
+
+    from .exceptions import InputError
+    from .planner import Planner
+
+    image, code = _read_image(args.image)
+    if code is not None:
+        return code
+    try:
+        camera = _camera_from(args)
+        threat = _numbers(args.threat, (3,), "threat")
+        velocity = _numbers(args.velocity, (3,), "velocity")
+        weights = _numbers(args.weights, (4,), "weights")
+        host = None if args.host is None else _numbers(args.host, (3,), "host")
+        planner = Planner(camera, args.background_range, weights, min_standoff=args.min_standoff)
+    except InputError as exn:
+        return _error(str(exn))
+    ellipses, code = _detect_in(args, image)
+    if code is not None:
+        return code
+    try:
+        result = planner.plan(ellipses, host, threat, velocity, args.dt)
+    except InputError as exn:
+        return _error(str(exn))
+    if args.json:
+        print(json.dumps(_result_json(result, ellipses), indent=2))
+    else:
+        print(_result_table(result, ellipses, args.image))
+    return 0 if result.best is not None else 1
+
+
+def _result_json(result, ellipses) -> dict:
+    import dataclasses
+
+    def cone(plan):
+        return {
+            "index": plan.index,
+            "ellipse": dataclasses.asdict(ellipses[plan.index]),
+            "status": plan.status,
+            "cost": plan.cost,
+            "position": None if plan.position is None else plan.position.tolist(),
+            "terms": None if plan.terms is None else plan.terms._asdict(),
+            "inside": plan.inside,
+            "method": plan.method,
+            "verified": plan.verified,
+            "message": plan.message,
+        }
+
+    return {
+        "status": result.status,
+        "best_index": result.best_index,
+        "position": None if result.position is None else result.position.tolist(),
+        "predicted_threat": result.predicted_threat.tolist(),
+        "message": result.message,
+        "cones": [cone(p) for p in result.cones],
+    }
+
+
+def _result_table(result, ellipses, image) -> str:
+    lines = [
+        f"{len(ellipses)} ellipse(s) in {image}; predicted threat {_xyz(result.predicted_threat)} m"
+    ]
+    lines.append(f"{'#':>3} {'xc':>8} {'yc':>8} {'status':<14} {'J':>8}  {'X [m]':<28}")
+    for p in result.cones:
+        e = ellipses[p.index]
+        J = f"{p.cost:8.4f}" if p.found else f"{'-':>8}"
+        X = _xyz(p.position) if p.found else "-"
+        mark = "  <- selected" if p.index == result.best_index else ""
+        lines.append(f"{p.index + 1:>3} {e.xc:8.2f} {e.yc:8.2f} {p.status:<14} {J}  {X:<28}{mark}")
+    if result.best is None:
+        lines.append(f"no cone selected: {result.message}")
+    return "\n".join(lines)
+
+
+def _xyz(x) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in x) + ")"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,10 +301,53 @@ def build_parser() -> argparse.ArgumentParser:
         help="grayscale intensity (the paper's) or clutter-penalised intensity",
     )
     det.set_defaults(func=_detect)
+    plan = sub.add_parser(
+        "plan",
+        help="detect the bright regions of an image and plan the host position (exit 1: no cone)",
+    )
+    plan.add_argument("image", help="the camera frame (PNG or JPEG)")
+    plan.add_argument(
+        "--camera",
+        default="1,50,50,128,128",
+        metavar="F,SX,SY,OX,OY[,SKEW]",
+        help="intrinsics of eq. (6) (default the paper's Table 2: 1,50,50,128,128); "
+        "a calibrated camera is 1,fx,fy,cx,cy",
+    )
+    plan.add_argument(
+        "--pose",
+        metavar="YAW,PITCH,X,Y,Z | R11,...,R33,X,Y,Z",
+        help="camera pose: yaw and pitch [deg] of a level camera and its position [m], "
+        "or the world-to-camera rotation (9, row-major) and position (default R = I at 0)",
+    )
+    plan.add_argument(
+        "--look-at", metavar="X,Y,Z", help="turn the (level) camera to look at this point [m]"
+    )
+    plan.add_argument("--host", metavar="X,Y,Z", help="host position [m] (default the camera's)")
+    plan.add_argument("--threat", metavar="X,Y,Z", required=True, help="threat position [m]")
+    plan.add_argument(
+        "--velocity", metavar="VX,VY,VZ", default="0,0,0", help="threat velocity [m/s]"
+    )
+    plan.add_argument("--dt", type=float, default=1.0, help="prediction step ΔT [s] (default 1)")
+    plan.add_argument(
+        "--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4", help="eq. (8)"
+    )
+    plan.add_argument("--background-range", type=float, default=1000.0, help="λ [m] (default 1000)")
+    plan.add_argument(
+        "--min-standoff", type=float, default=5.0, help="minimum distance to the threat [m]"
+    )
+    plan.add_argument(
+        "--threshold", type=float, default=128.0, help="score a pixel needs (0-255; default 128)"
+    )
+    plan.add_argument("--method", choices=("moments", "canny"), default="moments")
+    plan.add_argument("--metric", choices=("intensity", "clutter"), default="intensity")
+    plan.add_argument("--json", action="store_true", help="print the plan as JSON")
+    plan.set_defaults(func=_plan)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``conic-planner``: 0 on success, 1 when there is no result (a selection
+    that differs, no usable cone), 2 on bad input."""
     parser = build_parser()
     args = parser.parse_args(argv)
     return int(args.func(args))

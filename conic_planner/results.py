@@ -101,7 +101,7 @@ class ConePlan:
     @property
     def verified(self) -> bool:
         """True when the position was checked to lie in its cone (in NumPy)."""
-        return (
+        return bool(
             self.found
             and self.cone_margin is not None
             and self.cone_margin >= -self.cone.margin_tolerance(self.position)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conic_planner import Camera, Ellipse
+from conic_planner import Camera, Ellipse, GeometryError
 from conic_planner.scenarios import random_camera
 
 
@@ -44,3 +44,40 @@ def test_with_pose_and_equality():
     for array in (cam.R, cam.position, cam.K, cam.K_inv):
         with pytest.raises(ValueError, match="read-only"):
             array[0] = 2.0  # a Camera cannot be changed behind the planner's back
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_looking_at_points_the_axis_and_stays_level(seed):
+    rng = np.random.default_rng(60 + seed)
+    cam = random_camera(rng)
+    target = cam.position + rng.normal(0, 50, 3)
+    up = rng.normal(size=3)
+    turned = cam.looking_at(target, up=up)
+    # Same position and intrinsics; a proper rotation.
+    np.testing.assert_array_equal(turned.position, cam.position)
+    np.testing.assert_array_equal(turned.K, cam.K)
+    np.testing.assert_allclose(turned.R @ turned.R.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(turned.R) == pytest.approx(1.0, abs=1e-12)
+    # The optical axis passes through the target: it projects onto the principal point.
+    np.testing.assert_allclose(turned.project(target), [cam.ox, cam.oy], atol=1e-9)
+    # Level: the camera's x-axis (image right) is orthogonal to up, and image-up
+    # (−y) leans towards up.
+    assert abs(turned.R[0] @ up) < 1e-12 * np.linalg.norm(up)
+    assert -turned.R[1] @ up > 0
+
+
+def test_looking_at_default_up_is_image_up_of_the_identity_pose():
+    cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
+    np.testing.assert_allclose(cam.looking_at([0, 0, 10]).R, np.eye(3), atol=1e-15)
+    # A point above (world −Y) the axis appears above the principal point (smaller row).
+    assert cam.looking_at([0, 0, 10]).project([0, -1, 10])[1] < 128
+
+
+def test_looking_at_refuses_degenerate_targets():
+    cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0, position=[1, 2, 3])
+    with pytest.raises(GeometryError, match="is at the camera's position"):
+        cam.looking_at([1, 2, 3])
+    with pytest.raises(GeometryError, match="straight along up"):
+        cam.looking_at([1, -5, 3])
+    with pytest.raises(GeometryError, match="straight along up"):
+        cam.looking_at([1, 9, 3])

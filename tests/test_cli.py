@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from conic_planner import paper
 from conic_planner.cli import main
 
@@ -90,3 +92,93 @@ def test_detect_reports_bad_files(tmp_path, capsys):
     for path, message in cases.items():
         assert main(["detect", path]) == 2
         assert message in capsys.readouterr().err
+
+
+# -- conic-planner plan ------------------------------------------------------------
+
+
+def test_plan_prints_the_selection_and_exits_zero(tmp_path, capsys):
+    image = _write(tmp_path / "b.png", paper.scene_image("B"))
+    assert main(["plan", image, "--threat", "0,0,50", "--velocity", "0,-5,2"]) == 0
+    out = capsys.readouterr().out
+    assert "2 ellipse(s)" in out and "<- selected" in out
+
+
+def test_plan_json_matches_the_python_api(tmp_path, capsys):
+    import json
+
+    from conic_planner import Planner, detect_ellipses
+
+    image = _write(tmp_path / "b.png", paper.scene_image("B"))
+    assert main(["plan", image, "--threat", "0,0,50", "--velocity", "0,-5,2", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    planner = Planner(paper.CAMERA, 1000.0)
+    ref = planner.plan(detect_ellipses(paper.scene_image("B")), None, [0, 0, 50], [0, -5, 2], 1.0)
+    assert got["best_index"] == ref.best_index == 0
+    assert got["position"] == ref.position.tolist()
+    assert [c["status"] for c in got["cones"]] == ["optimal", "optimal"]
+
+
+def test_plan_with_a_pose_and_a_look_at(tmp_path, capsys):
+    import json
+
+    image = _write(tmp_path / "b.png", paper.scene_image("B"))
+    # A level camera at (5, 0, 0) turned to the threat: the same as the Python API.
+    args = ["plan", image, "--threat", "0,0,50", "--pose", "0,0,5,0,0", "--look-at", "0,0,50"]
+    assert main([*args, "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    from conic_planner import Planner, detect_ellipses
+
+    cam = paper.CAMERA.with_pose(position=[5, 0, 0]).looking_at([0, 0, 50])
+    ref = Planner(cam, 1000.0).plan(
+        detect_ellipses(paper.scene_image("B")), None, [0, 0, 50], [0, 0, 0], 1.0
+    )
+    assert got["position"] == ref.position.tolist()
+    # Twelve numbers: the rotation row-major, then the position.
+    R = ",".join(str(v) for v in np.eye(3).ravel())
+    assert main(["plan", image, "--threat", "0,0,50", "--pose", R + ",0,0,0"]) == 0
+
+
+def test_plan_exit_codes(tmp_path, capsys):
+    black = _write(tmp_path / "black.png", np.zeros((64, 64), np.uint8))
+    assert main(["plan", black, "--threat", "0,0,50"]) == 1  # no bright region: no cone
+    assert "no cone selected" in capsys.readouterr().out
+    image = _write(tmp_path / "b.png", paper.scene_image("B"))
+    for bad in (
+        ["--threat", "0,0,-50"],  # behind the camera
+        ["--threat", "0,0"],
+        ["--threat", "0,0,50", "--camera", "1,2"],
+        ["--threat", "0,0,50", "--weights", "a,b,c,d"],
+        ["--threat", "0,0,50", "--background-range", "-1"],
+        ["--threat", "0,0,50", "--look-at", "0,0,0"],  # at the camera
+    ):
+        assert main(["plan", image, *bad]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and err.count("\n") == 1
+    assert main(["plan", str(tmp_path / "missing.png"), "--threat", "0,0,50"]) == 2
+
+
+def test_detect_refuses_overlay_paths_it_cannot_write(tmp_path, capsys):
+    image = _write(tmp_path / "b.png", paper.scene_image("B"))
+    assert main(["detect", image, "--overlay", str(tmp_path / "o.xyz")]) == 2
+    assert "unknown image extension .xyz" in capsys.readouterr().err
+    assert main(["detect", image, "--overlay", str(tmp_path / "no" / "o.png")]) == 2
+    assert "no such directory" in capsys.readouterr().err
+    assert not (tmp_path / "o.xyz").exists()
+
+
+def test_start_up_loads_no_heavy_module():
+    code = (
+        "import sys, conic_planner; "
+        "print(sorted(m for m in ('cv2', 'cvxpy', 'scipy', 'matplotlib') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    # Detection loads OpenCV, not cvxpy.
+    code = (
+        "import sys, numpy as np, conic_planner as c; "
+        "c.detect_ellipses(np.zeros((8, 8), np.uint8)); "
+        "print('cv2' in sys.modules, 'cvxpy' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "False"]
