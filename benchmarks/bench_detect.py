@@ -1,21 +1,47 @@
-"""Detection speed: ``python benchmarks/bench_detect.py``.
+"""Detection speed beside the OpenCV floor: ``python benchmarks/bench_detect.py``.
 
-Targets (issue #3), on the project's 2-core machine: median detection ≤ 1 ms on a
-256 × 256 frame and ≤ 15 ms on a 1920 × 1080 frame with 4 regions. All timings are
-taken in this one run, on the same images, side by side; the paper's Canny route
-is timed on the same frames for comparison.
+Every frame is timed in this one run for ``detect_ellipses`` (the moments method)
+and, on the same image, for the lean OpenCV floor: ``cv2.threshold`` +
+``cv2.findContours`` + ``cv2.moments`` of each contour. Targets (issue #7), on the
+project's 2-core machine:
+
+- uniform noise (0–255, threshold 128): ≤ 10 ms at 256² and ≤ 150 ms at 1920×1080;
+- Scene B (256²) ≤ 0.6 ms and 1920×1080 with 4 regions ≤ 5 ms, i.e. within 10×
+  and 6× of the floor;
+- a cluttered frame with ``max_regions=4`` costs about what its best regions cost.
+
+The paper's Canny route is timed on the regular frames for comparison. Every
+target missed is named on its line and again at the end.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import cv2
 import numpy as np
 from _timing import median_s
 
 from conic_planner import Ellipse, detect_ellipses, paper
 from conic_planner.synthetic import render_ellipses
 
+PHOTOS = Path(__file__).resolve().parents[1] / "tests" / "data" / "photos"
+
+
+def u8(img):
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def opencv_floor(img):
+    """The least a detector can do: threshold, outer contours, their moments."""
+    gray = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    _, mask = cv2.threshold(gray, 127, 255, cv2.THRESH_BINARY)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return [cv2.moments(c) for c in contours]
+
 
 def frames():
+    rng = np.random.default_rng(0)
     four_hd = [
         Ellipse(400, 300, 150, 90, 20, 240),
         Ellipse(1400, 250, 200, 120, -30, 250),
@@ -28,27 +54,107 @@ def frames():
         Ellipse(60, 190, 25, 20, 60, 220),
         Ellipse(190, 190, 35, 15, 5, 230),
     ]
-
-    def u8(img):
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
-
-    return [
-        ("256x256, Scene B (2 regions)", paper.scene_image("B"), 1.0, 400),
-        ("256x256, 4 regions", u8(render_ellipses((256, 256), four_small, 30.0)), 1.0, 400),
-        ("1920x1080, 4 regions", u8(render_ellipses((1080, 1920), four_hd, 30.0)), 15.0, 60),
+    clutter = [
+        Ellipse(
+            rng.uniform(20, 1900),
+            rng.uniform(20, 1060),
+            a,
+            rng.uniform(3, a),
+            rng.uniform(-90, 90),
+            230,
+        )
+        for a in rng.uniform(4, 30, 400)
     ]
+    out = [
+        # name, image, target [ms], floor factor, kwargs, repeats
+        ("256x256, Scene B (2 regions)", paper.scene_image("B"), 0.6, 10.0, {}, 300),
+        (
+            "256x256, 4 regions",
+            u8(render_ellipses((256, 256), four_small, 30.0)),
+            None,
+            None,
+            {},
+            300,
+        ),
+        (
+            "1920x1080, 4 regions",
+            u8(render_ellipses((1080, 1920), four_hd, 30.0)),
+            5.0,
+            6.0,
+            {},
+            40,
+        ),
+        (
+            "256x256, uniform noise",
+            rng.integers(0, 256, (256, 256)).astype(np.uint8),
+            10.0,
+            None,
+            {},
+            40,
+        ),
+        (
+            "1920x1080, uniform noise",
+            rng.integers(0, 256, (1080, 1920)).astype(np.uint8),
+            150.0,
+            None,
+            {},
+            5,
+        ),
+        (
+            "1920x1080, 400 regions",
+            u8(render_ellipses((1080, 1920), clutter, 20.0)),
+            None,
+            None,
+            {},
+            5,
+        ),
+        ("  the same, max_regions=4", None, None, None, {"max_regions": 4}, 5),
+    ]
+    for path in sorted(PHOTOS.glob("*.*g")):
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        out.append(
+            (
+                f"photo {path.stem} {img.shape[1]}x{img.shape[0]}",
+                img,
+                None,
+                None,
+                {"color_order": "bgr"},
+                5,
+            )
+        )
+    return out
 
 
 def main() -> int:
-    print(f"{'frame':<30}{'moments':>11}{'target':>9}{'target/ours':>13}{'canny':>10}")
-    ok = True
-    for name, img, target, repeat in frames():
-        ours = 1e3 * median_s(lambda img=img: detect_ellipses(img), repeat)
-        canny = 1e3 * median_s(lambda img=img: detect_ellipses(img, method="canny"), repeat)
-        ok &= ours <= target
-        print(f"{name:<30}{ours:9.3f}ms{target:7.1f}ms{target / ours:12.2f}x{canny:8.3f}ms")
-    print("all targets met" if ok else "a target was missed")
-    return 0 if ok else 1
+    print(f"{'frame':<32}{'moments':>11}{'floor':>10}{'x floor':>9}{'canny':>11}  target")
+    missed = []
+    last = None
+    for name, img, target, factor, kwargs, repeat in frames():
+        img = last if img is None else img
+        last = img
+        ours = 1e3 * median_s(lambda img=img, kw=kwargs: detect_ellipses(img, **kw), repeat)
+        floor = 1e3 * median_s(lambda img=img: opencv_floor(img), repeat)
+        canny = ""
+        if "noise" not in name and "photo" not in name:
+            t = 1e3 * median_s(
+                lambda img=img, kw=kwargs: detect_ellipses(img, method="canny", **kw), repeat
+            )
+            canny = f"{t:8.3f}ms"
+        mark = ""
+        if target is not None:
+            ok = ours <= target
+            mark = f"≤ {target:g} ms: " + ("met" if ok else f"MISSED: {name}")
+            if factor is not None:
+                mark += f"; ≤ {factor:g}x floor: " + ("met" if ours <= factor * floor else "MISSED")
+                ok &= ours <= factor * floor
+            if not ok:
+                missed.append(name)
+        print(f"{name:<32}{ours:9.3f}ms{floor:8.3f}ms{ours / floor:8.1f}x{canny:>11}  {mark}")
+    if missed:
+        print("targets missed: " + "; ".join(missed))
+        return 1
+    print("all targets met")
+    return 0
 
 
 if __name__ == "__main__":

@@ -88,13 +88,9 @@ def label_regions(
     over the whole frame is made beyond the threshold and the contours.
     """
     mask8 = threshold_mask(score, threshold)
-    contours, hierarchy = cv2.findContours(mask8, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-    if not contours:
-        return []
-    outer = [n for n in range(len(contours)) if hierarchy[0, n, 3] < 0]
+    contours, _ = cv2.findContours(mask8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     candidates = []
-    for n in outer:
-        c = contours[n]
+    for c in contours:
         bbox = cv2.boundingRect(c)
         if bbox[2] * bbox[3] < min_area:
             continue  # the region lies inside its box: it is smaller still
