@@ -423,10 +423,16 @@ def _into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) -
     """
     if outcome.X is None:
         return outcome
-    Y = outcome.X - cone.apex
-    nY = float(cone.normal @ Y)
-    w = cone.soc_matrix @ Y
-    wn = math.sqrt(float(w @ w))
+    a = cone.apex.tolist()
+    Y = [x - c for x, c in zip(outcome.X.tolist(), a, strict=True)]
+    n = cone.normal.tolist()
+    H = cone.soc_matrix.ravel().tolist()
+    nY = n[0] * Y[0] + n[1] * Y[1] + n[2] * Y[2]
+    w0 = H[0] * Y[0] + H[1] * Y[1] + H[2] * Y[2]
+    w1 = H[3] * Y[0] + H[4] * Y[1] + H[5] * Y[2]
+    wn = math.sqrt(w0 * w0 + w1 * w1)
+    if -nY - wn >= 0.0 and -nY >= min_standoff:
+        return outcome  # the usual case: in its cone and past the stand-off
     if nY >= 0.0:
         return _inaccurate(outcome, "Clarabel's point lies on the far side of the apex")
     if -nY - wn < 0.0:
@@ -435,17 +441,20 @@ def _into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) -
             return _inaccurate(
                 outcome, f"Clarabel's point lies outside its cone by ‖u‖ − 1 = {u_norm - 1:.2g}"
             )
-        v = nY / cone.plane_distance
-        u = w / (cone.plane_distance * v)
-        Y = Y - v * (cone.directrix @ (u - u / u_norm * (1.0 - 1e-12)))
+        D = cone.plane_distance
+        v = nY / D
+        keep = (1.0 - 1e-12) / u_norm
+        du0, du1 = w0 / (D * v) * (1.0 - keep), w1 / (D * v) * (1.0 - keep)
+        M = cone.directrix.tolist()
+        Y = [Y[r] - v * (M[r][0] * du0 + M[r][1] * du1) for r in range(3)]
     if -nY < min_standoff:
         stretch = min_standoff / -nY
         if stretch - 1.0 > 1e-6:
             return _inaccurate(
                 outcome, f"Clarabel's point misses the stand-off by {stretch - 1:.2g}"
             )
-        Y = Y * (stretch * (1.0 + 1e-12))
-    return replace(outcome, X=cone.apex + Y)
+        Y = [y * stretch * (1.0 + 1e-12) for y in Y]
+    return replace(outcome, X=np.array([a[0] + Y[0], a[1] + Y[1], a[2] + Y[2]]))
 
 
 def _inaccurate(outcome: SolveOutcome, message: str) -> SolveOutcome:

@@ -14,7 +14,18 @@ from numpy.typing import NDArray
 
 from .ellipse import Ellipse
 
-__all__ = ["cone_surface", "draw_ellipses", "overlay_ellipses", "plot_plan_3d"]
+__all__ = [
+    "CONE_COLORS",
+    "cone_surface",
+    "draw_ellipses",
+    "overlay_ellipses",
+    "plot_geometry",
+    "plot_plan_3d",
+    "set_equal_3d",
+]
+
+#: One colour per cone index, the same in every figure.
+CONE_COLORS = ("tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
 
 
 def overlay_ellipses(
@@ -85,10 +96,9 @@ def cone_surface(cone, v_min: float = -0.08, n_u: int = 60, n_v: int = 8):
 
 def plot_plan_3d(ax, result, host, threat, v_min: float = -0.08) -> None:
     """Figs. 3 and 6: each cone, the host, the threat and the chosen position."""
-    colors = ["tab:green", "tab:blue", "tab:orange", "tab:purple"]
     for i, plan in enumerate(result.cones):
         X, Y, Z = cone_surface(plan.cone, v_min)
-        c = colors[i % len(colors)]
+        c = CONE_COLORS[i % len(CONE_COLORS)]
         ax.plot_wireframe(X, Y, Z, color=c, alpha=0.35, linewidth=0.6)
         if plan.found:
             ax.scatter(*plan.position, color=c, s=40, marker="o", label=f"cone {i + 1} optimum")
@@ -102,3 +112,60 @@ def plot_plan_3d(ax, result, host, threat, v_min: float = -0.08) -> None:
     ax.set_ylabel("Y [m]")
     ax.set_zlabel("Z [m]")
     ax.legend(loc="upper left", fontsize=8)
+    set_equal_3d(ax)
+
+
+def set_equal_3d(ax) -> None:
+    """Equal scales on the three axes of a matplotlib 3-D axis (a cone looks like
+    a cone), about the middle of what is drawn."""
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    middle = limits.mean(axis=1)
+    half = 0.5 * float(np.max(limits[:, 1] - limits[:, 0]))
+    ax.set_xlim3d(middle[0] - half, middle[0] + half)
+    ax.set_ylim3d(middle[1] - half, middle[1] + half)
+    ax.set_zlim3d(middle[2] - half, middle[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+
+
+def plot_geometry(ax, camera, cone, plan=None, image_size=(256, 256), depth=None) -> None:
+    """The paper's geometry (Figs. 3–4) on a 3-D axis: the camera and its view
+    frustum, the background plane at λ with the world ellipse, the threat (the
+    cone's apex) and the cone of host positions behind it, and a planned position.
+
+    Args:
+        ax: A matplotlib 3-D axis.
+        camera: The :class:`~conic_planner.Camera`.
+        cone: The :class:`~conic_planner.EllipticCone` (its apex is the threat).
+        plan: Optionally a :class:`~conic_planner.ConePlan` of that cone.
+        image_size: ``(width, height)`` of the image [pixels], for the frustum.
+        depth: How far to draw the frustum [m]; default the background range λ.
+    """
+    lam = cone.background_range
+    depth = lam if depth is None else depth
+    w, h = image_size
+    corners = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1], [0, 0]], float)
+    far = camera.backproject(corners, depth)
+    for p in far[:4]:
+        ax.plot(*np.vstack([camera.position, p]).T, color="0.6", lw=0.7)
+    ax.plot(*far.T, color="0.4", lw=1.0, label="background plane (depth λ)")
+    t = np.linspace(0, 2 * np.pi, 100)
+    rim = cone.center + np.stack([np.cos(t), np.sin(t)], axis=1) @ cone.directrix.T
+    ax.plot(*rim.T, color=CONE_COLORS[0], lw=2, label="bright region (world ellipse)")
+    v_far = -1.2 * np.linalg.norm(cone.apex - camera.position) / np.linalg.norm(cone.axis)
+    X, Y, Z = cone_surface(cone, v_far, n_v=6)
+    ax.plot_wireframe(X, Y, Z, color=CONE_COLORS[0], alpha=0.35, linewidth=0.6)
+    ax.plot(
+        *np.vstack([rim[0], cone.apex, cone.apex + v_far * (rim[0] - cone.apex)]).T,
+        color=CONE_COLORS[0],
+        lw=0.8,
+        alpha=0.6,
+    )
+    ax.scatter(*camera.position, color="k", marker="^", s=50, label="camera / host")
+    ax.scatter(*cone.apex, color="k", marker="o", s=50, label="threat (cone apex)")
+    if plan is not None and plan.found:
+        ax.scatter(*plan.position, color="red", marker="*", s=140, label="planned position")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_zlabel("Z [m]")
+    ax.legend(loc="upper left", fontsize=8)
+    set_equal_3d(ax)
