@@ -67,14 +67,19 @@ def overlay_ellipses(
 
 
 def draw_ellipses(
-    ax, ellipses: Sequence[Ellipse], color="tab:red", label=True, linestyle="-"
+    ax, ellipses: Sequence[Ellipse], color=None, label=True, linestyle="-", lw=1.5
 ) -> None:
-    """Outline pixel ellipses on a matplotlib image axis (y down)."""
+    """Outline pixel ellipses on a matplotlib image axis (y down).
+
+    ``color=None`` gives ellipse i the colour of cone i (:data:`CONE_COLORS`), as in
+    :func:`plot_plan_3d`.
+    """
     for i, e in enumerate(ellipses):
         pts = e.boundary(200)
-        ax.plot(*np.vstack([pts, pts[:1]]).T, color=color, lw=1.5, ls=linestyle)
+        c = CONE_COLORS[i % len(CONE_COLORS)] if color is None else color
+        ax.plot(*np.vstack([pts, pts[:1]]).T, color=c, lw=lw, ls=linestyle)
         if label:
-            ax.text(e.xc, e.yc, str(i + 1), color=color, ha="center", va="center")
+            ax.text(e.xc, e.yc, str(i + 1), color=c, ha="center", va="center")
 
 
 def cone_surface(cone, v_min: float = -0.08, n_u: int = 60, n_v: int = 8):

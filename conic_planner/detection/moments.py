@@ -30,10 +30,10 @@ __all__ = ["SHARP_EDGE_RESIDUAL", "MomentFit", "is_region_ellipse", "moment_fit"
 _KERNEL = np.ones((3, 3), np.uint8)
 
 #: Largest RMS coverage residual of the edge band for a sharp-edged region. The
-#: predicted coverage is a one-pixel linear ramp across the fitted boundary; an
-#: exact-coverage step fits it to about 0.05 (the ramp is exact for an edge along
-#: a pixel axis and off by up to 0.125 at 45°), σ = 6 noise on a contrast of 100
-#: adds 0.06; a Gaussian edge of σ ≥ 2 px leaves 0.2 or more.
+#: predicted coverage is a one-pixel linear ramp across the fitted boundary. On 30
+#: random exact-coverage ellipses (semi-axes 4–50 px) the residual stays below
+#: 0.03, and below 0.06 with σ = 6 noise; on 30 Gaussian blobs (σ 2–14 px) it is
+#: 0.34 or more. 0.12 lies between, with room for dimmer, noisier regions.
 SHARP_EDGE_RESIDUAL = 0.12
 
 #: Contrast below which a region is not a fit candidate: the region's level must
