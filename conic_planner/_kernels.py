@@ -16,7 +16,13 @@ if TYPE_CHECKING:
     from .cone import ConeBatch
     from .costs import References, Weights
 
-__all__ = ["cone_problem_data", "cost_term_values", "cross_speed", "soc_margin"]
+__all__ = [
+    "axis_parameter",
+    "cone_problem_data",
+    "cost_term_values",
+    "cross_speed",
+    "soc_margin",
+]
 
 
 def cross_speed(axis, velocity) -> float:
@@ -57,6 +63,13 @@ def cost_term_values(
         gap = background_range - math.sqrt(dx * dx + dy * dy + dz * dz)
         rate = background_range / gap * transverse_speed / refs.v_ref if gap > 0 else math.inf
     return proximity, robustness, rate, (refs.I_ref - intensity) / refs.I_ref
+
+
+def axis_parameter(d, Y, v_max: float) -> float:
+    """The v of the point of the axis ray ``{X̂t + v d}`` nearest ``X̂t + Y``, at most
+    ``v_max`` (§III.E; ``v_max = −σ/D`` keeps the stand-off)."""
+    v = (d[0] * Y[0] + d[1] * Y[1] + d[2] * Y[2]) / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    return min(v_max, v)
 
 
 def soc_margin(H, n, Y) -> float:

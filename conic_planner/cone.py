@@ -33,6 +33,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._kernels import axis_parameter
 from ._validation import MAX_COORDINATE, MAX_RANGE, MIN_RANGE, as_in_range, as_points, as_vector
 from .camera import Camera
 from .ellipse import Ellipse
@@ -382,9 +383,8 @@ class EllipticCone:
         """The v of the point of the axis ray nearest ``X`` (§III.E), at most
         :meth:`standoff_parameter` so that the point keeps the stand-off."""
         X = as_vector("X", X, 3, GeometryError)
-        d = self.axis
-        v = float(d @ (X - self.apex)) / float(d @ d)
-        return min(self.standoff_parameter(min_standoff), v)
+        Y = (X - self.apex).tolist()
+        return axis_parameter(self.axis.tolist(), Y, self.standoff_parameter(min_standoff))
 
     def nearest_axis_point(self, X: ArrayLike, min_standoff: float = 0.0) -> NDArray[np.float64]:
         """Nearest point to ``X`` on the axis ray ``{X̂t + v d : v ≤ −σ/D}`` (§III.E) [m]."""

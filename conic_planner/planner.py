@@ -24,7 +24,13 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._kernels import cone_problem_data, cost_term_values, cross_speed, soc_margin
+from ._kernels import (
+    axis_parameter,
+    cone_problem_data,
+    cost_term_values,
+    cross_speed,
+    soc_margin,
+)
 from ._validation import (
     MAX_COORDINATE,
     MAX_DT,
@@ -296,7 +302,9 @@ class Planner:
 
     # -- internals ------------------------------------------------------------------
 
-    def _solve_cone(self, solver, batch, i, host_t, threat_t, speed, with_rate) -> SolveOutcome:
+    def _solve_cone(
+        self, solver, batch, i, host_t, threat_t, transverse, with_rate
+    ) -> SolveOutcome:
         """Cone ``i``'s SOCP through Clarabel (see :mod:`conic_planner.solver`).
 
         Lengths are scaled by ``L = ‖Xh − X̂t‖``. A host far from a cone whose
@@ -312,7 +320,7 @@ class Planner:
                 i,
                 host_t,
                 threat_t,
-                speed,
+                transverse,
                 self.weights,
                 self.refs,
                 self.min_standoff,
@@ -360,8 +368,8 @@ class Planner:
         n0, n1, n2 = n
         sigma, lam, refs = self.min_standoff, batch.background_range, self.refs
         host_t, threat_t = tuple(host.tolist()), tuple(threat.tolist())
-        speed = cross_speed(n, velocity)  # ‖vt‖ sin φ, eq. (11)
-        with_rate = rate_term_present(self.weights, speed)
+        transverse = cross_speed(n, velocity)  # ‖vt‖ sin φ, eq. (11)
+        with_rate = rate_term_present(self.weights, transverse)
         solver = self._solvers[with_rate]
         yh = (host_t[0] - a0, host_t[1] - a1, host_t[2] - a2)
         v_standoff = -sigma / D
@@ -373,11 +381,12 @@ class Planner:
             if inside:
                 # §III.E: the nearest axis point, v ≤ −σ/D (the stand-off).
                 d0, d1, d2 = batch.axes[i]
-                v = (d0 * yh[0] + d1 * yh[1] + d2 * yh[2]) / (d0 * d0 + d1 * d1 + d2 * d2)
-                v = min(v_standoff, v)
+                v = axis_parameter(batch.axes[i], yh, v_standoff)
                 X = (a0 + v * d0, a1 + v * d1, a2 + v * d2)
             else:
-                outcome = self._solve_cone(solver, batch, i, host_t, threat_t, speed, with_rate)
+                outcome = self._solve_cone(
+                    solver, batch, i, host_t, threat_t, transverse, with_rate
+                )
                 X = None if outcome.X is None else tuple(outcome.X.tolist())
             found.append((i, inside, X, outcome))
         share = (time.perf_counter() - t_start) / k
@@ -395,7 +404,7 @@ class Planner:
                     batch.equivalent_radii[i],
                     batch.intensities[i],
                     lam,
-                    speed,
+                    transverse,
                     refs,
                 )
                 cost = weighted_total(self.weights, terms)
