@@ -82,6 +82,7 @@ def check_ellipses(ellipses: object) -> list[Ellipse]:
     return items
 
 
+@dataclass(slots=True, eq=False)
 class ConeBatch:
     """The cones of k ellipses that share one camera, λ and apex.
 
@@ -102,28 +103,15 @@ class ConeBatch:
         intensities: Per cone, the region's score.
     """
 
-    __slots__ = (
-        "apex",
-        "axes",
-        "background_range",
-        "cones",
-        "equivalent_radii",
-        "intensities",
-        "normal",
-        "plane_distance",
-        "soc_rows",
-    )
-
-    def __init__(self, cones, apex, normal, lam, D, soc_rows, axes, radii, intensities):
-        self.cones = cones
-        self.apex = apex
-        self.normal = normal
-        self.background_range = lam
-        self.plane_distance = D
-        self.soc_rows = soc_rows
-        self.axes = axes
-        self.equivalent_radii = radii
-        self.intensities = intensities
+    cones: list[EllipticCone]
+    apex: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    background_range: float
+    plane_distance: float
+    soc_rows: list[tuple[float, ...]]
+    axes: list[tuple[float, float, float]]
+    equivalent_radii: list[float]
+    intensities: list[float]
 
     @classmethod
     def build(

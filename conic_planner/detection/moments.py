@@ -17,6 +17,7 @@ detector then falls back to the inscribed ellipse of the thresholded region.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -44,6 +45,7 @@ MIN_CONTRAST = 1.0
 MIN_RING = 8
 
 
+@dataclass(frozen=True)
 class MomentFit:
     """A moment fit (ROI coordinates) with what the detector checks of it, all
     from one evaluation of eq. (4)'s quadratic form ℓ over the ROI.
@@ -60,12 +62,11 @@ class MomentFit:
         inside: ``(n, n_pass)`` of the pixel centres with ``ℓ ≤ 1``.
     """
 
-    def __init__(self, ellipse, residual, core, grown_hold, inside):
-        self.ellipse = ellipse
-        self.residual = residual
-        self.core = core
-        self.grown_hold = grown_hold
-        self.inside = inside
+    ellipse: Ellipse
+    residual: float
+    core: tuple[int, int, float]
+    grown_hold: int
+    inside: tuple[int, int]
 
     @property
     def sharp(self) -> bool:
