@@ -1,0 +1,316 @@
+"""The threat's state: a constant-velocity Kalman filter (§II.B, §III.E).
+
+The paper assumes the host tracks the threat with "a Kalman filter with a constant
+velocity model" and knows the threat's pixel and range (§II.B); the cone apex is
+the predicted threat ``X̂t = Xt + ΔT vt`` (eq. (12)). :class:`ThreatFilter` is that
+filter, with filterpy's names (``x``, ``P``, ``F``, ``Q``, ``H``, ``R``,
+``predict``/``update``, ``x_prior``/``x_post``) on 1-D arrays, and
+:func:`measurement_from_pixel` turns a pixel and a range into the filter's world
+measurement and its covariance.
+
+State ``x = [X, Y, Z, vx, vy, vz]`` [m, m/s] in world coordinates. Per axis the
+model is the discretised constant-velocity one with white-noise acceleration of
+standard deviation ``accel_std``:
+
+.. math::
+
+    F = \\begin{bmatrix} I & Δt\\,I \\\\ 0 & I \\end{bmatrix}, \\qquad
+    Q = σ_a^2 \\begin{bmatrix} Δt^4/4\\,I & Δt^3/2\\,I \\\\ Δt^3/2\\,I & Δt^2\\,I
+    \\end{bmatrix}, \\qquad H = [I\\ 0],
+
+which is filterpy's ``Q_discrete_white_noise(dim=2, dt, var=σ_a², block_size=3,
+order_by_dim=False)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import (
+    MAX_COORDINATE,
+    MAX_DT,
+    as_in_range,
+    as_points,
+    as_positive,
+    as_vector,
+)
+from .camera import Camera
+from .exceptions import InputError
+
+__all__ = ["FilterUpdate", "ThreatFilter", "chi2_quantile_3", "measurement_from_pixel"]
+
+
+def _chi2_cdf_3(x: float) -> float:
+    """The chi-square CDF with 3 degrees of freedom, in closed form."""
+    if x <= 0.0:
+        return 0.0
+    return math.erf(math.sqrt(x / 2.0)) - math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
+
+
+def chi2_quantile_3(probability: float) -> float:
+    """The ``probability`` quantile of the chi-square distribution with 3 degrees of
+    freedom (bisection on the closed-form CDF, to 10⁻¹² relative).
+
+    >>> round(chi2_quantile_3(0.95), 4)
+    7.8147
+    """
+    p = as_in_range("probability", probability, 0.0, 1.0)
+    if not 0.0 < p < 1.0:
+        raise InputError(f"probability must lie strictly between 0 and 1, got {p:g}")
+    lo, hi = 0.0, 10.0
+    while _chi2_cdf_3(hi) < p:
+        hi *= 2.0
+    while hi - lo > 1e-12 * hi:
+        mid = 0.5 * (lo + hi)
+        if _chi2_cdf_3(mid) < p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _covariance(name: str, value: ArrayLike, dim: int) -> NDArray[np.float64]:
+    """A finite, symmetric positive definite ``dim × dim`` covariance, or raise."""
+    arr = as_points(name, value, dim)
+    if arr.shape != (dim, dim):
+        raise InputError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
+    if not np.allclose(arr, arr.T, rtol=1e-9, atol=1e-12 * float(np.abs(arr).max() or 1.0)):
+        raise InputError(f"{name} must be symmetric")
+    try:
+        np.linalg.cholesky(arr)
+    except np.linalg.LinAlgError as exn:
+        raise InputError(f"{name} must be positive definite") from exn
+    return arr
+
+
+@dataclass(frozen=True)
+class FilterUpdate:
+    """What one :meth:`ThreatFilter.update` did.
+
+    Attributes:
+        accepted: Whether the measurement changed the state (False when it was
+            gated out, or when there was none).
+        initialised: Whether this update initialised the filter.
+        nis: The normalised innovation squared ``yᵀ S⁻¹ y`` (None when there was
+            no innovation: no measurement, or the initialising one).
+        reason: Why the measurement was not used ("" when it was).
+    """
+
+    accepted: bool
+    initialised: bool = False
+    nis: float | None = None
+    reason: str = ""
+
+
+class ThreatFilter:
+    """Constant-velocity Kalman filter of the threat (§II.B, §III.E).
+
+    Args:
+        accel_std: σ_a, the white-noise acceleration's standard deviation [m/s²],
+            > 0: how far the threat may depart from constant velocity.
+        measurement_std: Standard deviation of each position measurement
+            component [m], > 0; the default ``R = measurement_std² I`` of
+            :meth:`update` (each call may pass its own R, e.g. from
+            :func:`measurement_from_pixel`).
+        initial_velocity_std: Standard deviation of the velocity at the first
+            update [m/s], > 0 (the velocity starts at zero).
+        gate: Optional probability in (0, 1): a measurement whose NIS exceeds the
+            chi-square quantile of ``gate`` (3 degrees of freedom) is rejected,
+            reported and leaves the state unchanged. None: no gate.
+
+    Attributes follow filterpy: ``x`` (6,), ``P`` (6, 6), ``F``, ``Q`` (of the last
+    :meth:`predict`), ``H`` (3, 6), ``R`` (3, 3), ``x_prior``/``P_prior`` and
+    ``x_post``/``P_post``, ``y`` and ``S`` (the last innovation and its
+    covariance).
+
+    Example:
+        >>> f = ThreatFilter(accel_std=1.0, measurement_std=0.5, initial_velocity_std=10.0)
+        >>> f.update([0.0, 0.0, 50.0]).initialised
+        True
+        >>> f.predict(0.1); f.update([0.0, -0.5, 50.2]).accepted
+        True
+    """
+
+    def __init__(
+        self,
+        accel_std: float,
+        measurement_std: float,
+        initial_velocity_std: float,
+        gate: float | None = None,
+    ) -> None:
+        self.accel_std = as_positive("accel_std", accel_std)
+        self.measurement_std = as_positive("measurement_std", measurement_std)
+        self.initial_velocity_std = as_positive("initial_velocity_std", initial_velocity_std)
+        self.gate = None if gate is None else as_in_range("gate", gate, 0.0, 1.0)
+        self.gate_threshold = None if gate is None else chi2_quantile_3(self.gate)
+        self.x = np.zeros(6)
+        self.P = np.eye(6)
+        self.F = np.eye(6)
+        self.Q = np.zeros((6, 6))
+        self.H = np.hstack([np.eye(3), np.zeros((3, 3))])
+        self.R = self.measurement_std**2 * np.eye(3)
+        self.y = np.zeros(3)
+        self.S = np.zeros((3, 3))
+        self.nis: float | None = None
+        self.initialised = False
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.x_post, self.P_post = self.x.copy(), self.P.copy()
+
+    @staticmethod
+    def transition(dt: float) -> NDArray[np.float64]:
+        """``F`` of the constant-velocity model for a step of ``dt`` [s]."""
+        F = np.eye(6)
+        F[0:3, 3:6] = dt * np.eye(3)
+        return F
+
+    def process_noise(self, dt: float) -> NDArray[np.float64]:
+        """``Q`` of the white-noise acceleration model for a step of ``dt`` [s]."""
+        q = self.accel_std**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+        return np.kron(q, np.eye(3))
+
+    def predict(self, dt: float) -> None:
+        """Propagate the state by ``dt`` [s] (≥ 0, irregular steps and 0 allowed):
+        ``x = F x``, ``P = F P Fᵀ + Q``. Before the first update it does nothing
+        but record the prior."""
+        dt = as_in_range("dt", dt, 0.0, MAX_DT, InputError, " s")
+        if self.initialised:
+            self.F = self.transition(dt)
+            self.Q = self.process_noise(dt)
+            self.x = self.F @ self.x
+            self.P = self.F @ self.P @ self.F.T + self.Q
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    def update(self, z: ArrayLike | None, R: ArrayLike | None = None) -> FilterUpdate:
+        """Fuse a position measurement ``z`` [m] with covariance ``R`` (3 × 3,
+        default :attr:`R`), or none (``z=None``: the prior is kept, as filterpy).
+
+        The first measurement initialises the state: position ``z``, velocity
+        zero, covariance ``diag(R, initial_velocity_std² I)``. Later ones use the
+        Joseph form ``P = (I − KH) P (I − KH)ᵀ + K R Kᵀ``, as filterpy does.
+
+        Raises:
+            InputError: for a measurement that is not three finite numbers, or an
+                R that is not a symmetric positive definite 3 × 3 matrix.
+        """
+        if z is None:
+            self.x_post, self.P_post = self.x.copy(), self.P.copy()
+            self.nis = None
+            return FilterUpdate(False, reason="no measurement")
+        z = as_vector("z", z, 3, InputError, MAX_COORDINATE)
+        R = self.R if R is None else _covariance("R", R, 3)
+        if not self.initialised:
+            self.x = np.concatenate([z, np.zeros(3)])
+            self.P = np.zeros((6, 6))
+            self.P[0:3, 0:3] = R
+            self.P[3:6, 3:6] = self.initial_velocity_std**2 * np.eye(3)
+            self.initialised = True
+            self.nis = None
+            self.x_post, self.P_post = self.x.copy(), self.P.copy()
+            return FilterUpdate(True, initialised=True)
+        H = self.H
+        y = z - H @ self.x
+        PHT = self.P @ H.T
+        S = H @ PHT + R
+        SI = np.linalg.inv(S)
+        nis = float(y @ SI @ y)
+        self.y, self.S, self.nis = y, S, nis
+        if self.gate_threshold is not None and nis > self.gate_threshold:
+            self.x_post, self.P_post = self.x.copy(), self.P.copy()
+            return FilterUpdate(
+                False,
+                nis=nis,
+                reason=(
+                    f"gated out: NIS {nis:.3g} > {self.gate_threshold:.3g}, the chi-square "
+                    f"quantile of {self.gate:g} with 3 degrees of freedom"
+                ),
+            )
+        K = PHT @ SI
+        self.x = self.x + K @ y
+        I_KH = np.eye(6) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+        self.x_post, self.P_post = self.x.copy(), self.P.copy()
+        return FilterUpdate(True, nis=nis)
+
+    @property
+    def position(self) -> NDArray[np.float64]:
+        """The threat's estimated position ``Xt`` [m]."""
+        return self.x[0:3].copy()
+
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        """The threat's estimated velocity ``vt`` [m/s]."""
+        return self.x[3:6].copy()
+
+    def predicted(self, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(mean, cov)`` of the position ``dt`` [s] ahead, without changing the
+        filter: the cone apex ``X̂t = Xt + ΔT vt`` of eq. (12) and its 3 × 3
+        covariance (the position block of ``F P Fᵀ + Q``)."""
+        dt = as_in_range("dt", dt, 0.0, MAX_DT, InputError, " s")
+        F = self.transition(dt)
+        P = F @ self.P @ F.T + self.process_noise(dt)
+        return (F @ self.x)[0:3], P[0:3, 0:3]
+
+
+def measurement_from_pixel(
+    camera: Camera,
+    pixel: ArrayLike,
+    range: float,
+    pixel_std: float | ArrayLike,
+    range_std: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The threat's world position from its pixel and range, with its covariance.
+
+    §II.B: the host knows the threat's location in the image and its range. With
+    ``w = Rᵀ K⁻¹ [x, y, 1]ᵀ`` the line of sight and ``r̂ = w/‖w‖``, the measurement
+    is ``z = position + ρ r̂`` (ρ the Euclidean range [m]); its covariance is the
+    first-order propagation ``J diag(σx², σy², σρ²) Jᵀ`` with ``∂z/∂ρ = r̂`` and
+    ``∂z/∂(x, y) = ρ (I − r̂ r̂ᵀ)/‖w‖ · Rᵀ K⁻¹[:, :2]``.
+
+    Args:
+        camera: The camera that saw the threat (pose and intrinsics).
+        pixel: The threat's pixel ``(x, y)``.
+        range: ρ, the distance from the camera to the threat [m], > 0.
+        pixel_std: Standard deviation of the pixel [pixels]: one number, or one
+            per image axis.
+        range_std: Standard deviation of the range [m], > 0.
+
+    Returns:
+        ``(z, R)``: the world position [m] and its 3 × 3 covariance [m²].
+    """
+    if not isinstance(camera, Camera):
+        raise InputError(f"camera must be a conic_planner.Camera, got {type(camera).__name__}")
+    px = as_vector("pixel", pixel, 2)
+    rho = as_positive("range", range, InputError, MAX_COORDINATE)
+    std = np.atleast_1d(np.asarray(pixel_std, dtype=float)) if _numeric(pixel_std) else None
+    if (
+        std is None
+        or std.shape not in ((1,), (2,))
+        or not np.all(np.isfinite(std))
+        or np.any(std <= 0)
+    ):
+        raise InputError(f"pixel_std must be one or two finite numbers > 0, got {pixel_std!r}")
+    sx, sy = (std[0], std[0]) if std.shape == (1,) else std
+    s_rho = as_positive("range_std", range_std)
+    B = camera.R.T @ camera.K_inv  # world ray per homogeneous pixel
+    w = B @ np.array([px[0], px[1], 1.0])
+    norm = float(np.linalg.norm(w))
+    r_hat = w / norm
+    z = camera.position + rho * r_hat
+    J = np.empty((3, 3))
+    J[:, 0:2] = rho * (np.eye(3) - np.outer(r_hat, r_hat)) / norm @ B[:, 0:2]
+    J[:, 2] = r_hat
+    cov = J @ np.diag([sx * sx, sy * sy, s_rho * s_rho]) @ J.T
+    return z, 0.5 * (cov + cov.T)
+
+
+def _numeric(value) -> bool:
+    if isinstance(value, str | bytes | bool) or value is None:
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "iuf"
+    except (TypeError, ValueError):
+        return False
