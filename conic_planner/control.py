@@ -423,7 +423,7 @@ class TrackingMPC:
                 self._solver.setup(self.P, q, self.A, lo, hi, **OSQP_SETTINGS)
             else:
                 self._solver.update(q=q, l=lo, u=hi)
-            res = self._solver.solve()
+            res = self._solver.solve(raise_error=False)  # failures are statuses
         except Exception as exn:  # reported in the status, never raised
             self._solver = None
             return MPCPlan(

@@ -209,3 +209,14 @@ def test_bad_input_raises():
         mpc.solve([0, 0, 0], [0, 0, 0], np.zeros((19, 3)))
     with pytest.raises(InputError, match="velocity must be finite"):
         mpc.solve([0, 0, 0], [0, np.nan, 0], np.zeros((N, 3)))
+
+
+def test_solving_lets_no_warning_out():
+    import warnings
+
+    mpc = TrackingMPC(T, N, 5.0, 2.0, speed_norm=True, min_altitude=-3.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for v in ([0, 0, 0], [9.0, 0, 0]):  # a regular start and a relaxed one
+            assert mpc.solve([0, 0, 0], v, np.ones((N, 3))).found
+    assert caught == []
