@@ -39,11 +39,12 @@ from ._validation import (
     MIN_RANGE,
     as_in_range,
     as_int,
+    as_positive,
     as_scalar,
     as_vector,
 )
 from .camera import Camera
-from .cone import ConeBatch, EllipticCone, check_between
+from .cone import ConeBatch, EllipticCone, check_between, check_ellipses
 from .costs import (
     CostTerms,
     References,
@@ -123,6 +124,8 @@ class Planner:
 
         check_models()
         self._solvers = {flag: ConeSolver(flag, clarabel_settings) for flag in (False, True)}
+        self._clarabel_settings = clarabel_settings
+        self._horizon: dict = {}
 
     # -- stage 2: the convex model --------------------------------------------------
 
@@ -253,6 +256,91 @@ class Planner:
             predicted_threat=apex,
         )
 
+    def plan_horizon(
+        self,
+        ellipses: Sequence[Ellipse],
+        threat: ArrayLike,
+        threat_velocity: ArrayLike,
+        dt: float,
+        steps: int,
+        max_speed: float,
+        host: ArrayLike | None = None,
+        camera: Camera | None = None,
+        *,
+        background_range: float | None = None,
+        entry_weight: float | None = None,
+    ):
+        """Plan ``steps`` positions per region that enter its cone as soon as the
+        speed limit allows and keep the perspective while the threat moves
+        (:mod:`conic_planner.horizon`: one SOCP per region).
+
+        Args:
+            ellipses: Bright regions in the current image (pixels, eq. (4)).
+            threat: Current threat position ``Xt`` [m].
+            threat_velocity: ``vt`` [m/s].
+            dt: ΔT, the step between planned positions [s], > 0.
+            steps: N, the number of steps, 1 to 200.
+            max_speed: The host's speed limit [m/s], > 0: ``‖X_k − X_{k−1}‖ ≤
+                max_speed·ΔT``.
+            host: X_0 [m]; default the camera's position.
+            camera: The camera of this frame; default the planner's.
+            background_range: λ of this frame [m]; default the planner's.
+            entry_weight: The slack's price w_e (default
+                :data:`~conic_planner.horizon.DEFAULT_ENTRY_WEIGHT`).
+
+        Returns:
+            A :class:`~conic_planner.horizon.HorizonResult`; failures are statuses.
+        """
+        from .horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
+
+        t_start = time.perf_counter()
+        cam, lam = self._frame(camera, background_range)
+        host = (
+            np.array(cam.position)
+            if host is None
+            else as_vector("host", host, 3, InputError, MAX_COORDINATE)
+        )
+        threat, velocity, _, _ = self._check_threat(cam, lam, threat, threat_velocity, 0.0)
+        dt = as_in_range("dt", dt, 1e-6, MAX_DT, GeometryError, " s")
+        steps = as_int("steps", steps, 1)
+        if steps > 200:
+            raise InputError(f"steps must be at most 200, got {steps}")
+        max_speed = as_positive("max_speed", max_speed, InputError, 1e5)
+        w_e = (
+            DEFAULT_ENTRY_WEIGHT
+            if entry_weight is None
+            else as_positive("entry_weight", entry_weight, InputError, 1e9)
+        )
+        ellipses = check_ellipses(ellipses)
+        batches = [
+            ConeBatch.build(
+                cam, ellipses, lam, threat + k * dt * velocity, f"predicted threat at step {k}"
+            )
+            for k in range(1, steps + 1)
+        ]
+        return solve_horizon(
+            self,
+            batches,
+            len(ellipses),
+            host,
+            threat,
+            velocity,
+            dt,
+            steps,
+            max_speed,
+            w_e,
+            t_start,
+        )
+
+    def _horizon_solver(self, steps: int, with_rate: bool):
+        """This planner's Clarabel solver for a horizon structure (made on first use)."""
+        from .horizon import HorizonSolver
+
+        key = (steps, with_rate)
+        if key not in self._horizon:
+            self._horizon[key] = HorizonSolver(steps, with_rate, self._clarabel_settings)
+        return self._horizon[key]
+
     def axis_plan(
         self,
         index: int,
@@ -295,8 +383,21 @@ class Planner:
         method = method or ("axis" if inside else "socp")
         margin = float(cone.margin(X))
         cost = weighted_total(self.weights, terms)
+        threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
+        velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
         plan = _make_plan(
-            index, cone, tuple(X.tolist()), terms, cost, margin, inside, method, outcome, wall_time
+            index,
+            cone,
+            tuple(X.tolist()),
+            terms,
+            cost,
+            margin,
+            inside,
+            method,
+            outcome,
+            wall_time,
+            threat,
+            velocity,
         )
         return replace(plan, iterations=iterations) if iterations else plan
 
@@ -411,7 +512,20 @@ class Planner:
                 margin = soc_margin(batch.soc_rows[i], n, Y)
             method = "axis" if inside else "socp"
             plans.append(
-                _make_plan(i, cone, X, terms, cost, margin, inside, method, outcome, share)
+                _make_plan(
+                    i,
+                    cone,
+                    X,
+                    terms,
+                    cost,
+                    margin,
+                    inside,
+                    method,
+                    outcome,
+                    share,
+                    threat,
+                    velocity,
+                )
             )
         return tuple(plans)
 
@@ -470,11 +584,13 @@ def _inaccurate(outcome: SolveOutcome, message: str) -> SolveOutcome:
     return replace(outcome, status="inaccurate", X=None, message=message)
 
 
-def _make_plan(index, cone, X, terms, cost, margin, inside, method, outcome, share) -> ConePlan:
+def _make_plan(
+    index, cone, X, terms, cost, margin, inside, method, outcome, share, threat, velocity
+) -> ConePlan:
     """A :class:`ConePlan` from a position (or None), its terms, cost and margin."""
-    solved = {}
+    solved = {"threat": threat, "threat_velocity": velocity}
     if outcome is not None:
-        solved = {
+        solved |= {
             "clarabel_time": outcome.clarabel_time,
             "iterations": outcome.iterations,
             "duality_gap": outcome.duality_gap,

@@ -54,6 +54,8 @@ class ConePlan:
         dual_residual: Clarabel's dual residual, None when not solved.
         message: Why the cone has no plan ("" when optimal).
         cone: The cone itself (eq. (12)).
+        threat: Xt [m] and ``threat_velocity`` vt [m/s] the plan was made for (for
+            :meth:`reference`).
     """
 
     index: int
@@ -72,6 +74,8 @@ class ConePlan:
     primal_residual: float | None = None
     dual_residual: float | None = None
     message: str = ""
+    threat: NDArray[np.float64] | None = field(default=None, repr=False)
+    threat_velocity: NDArray[np.float64] | None = field(default=None, repr=False)
 
     @property
     def found(self) -> bool:
@@ -97,6 +101,25 @@ class ConePlan:
         elif self.method == "axis":
             text += "; §III.E axis point, no solver involved"
         return text
+
+    def reference(self, times) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(positions, velocities)`` (n, 3): the plan as a moving reference at
+        ``times`` [s from the moment of planning].
+
+        The plan's cone coordinates (u*, v*) of eq. (7) are kept while the apex
+        moves with the threat: ``r(t) = X̂t(t) + v*(X_ell(u*) − X̂t(t))`` with
+        ``X̂t(t) = Xt + t vt``, and ``ṙ = (1 − v*) vt`` (the background point
+        ``X_ell`` does not move). At ``t = ΔT`` it is the planned position; the
+        threat then stays in front of the same background point.
+        """
+        from .exceptions import InputError
+        from .horizon import _cone_reference, _times
+
+        if not self.found or self.threat is None:
+            raise InputError(f"this cone has no plan to follow (status {self.status!r})")
+        return _cone_reference(
+            self.cone, self.position, self.threat, self.threat_velocity, _times(times)
+        )
 
     @property
     def verified(self) -> bool:
@@ -141,6 +164,19 @@ class PlanResult:
         return None if best is None else best.position
 
 
+def select_best_of(plans) -> tuple[int | None, str, str]:
+    """:func:`select_best` for any plans with ``found``, ``cost``, ``index`` and
+    ``status`` (cone plans and horizon plans), inputs trusted."""
+    if not plans:
+        return None, "no_ellipses", "no ellipses were given, so there is no cone to plan in"
+    usable = [p for p in plans if p.found]
+    if not usable:
+        reasons = "; ".join(f"cone {p.index}: {p.status}" for p in plans)
+        return None, "no_usable_cone", f"no cone has an optimal plan ({reasons})"
+    best = min(usable, key=lambda p: (p.cost, p.index))
+    return best.index, "optimal", ""
+
+
 def select_best(plans: Sequence[ConePlan]) -> tuple[int | None, str, str]:
     """``(best_index, status, message)``: the cheapest cone whose status is
     ``"optimal"`` (ties: the lowest index), or why there is none."""
@@ -150,11 +186,4 @@ def select_best(plans: Sequence[ConePlan]) -> tuple[int | None, str, str]:
         plans = None
     if plans is None or not all(isinstance(p, ConePlan) for p in plans):
         raise InputError("plans must be a sequence of conic_planner.ConePlan")
-    if not plans:
-        return None, "no_ellipses", "no ellipses were given, so there is no cone to plan in"
-    usable = [p for p in plans if p.found]
-    if not usable:
-        reasons = "; ".join(f"cone {p.index}: {p.status}" for p in plans)
-        return None, "no_usable_cone", f"no cone has an optimal plan ({reasons})"
-    best = min(usable, key=lambda p: (p.cost, p.index))
-    return best.index, "optimal", ""
+    return select_best_of(plans)

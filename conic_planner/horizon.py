@@ -1,0 +1,500 @@
+"""Keeping the perspective over time: one SOCP per cone over a horizon (§III.E, §V).
+
+The paper plans one position ΔT ahead; §V asks for "an actual trajectory" that
+respects the host's limits. :meth:`Planner.plan_horizon` plans ``steps`` positions
+``X_1 … X_N``, one per ΔT, for each background region: step k has the apex
+``X̂t,k = Xt + k ΔT vt`` and the cone ``cone_k`` of the same region (the same world
+ellipse) seen through it. Per cone it solves
+
+.. math::
+
+    \\min\\; &\\frac1N \\sum_{k=1}^N \\Big[\\frac{w_1}{d_{ref}} \\|X_k - X_{k-1}\\|
+        + w_2 J_{robust,k}(X_k) + w_3 J_{rate,k}(X_k) + w_4 J_{vis}\\Big]
+        + \\frac{w_e}{d_{ref}} \\sum_{k=1}^N s_k \\\\
+    \\text{s.t.}\\; &\\|X_k - X_{k-1}\\| \\le v_{max} ΔT, \\quad
+        \\|H_k (X_k - \\hat X_{t,k})\\| \\le -n^T (X_k - \\hat X_{t,k}) + s_k, \\quad
+        s_k \\ge 0, \\quad n^T (X_k - \\hat X_{t,k}) \\le -σ,
+
+with ``X_0`` the host, every term normalised as eq. (13), ``J_rate,k`` eq. (11)
+with ``Xt + (k−1) ΔT vt`` as the current threat (so that step 1 is
+:meth:`Planner.plan`'s term) and φ from the current optical axis, and the cone
+membership softened by a slack ``s_k`` [m] priced by ``entry_weight`` (w_e): the
+plan enters its cone as soon as the speed limit allows and stays in it. The
+stand-off stays hard.
+
+The problem is written in Clarabel's standard form (centred on the host, lengths
+scaled by ``L``), like the single-cone model of :mod:`conic_planner.solver`;
+:func:`horizon_problem` writes the same problem in cvxpy, which checks it (DCP)
+the first time each structure is solved and which the tests solve as the
+reference.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .cone import ConeBatch, EllipticCone
+from .costs import References, Weights
+from .exceptions import InputError, ModelError
+
+__all__ = ["DEFAULT_ENTRY_WEIGHT", "HorizonPlan", "HorizonResult", "horizon_problem"]
+
+#: Default price w_e of the cone slack (per d_ref of slack, like proximity's w1):
+#: far above the other terms' gradients (w1 ≤ 1, and robustness and rate change by
+#: well under 1 per d_ref along a cone), so that no plan stays out of its cone to
+#: save cost elsewhere.
+DEFAULT_ENTRY_WEIGHT = 100.0
+
+
+@dataclass(frozen=True)
+class HorizonPlan:
+    """The horizon plan for one background region.
+
+    Attributes:
+        index: 0-based position of the ellipse in the input list.
+        status: ``"optimal"``, ``"unbounded"``, or a failure (as :class:`ConePlan`).
+        positions: (steps, 3) X_1 … X_N [m], one per ΔT (None unless optimal).
+        cost: The objective above at the positions, evaluated in NumPy.
+        entry_step: The first step k (1-based) whose position lies in its cone
+            (``cone_k.margin ≥ −margin_tolerance``), or None if none does.
+        slacks: (steps,) s_k [m], how far each position is from its cone (0 inside).
+        cones: cone_1 … cone_N of this region (eq. (12), apex X̂t,k).
+        dt: ΔT [s].
+        threat: Xt [m] and ``threat_velocity`` vt [m/s], for :meth:`reference`.
+        host: X_0 [m].
+        clarabel_time: Time inside Clarabel [s]; ``iterations`` its iterations.
+        message: Why there is no plan ("" when optimal).
+    """
+
+    index: int
+    status: str
+    cones: tuple[EllipticCone, ...] = field(repr=False)
+    dt: float
+    threat: NDArray[np.float64] = field(repr=False)
+    threat_velocity: NDArray[np.float64] = field(repr=False)
+    host: NDArray[np.float64] = field(repr=False)
+    positions: NDArray[np.float64] | None = None
+    cost: float | None = None
+    entry_step: int | None = None
+    slacks: NDArray[np.float64] | None = None
+    clarabel_time: float = 0.0
+    iterations: int = 0
+    message: str = ""
+
+    @property
+    def found(self) -> bool:
+        """True when the region has a plan (``status == "optimal"``)."""
+        return self.status == "optimal"
+
+    def reference(self, times: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(positions, velocities)`` (n, 3) of the plan at ``times`` [s from now].
+
+        Within the horizon the plan is followed piecewise linearly through
+        ``X_0 = host, X_1, …, X_N`` at ``0, ΔT, …, NΔT`` (the velocity is each
+        segment's); beyond it the last position's cone coordinates (u*, v*) are
+        kept while the apex moves with the threat, as :meth:`ConePlan.reference`.
+        """
+        if not self.found:
+            raise InputError(f"this horizon plan has no positions (status {self.status!r})")
+        t = _times(times)
+        N = len(self.positions)
+        knots = np.arange(N + 1) * self.dt
+        path = np.vstack([self.host, self.positions])
+        pos = np.empty((len(t), 3))
+        vel = np.empty((len(t), 3))
+        within = t <= knots[-1]
+        seg = np.clip(np.searchsorted(knots, t[within], side="right") - 1, 0, N - 1)
+        frac = (t[within] - knots[seg]) / self.dt
+        pos[within] = path[seg] + frac[:, None] * (path[seg + 1] - path[seg])
+        vel[within] = (path[seg + 1] - path[seg]) / self.dt
+        if np.any(~within):
+            p, v = _cone_reference(
+                self.cones[-1], self.positions[-1], self.threat, self.threat_velocity, t[~within]
+            )
+            pos[~within], vel[~within] = p, v
+        return pos, vel
+
+
+@dataclass(frozen=True)
+class HorizonResult:
+    """Every region's horizon plan and the cheapest.
+
+    Attributes:
+        plans: One :class:`HorizonPlan` per ellipse, in input order.
+        best_index: Index of the cheapest optimal plan, or None.
+        status: ``"optimal"``, ``"no_ellipses"`` or ``"no_usable_cone"``.
+        message: Why there is no best plan ("" when there is one).
+        wall_time: Wall time of the call [s].
+    """
+
+    plans: tuple[HorizonPlan, ...]
+    best_index: int | None
+    status: str
+    message: str
+    wall_time: float
+
+    @property
+    def best(self) -> HorizonPlan | None:
+        """The selected plan, or None."""
+        return None if self.best_index is None else self.plans[self.best_index]
+
+
+def _times(times) -> NDArray[np.float64]:
+    from ._validation import as_points
+
+    t = np.atleast_1d(as_points("times", np.atleast_1d(np.asarray(times, dtype=float))[:, None], 1))
+    t = t.ravel()
+    if np.any(t < 0):
+        raise InputError("times must be ≥ 0 s (measured from now)")
+    return t
+
+
+def _cone_reference(cone, position, threat, velocity, t):
+    """Eq. (7)'s coordinates (u*, v*) of ``position`` in ``cone`` kept while the apex
+    moves as ``Xt + t vt``: ``r(t) = X̂t(t) + v*(X_ell(u*) − X̂t(t))``,
+    ``ṙ = (1 − v*) vt``."""
+    u, v = cone.coordinates(position)
+    x_ell = cone.center + cone.directrix @ u
+    apex = threat[None, :] + t[:, None] * velocity[None, :]
+    pos = apex + v * (x_ell[None, :] - apex)
+    vel = np.broadcast_to((1.0 - v) * velocity, pos.shape).copy()
+    return pos, vel
+
+
+# -- the standard form ------------------------------------------------------------------
+
+
+def _layout(steps: int, with_rate: bool):
+    """Variable and row offsets: per step k the variables ``(Y_k, t_k, s_k[, r_k,
+    ρ_k])`` and the rows (speed ≥ 0, slack ≥ 0, stand-off ≥ 0 | move SOC 4 | cone
+    SOC 3 | [threat SOC 4 | hyperbolic SOC 3])."""
+    nb = 7 if with_rate else 5
+    nonneg = 3 * steps
+    socs = [4, 3] + ([4, 3] if with_rate else [])
+    per_soc = sum(socs)
+    return nb, nonneg, socs, per_soc
+
+
+def _assemble(
+    steps,
+    with_rate,
+    apexes,
+    cones,
+    host,
+    threat,
+    velocity,
+    dt,
+    speed,
+    max_speed,
+    weights,
+    refs,
+    min_standoff,
+    entry_weight,
+    L,
+):
+    """Dense ``(q, A, b, constant)`` of the standard form (inputs trusted); the
+    objective is ``qᵀx + constant``."""
+    nb, nonneg, _, per_soc = _layout(steps, with_rate)
+    n = nb * steps
+    m = nonneg + per_soc * steps
+    A = np.zeros((m, n))
+    b = np.zeros(m)
+    q = np.zeros(n)
+    constant = 0.0
+    N = steps
+    lam = cones[0].background_range
+    radius = cones[0].equivalent_radius
+    vis = (refs.I_ref - cones[0].intensity) / refs.I_ref
+    for k in range(N):
+        c = cones[k]
+        y, t, s = nb * k, nb * k + 3, nb * k + 4
+        A_k = (apexes[k] - host) / L
+        n_vec, H, D = c.normal, c.soc_matrix, c.plane_distance
+        # Non-negative rows: t_k ≤ v_max ΔT / L; s_k ≥ 0; nᵀ(Y_k − A_k) ≤ −σ/L.
+        A[3 * k, t], b[3 * k] = 1.0, max_speed * dt / L
+        A[3 * k + 1, s] = -1.0
+        A[3 * k + 2, y : y + 3], b[3 * k + 2] = n_vec, n_vec @ A_k - min_standoff / L
+        row = nonneg + per_soc * k
+        # ‖Y_k − Y_{k−1}‖ ≤ t_k  (Y_0 = 0: the host is the origin).
+        A[row, t] = -1.0
+        A[row + 1 : row + 4, y : y + 3] = -np.eye(3)
+        if k > 0:
+            A[row + 1 : row + 4, y - nb : y - nb + 3] = np.eye(3)
+        # ‖H_k (Y_k − A_k)‖ ≤ −nᵀ(Y_k − A_k) + s_k
+        A[row + 4, y : y + 3], A[row + 4, s], b[row + 4] = n_vec, -1.0, n_vec @ A_k
+        A[row + 5 : row + 7, y : y + 3], b[row + 5 : row + 7] = -H, -H @ A_k
+        # The objective, (1/N) Σ …, in the scaled variables.
+        q[t] = weights.proximity / refs.d_ref * L / N
+        q[s] = entry_weight / refs.d_ref * L
+        g = weights.robustness * radius / (refs.r_ref * D) * L / N
+        q[y : y + 3] += g * n_vec
+        constant += (weights.robustness - g * float(n_vec @ A_k) + weights.visibility * vis) / N
+        if with_rate:
+            r, rho = nb * k + 5, nb * k + 6
+            B_k = (threat + k * dt * velocity - host) / L  # Xt + (k−1)ΔT vt, k 1-based
+            kappa = L / lam
+            A[row + 7, r] = -1.0
+            A[row + 8 : row + 11, y : y + 3], b[row + 8 : row + 11] = -np.eye(3), -B_k
+            A[row + 11, r], A[row + 11, rho], b[row + 11] = kappa, -1.0, 1.0
+            b[row + 12] = 2.0
+            A[row + 13, r], A[row + 13, rho], b[row + 13] = -kappa, -1.0, -1.0
+            q[rho] = weights.rate * speed / refs.v_ref / N
+    return q, A, b, constant
+
+
+class HorizonSolver:
+    """One Clarabel solver for the horizon SOCP of a given structure (steps, rate
+    term), set up once and updated in place. Not thread-safe."""
+
+    def __init__(self, steps: int, with_rate: bool, settings=None):
+        from .solver import clarabel_settings
+
+        self.steps, self.with_rate = steps, with_rate
+        self.settings = settings if settings is not None else clarabel_settings()
+        nb, nonneg, _, per_soc = _layout(steps, with_rate)
+        self.shape = (nonneg + per_soc * steps, nb * steps)
+        self._mask = None
+        self._solver = None
+        self._checked = False
+
+    def solve(self, q, A, b):
+        import clarabel
+        import scipy.sparse as sp
+
+        from .solver import CLARABEL_STATUS
+
+        m, n = self.shape
+        mask = A != 0.0
+        if self._mask is None or np.any(mask & ~self._mask):
+            self._solver = None  # a new pattern: set up again
+            self._mask = mask | (self._mask if self._mask is not None else False)
+        cols, rows = np.nonzero(self._mask.T)
+        data = A[rows, cols]
+        t0 = time.perf_counter()
+        try:
+            if self._solver is None:
+                _, nonneg, socs, _ = _layout(self.steps, self.with_rate)
+                cones = [clarabel.NonnegativeConeT(nonneg)]
+                cones += [clarabel.SecondOrderConeT(d) for _ in range(self.steps) for d in socs]
+                Asp = sp.csc_matrix((data, (rows, cols)), shape=(m, n))
+                self._solver = clarabel.DefaultSolver(
+                    sp.csc_matrix((n, n)), q, Asp, b, cones, self.settings
+                )
+            else:
+                self._solver.update(q=q, A=data, b=b)
+            sol = self._solver.solve()
+        except Exception as exn:  # reported, never raised
+            self._solver = None
+            return "solver_error", None, 0, time.perf_counter() - t0, f"Clarabel raised {exn}"
+        elapsed = time.perf_counter() - t0
+        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+        x = np.array(sol.x) if status == "optimal" else None
+        return status, x, int(sol.iterations), elapsed, "" if x is not None else str(sol.status)
+
+
+_CHECKED: set[tuple[int, bool]] = set()
+
+
+def check_horizon_model(steps: int, with_rate: bool) -> None:
+    """Check the cvxpy form of the horizon problem (:func:`horizon_problem`) for DCP
+    once per structure, on unit data; :class:`~conic_planner.ModelError` if not."""
+    key = (steps, with_rate)
+    if key in _CHECKED:
+        return
+    problem = horizon_problem(
+        _unit_cones(steps),
+        np.zeros(3),
+        np.array([0.0, 0.0, 10.0]),
+        np.array([1.0, 0.0, 0.0]) if with_rate else np.zeros(3),
+        1.0,
+        1.0,
+        10.0,
+        Weights(0.25, 0.25, 0.25, 0.25),
+        References(),
+        1.0,
+        DEFAULT_ENTRY_WEIGHT,
+    )[0]
+    if not problem.is_dcp():
+        raise ModelError("internal error: the horizon model is not DCP; please report this bug")
+    _CHECKED.add(key)
+
+
+def _unit_cones(steps):
+    from .camera import Camera
+    from .ellipse import Ellipse
+
+    cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
+    e = Ellipse(128, 128, 20, 10, 0, 255)
+    return [
+        ConeBatch.build(cam, [e], 100.0, [0.0, 0.0, 10.0 + 0.1 * k]).cones[0]
+        for k in range(1, steps + 1)
+    ]
+
+
+def horizon_problem(
+    cones,
+    host,
+    threat,
+    threat_velocity,
+    dt,
+    max_speed_dt,
+    background_range,
+    weights,
+    refs,
+    min_standoff,
+    entry_weight,
+):
+    """The horizon SOCP of one region written in cvxpy, constants and all:
+    ``(problem, X, s)`` with ``X`` (steps, 3) the positions and ``s`` the slacks.
+
+    ``max_speed_dt`` is ``v_max ΔT`` [m]. The reference route of
+    :meth:`Planner.plan_horizon` (the tests solve it and compare), and the form
+    cvxpy checks for DCP.
+    """
+    import cvxpy as cp
+
+    N = len(cones)
+    X = cp.Variable((N, 3), name="X")
+    s = cp.Variable(N, nonneg=True, name="slack")
+    prev = [host] + [X[k - 1] for k in range(1, N)]
+    moves = [cp.norm(X[k] - prev[k], 2) for k in range(N)]
+    speed = float(np.linalg.norm(np.cross(cones[0].normal, threat_velocity)))
+    lam = background_range
+    terms = []
+    cons = [s >= 0]
+    for k, c in enumerate(cones):
+        y = X[k] - c.apex
+        cons += [
+            moves[k] <= max_speed_dt,
+            cp.norm(c.soc_matrix @ y, 2) <= -(c.normal @ y) + s[k],
+            c.normal @ y <= -min_standoff,
+        ]
+        v = (c.normal @ y) / c.plane_distance
+        term = (
+            weights.proximity / refs.d_ref * moves[k]
+            + weights.robustness * (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
+            + weights.visibility * (refs.I_ref - c.intensity) / refs.I_ref
+        )
+        if weights.rate * speed > 0:
+            current = threat + k * dt * threat_velocity
+            ratio = cp.inv_pos(1 - cp.norm(X[k] - current, 2) / lam)
+            term = term + weights.rate * speed / refs.v_ref * ratio
+        terms.append(term)
+    objective = sum(terms) / N + entry_weight / refs.d_ref * cp.sum(s)
+    return cp.Problem(cp.Minimize(objective), cons), X, s
+
+
+def numpy_horizon_cost(
+    positions, slacks, cones, host, threat, threat_velocity, dt, weights, refs, entry_weight
+) -> float:
+    """The horizon objective at ``positions`` (NumPy): the plan's reported cost."""
+    from .costs import cost_terms
+
+    N = len(cones)
+    prev = np.vstack([host, positions[:-1]])
+    total = 0.0
+    for k, c in enumerate(cones):
+        current = threat + k * dt * threat_velocity
+        terms = cost_terms(positions[k], c, prev[k], current, threat_velocity, refs)
+        total += sum(w * t for w, t in zip(weights, terms, strict=True) if w != 0.0)
+    return total / N + entry_weight / refs.d_ref * float(np.sum(slacks))
+
+
+def solve_horizon(
+    planner,
+    batches,
+    ellipses_count,
+    host,
+    threat,
+    velocity,
+    dt,
+    steps,
+    max_speed,
+    entry_weight,
+    t_start,
+) -> HorizonResult:
+    """Every region's horizon SOCP (see the module docstring); inputs validated by
+    :meth:`Planner.plan_horizon`. ``batches[k]`` holds the cones of step k + 1."""
+    from ._kernels import cross_speed
+    from .costs import rate_term_present
+    from .results import select_best_of
+
+    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
+    normal = batches[0].cones[0].normal if ellipses_count else None
+    plans = []
+    for i in range(ellipses_count):
+        cones = tuple(batch.cones[i] for batch in batches)
+        apexes = [c.apex for c in cones]
+        speed = cross_speed(normal, velocity)
+        with_rate = rate_term_present(weights, speed)
+        check_horizon_model(steps, with_rate)
+        L = max(float(np.linalg.norm(host - apexes[0])), sigma, 1.0)
+        q, A, b, _ = _assemble(
+            steps,
+            with_rate,
+            apexes,
+            cones,
+            host,
+            threat,
+            velocity,
+            dt,
+            speed,
+            max_speed,
+            weights,
+            refs,
+            sigma,
+            entry_weight,
+            L,
+        )
+        scale = float(np.max(np.abs(q))) or 1.0
+        solver = planner._horizon_solver(steps, with_rate)
+        status, x, iterations, elapsed, why = solver.solve(q / scale, A, b)
+        common = dict(
+            cones=cones,
+            dt=dt,
+            threat=threat,
+            threat_velocity=velocity,
+            host=host,
+            clarabel_time=elapsed,
+            iterations=iterations,
+        )
+        if x is None:
+            message = f"no plan for this region: Clarabel status {why or status}"
+            plans.append(HorizonPlan(i, status, message=message, **common))
+            continue
+        nb = _layout(steps, with_rate)[0]
+        Y = x.reshape(steps, nb)
+        positions = host + L * Y[:, 0:3]
+        margins = np.array([float(c.margin(X)) for c, X in zip(cones, positions, strict=True)])
+        slacks = np.maximum(-margins, 0.0)
+        inside = margins >= -np.array(
+            [float(c.margin_tolerance(X)) for c, X in zip(cones, positions, strict=True)]
+        )
+        slacks[inside] = 0.0
+        cost = numpy_horizon_cost(
+            positions, slacks, cones, host, threat, velocity, dt, weights, refs, entry_weight
+        )
+        if not np.isfinite(cost):
+            plans.append(
+                HorizonPlan(i, "numerical_error", message="the cost is not finite", **common)
+            )
+            continue
+        positions.setflags(write=False)
+        entry = int(np.argmax(inside)) + 1 if inside.any() else None
+        plans.append(
+            HorizonPlan(
+                i,
+                "optimal",
+                positions=positions,
+                cost=cost,
+                entry_step=entry,
+                slacks=slacks,
+                **common,
+            )
+        )
+    best_index, status, message = select_best_of(plans)
+    return HorizonResult(tuple(plans), best_index, status, message, time.perf_counter() - t_start)

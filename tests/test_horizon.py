@@ -1,0 +1,139 @@
+"""plan_horizon against an independently written SOCP (the issue's formulas in
+cvxpy), against plan() for one step, its limits, and the references a plan gives
+the MPC (ConePlan.reference, HorizonPlan.reference) against ray casting."""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from conic_planner import Planner, paper
+from conic_planner.horizon import DEFAULT_ENTRY_WEIGHT
+from conic_planner.scenarios import random_scenario
+
+
+def independent(planner, cones, host, threat, vt, dt, max_speed):
+    """The horizon problem written from the issue's formulas, with the cones'
+    H, n and apexes: (objective, positions)."""
+    w, refs, N = planner.weights, planner.refs, len(cones)
+    X = cp.Variable((N, 3))
+    s = cp.Variable(N)
+    speed = np.linalg.norm(np.cross(cones[0].normal, vt))
+    lam = cones[0].background_range
+    cons, total = [s >= 0], 0
+    for k, c in enumerate(cones):
+        prev = host if k == 0 else X[k - 1]
+        move = cp.norm(X[k] - prev)
+        y = X[k] - c.apex
+        cons += [move <= max_speed * dt, cp.norm(c.soc_matrix @ y) <= -(c.normal @ y) + s[k]]
+        cons += [c.normal @ y <= -planner.min_standoff]
+        # J_robust = −|v|√(ab) with v = nᵀy / D ≤ 0 here.
+        robust = (refs.r_ref + c.equivalent_radius * (c.normal @ y) / c.plane_distance) / refs.r_ref
+        total += w.proximity * move / refs.d_ref + w.robustness * robust
+        total += w.visibility * (refs.I_ref - c.intensity) / refs.I_ref
+        if w.rate * speed > 0:
+            current = threat + k * dt * vt  # Xt + (k−1)ΔT vt for step k = 1..N
+            total += w.rate * speed / refs.v_ref * cp.inv_pos(1 - cp.norm(X[k] - current) / lam)
+    objective = total / N + DEFAULT_ENTRY_WEIGHT / refs.d_ref * cp.sum(s)
+    problem = cp.Problem(cp.Minimize(objective), cons)
+    problem.solve(solver="CLARABEL")
+    return problem.value, X.value
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_horizon_equals_an_independent_socp(seed):
+    rng = np.random.default_rng(2000 + seed)
+    s = random_scenario(rng, n_ellipses=2)
+    planner = Planner(s.camera, s.background_range, (0.4, 0.2, 0.2, 0.2))
+    steps, dt = int(rng.integers(2, 12)), float(rng.uniform(0.1, 1.0))
+    max_speed = float(rng.uniform(2, 15))
+    result = planner.plan_horizon(
+        s.ellipses, s.threat, s.threat_velocity, dt, steps, max_speed, host=s.host
+    )
+    for plan in result.plans:
+        assert plan.status == "optimal", plan.message
+        value, _ = independent(
+            planner, plan.cones, s.host, s.threat, s.threat_velocity, dt, max_speed
+        )
+        # Two Clarabel solves of two formulations, each to a 1e-8 relative gap on
+        # an objective whose terms reach 100 (the slack's price per d_ref) while
+        # they cancel to O(1): J agrees to 1e-6.
+        assert plan.cost == pytest.approx(value, rel=1e-6, abs=1e-6)
+        # Limits recomputed from the positions: Clarabel meets them to 1e-8 of the
+        # problem's length scale (up to ~100 m here), so to 1e-6 m.
+        path = np.vstack([s.host, plan.positions])
+        moves = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        assert np.all(moves <= max_speed * dt + 1e-6 * (1 + np.linalg.norm(s.host - s.threat)))
+        for c, p in zip(plan.cones, plan.positions, strict=True):
+            assert float(c.normal @ (c.apex - p)) >= planner.min_standoff - 1e-6
+        # entry_step: the first position inside its cone; all later ones stay inside
+        # (the slack is dearer than any other term).
+        inside = [
+            c.margin(p) >= -1e-6 * (1 + np.linalg.norm(p - c.apex))
+            for c, p in zip(plan.cones, plan.positions, strict=True)
+        ]
+        if plan.entry_step is not None:
+            assert inside[plan.entry_step - 1] and not any(inside[: plan.entry_step - 1])
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_one_step_with_a_loose_speed_limit_is_plan(seed):
+    rng = np.random.default_rng(2100 + seed)
+    s = random_scenario(rng, n_ellipses=2)
+    planner = Planner(s.camera, s.background_range, (0.4, 0.2, 0.2, 0.2))
+    dt = max(s.dt, 0.05)
+    one = planner.plan(s.ellipses, s.host, s.threat, s.threat_velocity, dt)
+    horizon = planner.plan_horizon(s.ellipses, s.threat, s.threat_velocity, dt, 1, 1e5, host=s.host)
+    for a, b in zip(one.cones, horizon.plans, strict=True):
+        if a.inside or not a.found:
+            continue  # §III.E's axis rule is not a minimiser; unbounded cones differ
+        assert b.found and b.entry_step == 1
+        # The horizon objective's scale is set by the slack's price (100 per
+        # d_ref, ~10³ of the other coefficients), so Clarabel's relative 1e-8
+        # stands for ~1e-6 of J there.
+        assert b.cost == pytest.approx(a.cost, abs=1e-6 * (1 + abs(a.cost)))
+        scale = 1 + np.linalg.norm(a.position - a.cone.apex)
+        np.testing.assert_allclose(b.positions[0], a.position, atol=1e-3 * scale)
+
+
+def ray_hits_plane(camera, lam, origin, through):
+    """Where the line from ``origin`` through ``through`` meets the plane at depth λ."""
+    n = camera.R[2]
+    d = through - origin
+    t = (lam - n @ (origin - camera.position)) / (n @ d)
+    return origin + t * d
+
+
+def test_cone_plan_reference_keeps_the_background_point():
+    ex = paper.EXAMPLES[4]
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, ex.weights)
+    vt = np.array(ex.threat_velocity, float)
+    plan = planner.plan(ex.ellipses, paper.HOST, paper.THREAT, vt, ex.dt).best
+    times = np.array([0.0, 0.3, ex.dt, 2.5, 7.0])
+    pos, vel = plan.reference(times)
+    np.testing.assert_allclose(pos[2], plan.position, atol=1e-9)  # t = ΔT: the plan
+    behind = [
+        ray_hits_plane(paper.CAMERA, 1000.0, p, paper.THREAT + t * vt)
+        for p, t in zip(pos, times, strict=True)
+    ]
+    np.testing.assert_allclose(behind, np.tile(behind[2], (len(times), 1)), atol=1e-6)
+    # The velocity is the derivative of the position (finite differences).
+    h = 1e-4
+    num = (plan.reference(times + h)[0] - plan.reference(times)[0]) / h
+    np.testing.assert_allclose(vel, num, atol=1e-6)
+
+
+def test_horizon_reference_follows_the_plan_then_its_cone():
+    s = random_scenario(np.random.default_rng(9), n_ellipses=1)
+    planner = Planner(s.camera, s.background_range)
+    plan = planner.plan_horizon(
+        s.ellipses, s.threat, s.threat_velocity, 0.5, 6, 8.0, host=s.host
+    ).best
+    knots = np.arange(7) * 0.5
+    pos, _ = plan.reference(knots)
+    np.testing.assert_allclose(pos, np.vstack([s.host, plan.positions]), atol=1e-12)
+    mid, _ = plan.reference([0.25])
+    np.testing.assert_allclose(mid[0], 0.5 * (s.host + plan.positions[0]), atol=1e-12)
+    after, _ = plan.reference([3.0 + 1e-9, 4.0])
+    np.testing.assert_allclose(after[0], plan.positions[-1], atol=1e-6)
