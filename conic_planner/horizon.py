@@ -206,6 +206,7 @@ def _assemble(
     q = np.zeros(n)
     constant = 0.0
     N = steps
+    I3 = np.eye(3)
     lam = cones[0].background_range
     radius = cones[0].equivalent_radius
     vis = (refs.I_ref - cones[0].intensity) / refs.I_ref
@@ -221,9 +222,9 @@ def _assemble(
         row = nonneg + per_soc * k
         # ‖Y_k − Y_{k−1}‖ ≤ t_k  (Y_0 = 0: the host is the origin).
         A[row, t] = -1.0
-        A[row + 1 : row + 4, y : y + 3] = -np.eye(3)
+        A[row + 1 : row + 4, y : y + 3] = -I3
         if k > 0:
-            A[row + 1 : row + 4, y - nb : y - nb + 3] = np.eye(3)
+            A[row + 1 : row + 4, y - nb : y - nb + 3] = I3
         # ‖H_k (Y_k − A_k)‖ ≤ −nᵀ(Y_k − A_k) + s_k
         A[row + 4, y : y + 3], A[row + 4, s], b[row + 4] = n_vec, -1.0, n_vec @ A_k
         A[row + 5 : row + 7, y : y + 3], b[row + 5 : row + 7] = -H, -H @ A_k
@@ -238,7 +239,7 @@ def _assemble(
             B_k = (threat + k * dt * velocity - host) / L  # Xt + (k−1)ΔT vt, k 1-based
             kappa = L / lam
             A[row + 7, r] = -1.0
-            A[row + 8 : row + 11, y : y + 3], b[row + 8 : row + 11] = -np.eye(3), -B_k
+            A[row + 8 : row + 11, y : y + 3], b[row + 8 : row + 11] = -I3, -B_k
             A[row + 11, r], A[row + 11, rho], b[row + 11] = kappa, -1.0, 1.0
             b[row + 12] = 2.0
             A[row + 13, r], A[row + 13, rho], b[row + 13] = -kappa, -1.0, -1.0
@@ -391,16 +392,30 @@ def horizon_problem(
 def numpy_horizon_cost(
     positions, slacks, cones, host, threat, threat_velocity, dt, weights, refs, entry_weight
 ) -> float:
-    """The horizon objective at ``positions`` (NumPy): the plan's reported cost."""
-    from .costs import cost_terms
+    """The horizon objective at ``positions`` (NumPy): the plan's reported cost,
+    each step's terms by the planner's own scalar evaluation of eq. (13)."""
+    from ._kernels import cost_term_values, cross_speed
+    from .costs import weighted_total
 
     N = len(cones)
+    speed = cross_speed(cones[0].normal, threat_velocity)
     prev = np.vstack([host, positions[:-1]])
     total = 0.0
     for k, c in enumerate(cones):
+        X = positions[k]
         current = threat + k * dt * threat_velocity
-        terms = cost_terms(positions[k], c, prev[k], current, threat_velocity, refs)
-        total += sum(w * t for w, t in zip(weights, terms, strict=True) if w != 0.0)
+        terms = cost_term_values(
+            tuple(X.tolist()),
+            tuple(prev[k].tolist()),
+            tuple(current.tolist()),
+            float((X - c.apex) @ c.axial_gradient),
+            c.equivalent_radius,
+            c.intensity,
+            c.background_range,
+            speed,
+            refs,
+        )
+        total += weighted_total(weights, terms)
     return total / N + entry_weight / refs.d_ref * float(np.sum(slacks))
 
 
@@ -419,7 +434,7 @@ def solve_horizon(
 ) -> HorizonResult:
     """Every region's horizon SOCP (see the module docstring); inputs validated by
     :meth:`Planner.plan_horizon`. ``batches[k]`` holds the cones of step k + 1."""
-    from ._kernels import cross_speed
+    from ._kernels import cross_speed, soc_margin
     from .costs import rate_term_present
     from .results import select_best_of
 
@@ -469,11 +484,15 @@ def solve_horizon(
         nb = _layout(steps, with_rate)[0]
         Y = x.reshape(steps, nb)
         positions = host + L * Y[:, 0:3]
-        margins = np.array([float(c.margin(X)) for c, X in zip(cones, positions, strict=True)])
-        slacks = np.maximum(-margins, 0.0)
-        inside = margins >= -np.array(
-            [float(c.margin_tolerance(X)) for c, X in zip(cones, positions, strict=True)]
+        Ys = positions - np.array([c.apex for c in cones])
+        margins = np.array(
+            [
+                soc_margin(c.soc_matrix.ravel().tolist(), c.normal.tolist(), Y.tolist())
+                for c, Y in zip(cones, Ys, strict=True)
+            ]
         )
+        slacks = np.maximum(-margins, 0.0)
+        inside = margins >= -1e-7 * (1.0 + np.linalg.norm(Ys, axis=1))  # margin_tolerance
         slacks[inside] = 0.0
         cost = numpy_horizon_cost(
             positions, slacks, cones, host, threat, velocity, dt, weights, refs, entry_weight
