@@ -17,6 +17,7 @@ from importlib import import_module
 from . import paper, scenarios
 from .camera import Camera
 from .cone import ConeBatch, EllipticCone
+from .control import MPCPlan, TrackingMPC
 from .costs import (
     CostTerms,
     References,
@@ -30,6 +31,7 @@ from .costs import (
     visibility_cost,
 )
 from .ellipse import Ellipse
+from .estimation import FilterUpdate, ThreatFilter, measurement_from_pixel
 from .exceptions import (
     CameraError,
     ConicPlannerError,
@@ -40,6 +42,7 @@ from .exceptions import (
     ModelError,
     WeightsError,
 )
+from .horizon import HorizonPlan, HorizonResult
 from .planner import DEFAULT_MIN_STANDOFF, Planner
 from .results import ConePlan, PlanResult, select_best
 from .solver import ConeSolver, SolveOutcome
@@ -80,20 +83,27 @@ __all__ = [
     "Ellipse",
     "EllipseError",
     "EllipticCone",
+    "FilterUpdate",
     "GeometryError",
+    "HorizonPlan",
+    "HorizonResult",
     "ImageError",
     "InputError",
+    "MPCPlan",
     "ModelError",
     "PlanResult",
     "Planner",
     "References",
     "SolveOutcome",
+    "ThreatFilter",
+    "TrackingMPC",
     "Weights",
     "WeightsError",
     "__version__",
     "clutter_penalized_intensity",
     "cost_terms",
     "detect_ellipses",
+    "measurement_from_pixel",
     "paper",
     "proximity_cost",
     "rate_cost",

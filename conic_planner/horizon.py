@@ -144,10 +144,18 @@ class HorizonResult:
 
 
 def _times(times) -> NDArray[np.float64]:
+    """``times`` [s] as a finite 1-D array ≥ 0, or :class:`InputError`."""
     from ._validation import as_points
 
-    t = np.atleast_1d(as_points("times", np.atleast_1d(np.asarray(times, dtype=float))[:, None], 1))
-    t = t.ravel()
+    if isinstance(times, str | bytes) or times is None:
+        raise InputError(f"times must be numbers of seconds ≥ 0, got {times!r}")
+    try:
+        arr = np.atleast_1d(np.asarray(times))
+    except (TypeError, ValueError) as exn:
+        raise InputError(f"times must be numbers of seconds ≥ 0, got {times!r}") from exn
+    if arr.ndim != 1:
+        raise InputError(f"times must be a number or a 1-D sequence, got shape {arr.shape}")
+    t = as_points("times", arr[:, None], 1).ravel()
     if np.any(t < 0):
         raise InputError("times must be ≥ 0 s (measured from now)")
     return t

@@ -49,6 +49,13 @@ bad = st.sampled_from(GENERIC)
 
 # name -> (callable, valid positional args, valid keyword args, extra bad values
 # per argument for those that take numbers with a domain)
+FILTER = cp.ThreatFilter(1.0, 0.5, 2.0)
+FILTER.update([0.0, 0.0, 50.0])
+MPC = cp.TrackingMPC(0.1, 5, 5.0, 2.0)
+REF = np.zeros((5, 3))
+PLAN = PLANNER.plan(E, HOST, THREAT, VT, 1.0).best
+HORIZON = PLANNER.plan_horizon(E, THREAT, VT, 0.5, 3, 8.0, host=HOST).best
+
 CASES = {
     "Camera": (Camera, (1.0, 50.0, 50.0, 128.0, 128.0), {}, {0: [0.0, -1.0, 1e-300], 1: [0.0]}),
     "Camera.with_pose": (
@@ -224,6 +231,52 @@ CASES = {
     ),
     "plan_nlp": (plan_nlp, (PLANNER, E, HOST, THREAT, VT, 1.0), {}, {}),
     "overlay_ellipses": (overlay_ellipses, (IMG, E), {}, {}),
+    "Camera.looking_at": (
+        CAM.looking_at,
+        ([1.0, 2.0, 50.0],),
+        {"up": [0, -1, 0]},
+        {"up": [[0, 0, 0]], 0: [[0, 0, 0], [1e9, 0, 0]]},
+    ),
+    "ThreatFilter": (
+        cp.ThreatFilter,
+        (1.0, 0.5, 2.0),
+        {"gate": 0.99},
+        {0: [0.0, -1.0], "gate": [0.0, 1.0, 2.0]},
+    ),
+    "ThreatFilter.update": (
+        FILTER.update,
+        ([0.0, 0.1, 50.0],),
+        {"R": np.eye(3)},
+        {"R": [-np.eye(3), np.eye(2), [[1, 2, 0], [0, 1, 0], [0, 0, 1]]]},
+    ),
+    "ThreatFilter.predict": (FILTER.predict, (0.1,), {}, {0: [-1.0, 1e9]}),
+    "ThreatFilter.predicted": (FILTER.predicted, (0.5,), {}, {0: [-1.0]}),
+    "measurement_from_pixel": (
+        cp.measurement_from_pixel,
+        (CAM, [120.0, 130.0], 50.0, 0.5, 1.0),
+        {},
+        {2: [0.0, -1.0], 3: [0.0, [1, 2, 3]], 4: [0.0]},
+    ),
+    "TrackingMPC": (
+        cp.TrackingMPC,
+        (0.1, 5, 5.0, 2.0),
+        {"climb_weight": 2.0, "min_altitude": -1.0, "speed_norm": True},
+        {0: [0.0, -1.0], 1: [0, 2.5, 5000], 2: [0.0], "speed_norm": [1]},
+    ),
+    "TrackingMPC.solve": (
+        MPC.solve,
+        ([0, 0, 0], [0, 0, 0], REF),
+        {},
+        {2: [np.zeros((4, 3)), np.zeros((5, 2))]},
+    ),
+    "Planner.plan_horizon": (
+        PLANNER.plan_horizon,
+        (E, THREAT, VT, 0.5, 3, 8.0),
+        {"host": HOST},
+        {3: [0.0, -1.0], 4: [0, 2.5, 500], 5: [0.0, -2.0]},
+    ),
+    "ConePlan.reference": (PLAN.reference, ([0.0, 0.5],), {}, {0: [[-1.0], [[1, 2], [3, 4]]]}),
+    "HorizonPlan.reference": (HORIZON.reference, ([0.0, 0.5],), {}, {0: [[-1.0]]}),
     "cone_surface": (cone_surface, (CONE,), {"n_u": 8}, {"n_u": [1]}),
 }
 
@@ -235,6 +288,11 @@ ACCEPTS = {
     ("Camera.with_pose", "position"): [None],
     ("Planner.plan", 1): [None],
     ("Planner.plan", "background_range"): [None],
+    ("Planner.plan_horizon", "host"): [None],
+    ("ThreatFilter", "gate"): [None],
+    ("TrackingMPC", "min_altitude"): [None],
+    ("ThreatFilter.update", 0): [None],
+    ("ThreatFilter.update", "R"): [None],
     ("detect_ellipses", "max_regions"): [None],
     ("grayscale", 0): [GENERIC[-1]],
     ("clutter_penalized_intensity", 0): [GENERIC[-1]],
