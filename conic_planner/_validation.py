@@ -36,6 +36,17 @@ MAX_PIXEL = 1e8
 _FLOAT_MAX = sys.float_info.max
 
 
+def is_numeric(value: Any) -> bool:
+    """Whether ``value`` is a number or an array of numbers (not a bool, string or
+    None): what every numeric argument must be before its checks."""
+    if isinstance(value, str | bytes | bool) or value is None:
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "iuf"
+    except (TypeError, ValueError):
+        return False
+
+
 def _numeric_array(name: str, value: Any, what: str, error: type[InputError]) -> np.ndarray:
     if isinstance(value, str | bytes) or value is None:
         raise error(f"{name} must be {what}, got {value!r}")

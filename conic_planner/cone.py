@@ -34,7 +34,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._kernels import axis_parameter
-from ._validation import MAX_COORDINATE, MAX_RANGE, MIN_RANGE, as_in_range, as_points, as_vector
+from ._validation import (
+    MAX_COORDINATE,
+    MAX_RANGE,
+    MIN_RANGE,
+    as_in_range,
+    as_points,
+    as_vector,
+    is_numeric,
+)
 from .camera import Camera
 from .ellipse import Ellipse
 from .exceptions import CameraError, GeometryError, InputError
@@ -322,7 +330,7 @@ class EllipticCone:
         ``u`` has shape ``(2,)`` or ``(n, 2)``, ``v`` a scalar or shape ``(n,)``.
         """
         u = as_points("u", u, 2, GeometryError)
-        v_arr = np.asarray(v, dtype=float) if _is_numeric(v) else None
+        v_arr = np.asarray(v, dtype=float) if is_numeric(v) else None
         if v_arr is None or v_arr.ndim > 1 or not np.all(np.isfinite(v_arr)):
             raise GeometryError(f"v must be a finite number or a 1-D array of them, got {v!r}")
         if u.ndim == 2 and v_arr.ndim == 1 and len(v_arr) != len(u):
@@ -377,12 +385,3 @@ class EllipticCone:
     def nearest_axis_point(self, X: ArrayLike, min_standoff: float = 0.0) -> NDArray[np.float64]:
         """Nearest point to ``X`` on the axis ray ``{X̂t + v d : v ≤ −σ/D}`` (§III.E) [m]."""
         return self.apex + self.nearest_axis_parameter(X, min_standoff) * self.axis
-
-
-def _is_numeric(value: object) -> bool:
-    if isinstance(value, str | bytes | bool) or value is None:
-        return False
-    try:
-        return np.asarray(value).dtype.kind in "iuf"
-    except (TypeError, ValueError):
-        return False

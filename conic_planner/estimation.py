@@ -37,6 +37,7 @@ from ._validation import (
     as_points,
     as_positive,
     as_vector,
+    is_numeric,
 )
 from .camera import Camera
 from .exceptions import InputError
@@ -285,7 +286,7 @@ def measurement_from_pixel(
         raise InputError(f"camera must be a conic_planner.Camera, got {type(camera).__name__}")
     px = as_vector("pixel", pixel, 2)
     rho = as_positive("range", range, InputError, MAX_COORDINATE)
-    std = np.atleast_1d(np.asarray(pixel_std, dtype=float)) if _numeric(pixel_std) else None
+    std = np.atleast_1d(np.asarray(pixel_std, dtype=float)) if is_numeric(pixel_std) else None
     if (
         std is None
         or std.shape not in ((1,), (2,))
@@ -305,12 +306,3 @@ def measurement_from_pixel(
     J[:, 2] = r_hat
     cov = J @ np.diag([sx * sx, sy * sy, s_rho * s_rho]) @ J.T
     return z, 0.5 * (cov + cov.T)
-
-
-def _numeric(value) -> bool:
-    if isinstance(value, str | bytes | bool) or value is None:
-        return False
-    try:
-        return np.asarray(value).dtype.kind in "iuf"
-    except (TypeError, ValueError):
-        return False

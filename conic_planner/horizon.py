@@ -268,7 +268,6 @@ class HorizonSolver:
         self.shape = (nonneg + per_soc * steps, nb * steps)
         self._mask = None
         self._solver = None
-        self._checked = False
 
     def solve(self, q, A, b):
         import clarabel
@@ -447,14 +446,14 @@ def solve_horizon(
     from .results import select_best_of
 
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
-    normal = batches[0].cones[0].normal if ellipses_count else None
     plans = []
+    if ellipses_count:
+        speed = cross_speed(batches[0].normal, velocity)  # ‖vt‖ sin φ, the current axis
+        with_rate = rate_term_present(weights, speed)
+        check_horizon_model(steps, with_rate)
     for i in range(ellipses_count):
         cones = tuple(batch.cones[i] for batch in batches)
         apexes = [c.apex for c in cones]
-        speed = cross_speed(normal, velocity)
-        with_rate = rate_term_present(weights, speed)
-        check_horizon_model(steps, with_rate)
         L = max(float(np.linalg.norm(host - apexes[0])), sigma, 1.0)
         q, A, b, _ = _assemble(
             steps,

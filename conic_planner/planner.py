@@ -238,11 +238,7 @@ class Planner:
         """
         t_start = time.perf_counter()
         cam, lam = self._frame(camera, background_range)
-        host = (
-            np.array(cam.position)
-            if host is None
-            else as_vector("host", host, 3, InputError, MAX_COORDINATE)
-        )
+        host = _host(cam, host)
         threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
         batch = ConeBatch.build(cam, ellipses, lam, apex, PREDICTED)
         plans = self._plan_batch(batch, host, threat, velocity, t_start)
@@ -295,11 +291,7 @@ class Planner:
 
         t_start = time.perf_counter()
         cam, lam = self._frame(camera, background_range)
-        host = (
-            np.array(cam.position)
-            if host is None
-            else as_vector("host", host, 3, InputError, MAX_COORDINATE)
-        )
+        host = _host(cam, host)
         threat, velocity, _, _ = self._check_threat(cam, lam, threat, threat_velocity, 0.0)
         dt = as_in_range("dt", dt, 1e-6, MAX_DT, GeometryError, " s")
         steps = as_int("steps", steps, 1)
@@ -633,6 +625,14 @@ def _make_plan(
         cone_margin=margin,
         **solved,
     )
+
+
+def _host(camera: Camera, host) -> NDArray[np.float64]:
+    """The host position [m]: ``host`` validated, or the camera's position when it is
+    None (the camera rides on the host, §II.A)."""
+    if host is None:
+        return np.array(camera.position)
+    return as_vector("host", host, 3, InputError, MAX_COORDINATE)
 
 
 def _check_camera(camera) -> Camera:
