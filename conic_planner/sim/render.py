@@ -1,0 +1,129 @@
+"""The camera's view of the world: the wall by its exact homography, the threat by
+its exact projected silhouette, optional sensor noise.
+
+A world point on the wall is ``X = M [i, j, 1]ᵀ`` (texture pixel (i, j), see
+:meth:`Background.texture_to_world`); eq. (6) maps it to the image by
+``x ~ K R (X − c) = K R (M − c e₃ᵀ) [i, j, 1]ᵀ``: the homography
+``G = K R (M − c e₃ᵀ)`` that ``cv2.warpPerspective`` applies to the texture
+(rendered at ``supersample``× and area-averaged down, for anti-aliasing). Pixels
+whose ray meets the wall behind the camera, or never, get the wall's ``fill``.
+
+The sphere of centre P and radius r, at camera coordinates ``Pc``, covers the
+pixels whose ray ``d = K⁻¹ [x, y, 1]ᵀ`` is within the angle ``α₀ = asin(r/‖Pc‖)``
+of ``Pc``: a conic in the image. Its edge pixels are area-covered to first order:
+coverage ``clip(½ − (α − α₀)/δ, 0, 1)`` with δ the pixel's angular size.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..camera import Camera
+from ..exceptions import InputError
+from .world import Background
+
+__all__ = ["render", "sphere_conic", "sphere_coverage", "wall_homography"]
+
+
+def wall_homography(camera: Camera, background: Background) -> NDArray[np.float64]:
+    """``G = K R (M − c e₃ᵀ)``: texture pixels to image pixels (homogeneous)."""
+    M = background.texture_to_world()
+    shifted = M - np.outer(camera.position, [0.0, 0.0, 1.0])
+    return camera.K @ camera.R @ shifted
+
+
+def _pixel_grid(size):
+    W, H = size
+    jj, ii = np.mgrid[0:H, 0:W].astype(np.float64)
+    return ii, jj
+
+
+def _wall_visible(camera: Camera, background: Background, size) -> NDArray[np.bool_]:
+    """The pixels whose ray meets the wall in front of the camera."""
+    ii, jj = _pixel_grid(size)
+    r = (camera.R.T @ camera.K_inv)[2]  # the world Z component of each pixel's ray
+    dz = r[0] * ii + r[1] * jj + r[2]
+    ahead = background.distance - camera.position[2]
+    return (dz * ahead > 0) & (np.abs(dz) > 1e-12)
+
+
+def sphere_conic(camera: Camera, center, radius: float) -> NDArray[np.float64]:
+    """The 3 × 3 conic ``C`` of the sphere's silhouette: pixel x is inside when
+    ``xᵀ C x ≥ 0`` (and the ray points towards the sphere).
+
+    ``C = K⁻ᵀ (Pc Pcᵀ − (‖Pc‖² − r²) I) K⁻¹``: the rays at angle ``asin(r/‖Pc‖)``
+    from ``Pc``.
+    """
+    Pc = camera.to_camera(center)
+    dist2 = float(Pc @ Pc)
+    if dist2 <= radius * radius:
+        raise InputError("the camera is inside the threat's sphere")
+    Q = np.outer(Pc, Pc) - (dist2 - radius * radius) * np.eye(3)
+    return camera.K_inv.T @ Q @ camera.K_inv
+
+
+def sphere_coverage(camera: Camera, center, radius: float, size) -> NDArray[np.float64]:
+    """The fraction of each pixel the sphere covers, (H, W) in [0, 1]."""
+    Pc = camera.to_camera(center)
+    dist = float(np.linalg.norm(Pc))
+    cover = np.zeros((size[1], size[0]))
+    if Pc[2] <= 0 or dist <= radius:
+        return cover
+    alpha0 = math.asin(radius / dist)
+    ii, jj = _pixel_grid(size)
+    Ki = camera.K_inv
+    dx = Ki[0, 0] * ii + Ki[0, 1] * jj + Ki[0, 2]
+    dy = Ki[1, 1] * jj + Ki[1, 2]
+    norm = np.sqrt(dx * dx + dy * dy + 1.0)
+    cosang = np.clip((dx * Pc[0] + dy * Pc[1] + Pc[2]) / (norm * dist), -1.0, 1.0)
+    alpha = np.arccos(cosang)
+    # The angular size of a pixel at each ray: 1/(f·s) of the focal length, times
+    # cos² of the ray's angle off the axis (the geometric mean of both axes).
+    delta = math.sqrt(Ki[0, 0] * Ki[1, 1]) / norm**2
+    return np.clip(0.5 - (alpha - alpha0) / delta, 0.0, 1.0)
+
+
+def render(
+    camera: Camera,
+    background: Background,
+    threat: NDArray[np.float64],
+    radius: float,
+    size: tuple[int, int] = (256, 256),
+    noise_std: float = 0.0,
+    rng: np.random.Generator | None = None,
+    supersample: int = 2,
+    threat_level: float = 0.0,
+) -> NDArray[np.uint8]:
+    """The camera frame (uint8 gray, ``size = (W, H)``): the wall, the black sphere
+    of ``radius`` [m] at ``threat`` [m] in front of it, and Gaussian noise of
+    ``noise_std`` levels (with ``rng``)."""
+    import cv2
+
+    W, H = (int(v) for v in size)
+    k = int(supersample)
+    G = wall_homography(camera, background)
+    S = (
+        np.diag([k, k, 1.0])
+        @ np.array([[1, 0, 0.5 * (k - 1) / k], [0, 1, 0.5 * (k - 1) / k], [0, 0, 1.0]])
+        if k > 1
+        else np.eye(3)
+    )
+    big = cv2.warpPerspective(
+        background.texture,
+        S @ G,
+        (W * k, H * k),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=float(background.fill),
+    )
+    wall = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if k > 1 else big
+    wall = np.where(_wall_visible(camera, background, (W, H)), wall, background.fill)
+    cover = sphere_coverage(camera, threat, radius, (W, H))
+    image = wall * (1.0 - cover) + threat_level * cover
+    if noise_std > 0:
+        gen = rng if rng is not None else np.random.default_rng()
+        image = image + gen.normal(0.0, noise_std, image.shape)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)

@@ -1,0 +1,309 @@
+"""The simulated world (§V's "simulation environment"): a textured background wall,
+a black spherical threat with a motion model, in the paper's frame.
+
+The camera of ``R = I`` looks along world +Z, world −Y is up. The wall is the plane
+``Z = distance`` [m], textured by an image: texture pixel (i, j) lies at
+``X = cx + (i − (W−1)/2)·s``, ``Y = cy + (j − (H−1)/2)·s`` with ``s = width/W``
+metres per pixel; outside the texture the wall has the intensity ``fill``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import (
+    MAX_COORDINATE,
+    as_in_range,
+    as_positive,
+    as_scalar,
+    as_vector,
+)
+from ..exceptions import InputError
+
+__all__ = [
+    "MOTIONS",
+    "PRESETS",
+    "Background",
+    "ThreatMotion",
+    "make_motion",
+    "preset",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Background:
+    """A textured wall, the plane ``Z = distance``.
+
+    Attributes:
+        texture: (H, W) float32 gray levels 0–255 (colour is turned into BT.601
+            luma by :meth:`from_image`).
+        width: The texture's width on the wall [m].
+        center: ``(cx, cy)``, the world X, Y of the texture's centre [m].
+        distance: The wall's Z [m], > 0.
+        fill: The intensity outside the texture (0–255).
+    """
+
+    texture: NDArray[np.float32] = field(repr=False)
+    width: float
+    center: tuple[float, float]
+    distance: float
+    fill: float = 0.0
+
+    @classmethod
+    def from_image(
+        cls,
+        image: ArrayLike,
+        width: float,
+        center: ArrayLike = (0.0, 0.0),
+        distance: float = 1000.0,
+        fill: float = 0.0,
+    ) -> Background:
+        """The wall textured by ``image`` (uint8 0–255 or float 0–1, gray or colour
+        in RGB order), ``width`` metres wide, centred at ``center`` (X, Y) [m], at
+        ``Z = distance`` [m]."""
+        from ..detection.image import prepare_image
+        from ..visibility import grayscale
+
+        texture = np.ascontiguousarray(grayscale(prepare_image(image)), dtype=np.float32)
+        texture.setflags(write=False)
+        c = as_vector("center", center, 2, InputError, MAX_COORDINATE)
+        return cls(
+            texture,
+            as_positive("width", width, InputError, MAX_COORDINATE),
+            (float(c[0]), float(c[1])),
+            as_positive("distance", distance, InputError, MAX_COORDINATE),
+            as_in_range("fill", fill, 0.0, 255.0),
+        )
+
+    @property
+    def scale(self) -> float:
+        """``s``, metres per texture pixel."""
+        return self.width / self.texture.shape[1]
+
+    def texture_to_world(self) -> NDArray[np.float64]:
+        """``M`` (3 × 3) with ``X = M [i, j, 1]ᵀ``: texture pixel to world point."""
+        H, W = self.texture.shape
+        s = self.scale
+        return np.array(
+            [
+                [s, 0.0, self.center[0] - 0.5 * (W - 1) * s],
+                [0.0, s, self.center[1] - 0.5 * (H - 1) * s],
+                [0.0, 0.0, self.distance],
+            ]
+        )
+
+    def hit(self, origin: ArrayLike, through: ArrayLike) -> NDArray[np.float64]:
+        """Where the ray from ``origin`` through ``through`` meets the wall, (n, 3)
+        [m]; NaN rows where it does not (parallel, or the wall behind)."""
+        o = np.atleast_2d(np.asarray(origin, dtype=float))
+        d = np.atleast_2d(np.asarray(through, dtype=float)) - o
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (self.distance - o[:, 2]) / d[:, 2]
+        t = np.where(np.isfinite(t) & (t > 0), t, np.nan)
+        return o + t[:, None] * d
+
+    def intensity_at(self, points: ArrayLike) -> NDArray[np.float64]:
+        """The wall's intensity at world points on it (n, 3), bilinear in the
+        texture, ``fill`` outside it (and NaN for NaN points)."""
+        P = np.atleast_2d(np.asarray(points, dtype=float))
+        H, W = self.texture.shape
+        s = self.scale
+        i = (P[:, 0] - self.center[0]) / s + 0.5 * (W - 1)
+        j = (P[:, 1] - self.center[1]) / s + 0.5 * (H - 1)
+        out = np.full(len(P), float(self.fill))
+        ok = np.isfinite(i) & np.isfinite(j)
+        out[~ok] = np.nan
+        inside = ok & (i >= 0) & (i <= W - 1) & (j >= 0) & (j <= H - 1)
+        ii, jj = i[inside], j[inside]
+        i0 = np.minimum(np.floor(ii).astype(int), W - 2 if W > 1 else 0)
+        j0 = np.minimum(np.floor(jj).astype(int), H - 2 if H > 1 else 0)
+        fi, fj = ii - i0, jj - j0
+        T = self.texture
+        i1, j1 = np.minimum(i0 + 1, W - 1), np.minimum(j0 + 1, H - 1)
+        out[inside] = (
+            (1 - fi) * (1 - fj) * T[j0, i0]
+            + fi * (1 - fj) * T[j0, i1]
+            + (1 - fi) * fj * T[j1, i0]
+            + fi * fj * T[j1, i1]
+        )
+        return out
+
+
+# -- presets ----------------------------------------------------------------------------
+
+
+def _paper_scene(name: str, distance: float) -> Background:
+    """Scene A, B or C on the wall, sized so that the paper's camera (Table 2) at the
+    origin sees exactly Fig. 5: pixel i ↔ X = (i − 128)·λ/50."""
+    from .. import paper
+
+    image = paper.scene_image(name)
+    s = distance / 50.0  # metres per pixel at depth λ for f·sx = 50
+    return Background.from_image(image, 256 * s, (-0.5 * s, -0.5 * s), distance)
+
+
+def _gradient(distance: float, rng) -> Background:
+    """Fig. 1a: a left-to-right gradient from black to white."""
+    del rng
+    texture = np.tile(np.linspace(0.0, 255.0, 256), (256, 1)).astype(np.uint8)
+    return Background.from_image(texture, 5120.0 * distance / 1000.0, (0, 0), distance)
+
+
+def _skyline(distance: float, rng) -> Background:
+    """Bright sky (230) above a dark city (30) of seeded blocks."""
+    H = W = 256
+    texture = np.full((H, W), 230, np.uint8)
+    x = 0
+    while x < W:
+        w = int(rng.integers(8, 32))
+        h = int(rng.integers(60, 170))
+        texture[H - h :, x : x + w] = 30
+        x += w
+    return Background.from_image(texture, 5120.0 * distance / 1000.0, (0, 0), distance)
+
+
+def _random(distance: float, rng) -> Background:
+    """Seeded bright ellipses and polygons on a dark wall."""
+    import cv2
+
+    H = W = 256
+    texture = np.full((H, W), 25, np.uint8)
+    for _ in range(int(rng.integers(3, 7))):
+        center = (int(rng.integers(20, W - 20)), int(rng.integers(20, H - 20)))
+        axes = (int(rng.integers(8, 40)), int(rng.integers(8, 40)))
+        level = int(rng.integers(170, 256))
+        cv2.ellipse(
+            texture, center, axes, float(rng.uniform(0, 180)), 0, 360, level, -1, cv2.LINE_AA
+        )
+    for _ in range(int(rng.integers(1, 4))):
+        pts = rng.integers(10, W - 10, (int(rng.integers(3, 7)), 2)).astype(np.int32)
+        cv2.fillPoly(texture, [cv2.convexHull(pts)], int(rng.integers(170, 256)), cv2.LINE_AA)
+    return Background.from_image(texture, 5120.0 * distance / 1000.0, (0, 0), distance)
+
+
+#: The preset walls, built by :func:`preset`.
+PRESETS = ("scene-a", "scene-b", "scene-c", "gradient", "skyline", "random")
+
+
+def preset(name: str, seed: int = 0, distance: float = 1000.0) -> Background:
+    """A preset wall: the paper's Scenes A–C (Fig. 5, sized to the paper's camera),
+    ``gradient`` (Fig. 1a), ``skyline`` and ``random`` (seeded)."""
+    if not isinstance(name, str) or name not in PRESETS:
+        raise InputError(f"scenario must be one of {PRESETS}, got {name!r}")
+    distance = as_positive("distance", distance, InputError, MAX_COORDINATE)
+    rng = np.random.default_rng(_seed(seed))
+    if name.startswith("scene-"):
+        return _paper_scene(name[-1].upper(), distance)
+    return {"gradient": _gradient, "skyline": _skyline, "random": _random}[name](distance, rng)
+
+
+def _seed(seed) -> int:
+    from .._validation import as_int
+
+    return as_int("seed", seed, 0)
+
+
+# -- threat motion ----------------------------------------------------------------------
+
+
+class ThreatMotion:
+    """A seeded threat trajectory, advanced in steps: ``position`` and ``velocity``
+    now, :meth:`step` to move on by ``dt`` [s].
+
+    Args:
+        kind: ``"constant"`` (the paper's), ``"random"`` (piecewise-constant velocity,
+            changed at Poisson times of rate ``change_rate`` [1/s] to a random
+            direction at a random speed up to ``max_speed``), or ``"weave"``
+            (sinusoidal motion of ``amplitude`` [m] and ``period`` [s] across the
+            initial velocity and the up direction).
+        position: Initial position [m].
+        velocity: Initial velocity [m/s].
+        seed: Seed of the random motion.
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        position: ArrayLike,
+        velocity: ArrayLike,
+        seed: int = 0,
+        change_rate: float = 0.5,
+        max_speed: float | None = None,
+        amplitude: float = 10.0,
+        period: float = 8.0,
+        up: ArrayLike = (0.0, -1.0, 0.0),
+    ) -> None:
+        if not isinstance(kind, str) or kind not in MOTIONS:
+            raise InputError(f"motion must be one of {MOTIONS}, got {kind!r}")
+        self.kind = kind
+        self._p = as_vector("threat position", position, 3, InputError, MAX_COORDINATE)
+        self._v0 = as_vector("threat velocity", velocity, 3, InputError, 1e4)
+        self._v = self._v0.copy()
+        self.t = 0.0
+        self.rng = np.random.default_rng(_seed(seed))
+        self.change_rate = as_positive("change_rate", change_rate)
+        speed0 = float(np.linalg.norm(self._v0))
+        self.max_speed = (
+            max(speed0, 1e-9) if max_speed is None else as_positive("max_speed", max_speed)
+        )
+        self.amplitude = as_scalar("amplitude", amplitude)
+        self.period = as_positive("period", period)
+        up = as_vector("up", up)
+        side = np.cross(self._v0, up)
+        self._side = (
+            side / np.linalg.norm(side) if np.linalg.norm(side) > 0 else np.array([1.0, 0.0, 0.0])
+        )
+        self._next_change = self._draw_change()
+
+    def _draw_change(self) -> float:
+        return self.t + float(self.rng.exponential(1.0 / self.change_rate))
+
+    @property
+    def position(self) -> NDArray[np.float64]:
+        """The threat's position now [m]."""
+        return self._p.copy()
+
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        """The threat's velocity now [m/s]."""
+        if self.kind == "weave":
+            w = 2 * math.pi / self.period
+            return self._v0 + self.amplitude * w * math.cos(w * self.t) * self._side
+        return self._v.copy()
+
+    def step(self, dt: float) -> None:
+        """Move on by ``dt`` [s] (≥ 0)."""
+        dt = as_in_range("dt", dt, 0.0, 1e4, InputError, " s")
+        if self.kind == "weave":
+            w = 2 * math.pi / self.period
+            t1 = self.t + dt
+            self._p = (
+                self._p
+                + dt * self._v0
+                + self.amplitude * (math.sin(w * t1) - math.sin(w * self.t)) * self._side
+            )
+            self.t = t1
+            return
+        end = self.t + dt
+        while self.kind == "random" and self._next_change <= end:
+            self._p = self._p + (self._next_change - self.t) * self._v
+            self.t = self._next_change
+            direction = self.rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            self._v = direction * self.rng.uniform(0.3, 1.0) * self.max_speed
+            self._next_change = self._draw_change()
+        self._p = self._p + (end - self.t) * self._v
+        self.t = end
+
+
+#: The threat motion models.
+MOTIONS = ("constant", "random", "weave")
+
+
+def make_motion(kind: str, position, velocity, seed: int = 0, **options) -> ThreatMotion:
+    """A :class:`ThreatMotion` (a function for configs and CLIs)."""
+    return ThreatMotion(kind, position, velocity, seed, **options)

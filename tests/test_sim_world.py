@@ -1,0 +1,143 @@
+"""The simulated world: the wall's texture mapping, the renderer's homography
+against ray casting on random poses, the sphere's silhouette against its analytic
+projection, and the seeded threat motions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conic_planner import Camera, InputError, paper
+from conic_planner.sim import Background, ThreatMotion, preset, render, sphere_conic
+from conic_planner.sim.render import sphere_coverage, wall_homography
+
+
+def random_camera_facing_the_wall(rng):
+    """A camera 50–300 m in front of the wall at Z = 1000, turned within 30° of +Z."""
+    position = np.array([rng.uniform(-200, 200), rng.uniform(-200, 200), rng.uniform(-300, 0)])
+    target = position + np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), 1.0])
+    f = rng.uniform(200, 600)
+    cam = Camera(
+        1.0,
+        f,
+        f * rng.uniform(0.9, 1.1),
+        rng.uniform(100, 156),
+        rng.uniform(100, 156),
+        position=position,
+    )
+    return cam.looking_at(target)
+
+
+def ray_cast(camera, background, pixels):
+    """Independently: the wall point seen at each pixel, by a ray from the camera."""
+    h = np.column_stack([pixels, np.ones(len(pixels))])
+    rays = np.linalg.solve(camera.K, h.T).T @ camera.R  # world directions
+    t = (background.distance - camera.position[2]) / rays[:, 2]
+    return camera.position + t[:, None] * rays
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_homography_equals_ray_casting(seed):
+    rng = np.random.default_rng(seed)
+    bg = Background.from_image(np.zeros((300, 400), np.uint8), 4000.0, (100.0, -50.0), 1000.0)
+    cam = random_camera_facing_the_wall(rng)
+    pixels = rng.uniform(0, 256, (50, 2))
+    world = ray_cast(cam, bg, pixels)
+    s, (H, W) = bg.scale, bg.texture.shape
+    tex = np.column_stack(
+        [(world[:, 0] - 100.0) / s + (W - 1) / 2, (world[:, 1] + 50.0) / s + (H - 1) / 2]
+    )
+    G = wall_homography(cam, bg)
+    mapped = np.column_stack([tex, np.ones(len(tex))]) @ G.T
+    mapped = mapped[:, :2] / mapped[:, 2:]
+    assert np.abs(mapped - pixels).max() <= 1e-6  # far inside the 0.5 px bound
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_rendered_wall_matches_ray_casting(seed):
+    # A small bright square on the texture where the camera looks: the centroid of
+    # its rendered image lies where ray casting puts its centre, within 0.5 px. (The
+    # square is 12 m at over 1 km, so perspective moves its centroid off its
+    # centre's projection by under 0.01 px.)
+    rng = np.random.default_rng(100 + seed)
+    cam = random_camera_facing_the_wall(rng)
+    target = ray_cast(
+        cam,
+        Background.from_image(np.zeros((2, 2), np.uint8), 1.0),
+        np.array([[cam.ox, cam.oy]]) + rng.uniform(-60, 60, (1, 2)),
+    )[0]
+    texture = np.zeros((1000, 1000), np.uint8)
+    s = 2.0  # metres per texture pixel: the texture spans 2 km
+    i0 = round(target[0] / s + 499.5) - 3
+    j0 = round(target[1] / s + 499.5) - 3
+    texture[j0 : j0 + 6, i0 : i0 + 6] = 255
+    bg = Background.from_image(texture, 2000.0, (0.0, 0.0), 1000.0)
+    centre = np.array([(i0 + 2.5 - 499.5) * s, (j0 + 2.5 - 499.5) * s, 1000.0])
+    expected = cam.project(centre)
+    img = render(cam, bg, np.array([0.0, 0.0, -1e6]), 1.0).astype(float)
+    jj, ii = np.mgrid[0:256, 0:256]
+    centroid = np.array([(img * ii).sum(), (img * jj).sum()]) / img.sum()
+    assert np.linalg.norm(centroid - expected) <= 0.5
+
+
+def conic_ellipse(C):
+    """Centre and area of the ellipse {x : xᵀ C x ≥ 0} (C from sphere_conic)."""
+    E = -C
+    A, b, c = E[:2, :2], E[:2, 2], E[2, 2]
+    centre = -np.linalg.solve(A, b)
+    area = np.pi * (b @ np.linalg.solve(A, b) - c) / np.sqrt(np.linalg.det(A))
+    return centre, area
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_sphere_silhouette_matches_its_analytic_projection(seed):
+    rng = np.random.default_rng(200 + seed)
+    cam = random_camera_facing_the_wall(rng)
+    depth = rng.uniform(30, 150)
+    pixel = np.array([cam.ox, cam.oy]) + rng.uniform(-40, 40, 2)
+    centre = cam.backproject(pixel, depth)
+    radius = rng.uniform(0.5, 3.0)
+    cover = sphere_coverage(cam, centre, radius, (256, 256))
+    ellipse_centre, area = conic_ellipse(sphere_conic(cam, centre, radius))
+    # Area-covered to first order: the summed coverage is the silhouette's area to
+    # a few hundredths of a pixel per boundary pixel.
+    assert cover.sum() == pytest.approx(area, rel=0.02, abs=0.5)
+    jj, ii = np.mgrid[0:256, 0:256]
+    centroid = np.array([(cover * ii).sum(), (cover * jj).sum()]) / cover.sum()
+    assert np.linalg.norm(centroid - ellipse_centre) <= 0.05
+    # Every pixel centre inside the conic is (nearly) fully covered.
+    h = np.stack([ii, jj, np.ones_like(ii)], axis=-1).astype(float)
+    inside = np.einsum("...i,ij,...j->...", h, sphere_conic(cam, centre, radius), h) >= 0
+    assert cover[inside].min() >= 0.45
+
+
+def test_the_paper_scenes_render_as_fig_5():
+    for name in "ABC":
+        bg = preset(f"scene-{name.lower()}")
+        img = render(paper.CAMERA, bg, np.array([0.0, 0.0, -1e6]), 1.0)
+        ref = paper.scene_image(name).astype(float)
+        # Resampled through the homography (identity here up to the wall's scale):
+        # at most a level or two off except along the ellipses' anti-aliased rims.
+        assert np.mean(np.abs(img - ref)) < 2.0
+
+
+def test_motions_are_seeded_and_bounded():
+    for kind in ("constant", "random", "weave"):
+        a = ThreatMotion(kind, [0, 0, 50], [0, -5, 2], seed=3, max_speed=8.0)
+        b = ThreatMotion(kind, [0, 0, 50], [0, -5, 2], seed=3, max_speed=8.0)
+        for _ in range(100):
+            a.step(0.1)
+            b.step(0.1)
+            np.testing.assert_array_equal(a.position, b.position)
+            if kind == "random":
+                assert np.linalg.norm(a.velocity) <= 8.0 + 1e-12
+    c = ThreatMotion("constant", [0, 0, 50], [0, -5, 2])
+    c.step(2.0)
+    np.testing.assert_allclose(c.position, [0, -10, 54])
+    w = ThreatMotion("weave", [0, 0, 50], [0, 0, 2], amplitude=10.0, period=8.0)
+    w.step(2.0)  # a quarter period: the full amplitude sideways
+    assert np.linalg.norm(w.position - [0, 0, 54]) == pytest.approx(10.0)
+    with pytest.raises(InputError, match="motion must be one of"):
+        ThreatMotion("zigzag", [0, 0, 50], [0, 0, 1])
+    with pytest.raises(InputError, match="scenario must be one of"):
+        preset("moon")
