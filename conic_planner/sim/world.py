@@ -136,24 +136,25 @@ class Background:
 # -- presets ----------------------------------------------------------------------------
 
 
-def _paper_scene(name: str, distance: float) -> Background:
-    """Scene A, B or C on the wall, sized so that the paper's camera (Table 2) at the
-    origin sees exactly Fig. 5: pixel i ↔ X = (i − 128)·λ/50."""
+def _paper_scene(name: str, distance: float, focal_px: float) -> Background:
+    """Scene A, B or C on the wall, sized so that a camera of focal length
+    ``focal_px`` [pixels] and principal point (127.5, 127.5) at the origin looking
+    along +Z sees Fig. 5 (for the paper's camera, Table 2, focal_px = 50)."""
     from .. import paper
 
     image = paper.scene_image(name)
-    s = distance / 50.0  # metres per pixel at depth λ for f·sx = 50
-    return Background.from_image(image, 256 * s, (-0.5 * s, -0.5 * s), distance)
+    s = distance / focal_px  # metres per pixel at depth λ
+    return Background.from_image(image, 256 * s, (0.0, 0.0), distance)
 
 
-def _gradient(distance: float, rng) -> Background:
+def _gradient(distance: float, focal_px: float, rng) -> Background:
     """Fig. 1a: a left-to-right gradient from black to white."""
     del rng
     texture = np.tile(np.linspace(0.0, 255.0, 256), (256, 1)).astype(np.uint8)
-    return Background.from_image(texture, 5120.0 * distance / 1000.0, (0, 0), distance)
+    return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
 
 
-def _skyline(distance: float, rng) -> Background:
+def _skyline(distance: float, focal_px: float, rng) -> Background:
     """Bright sky (230) above a dark city (30) of seeded blocks."""
     H = W = 256
     texture = np.full((H, W), 230, np.uint8)
@@ -163,10 +164,10 @@ def _skyline(distance: float, rng) -> Background:
         h = int(rng.integers(60, 170))
         texture[H - h :, x : x + w] = 30
         x += w
-    return Background.from_image(texture, 5120.0 * distance / 1000.0, (0, 0), distance)
+    return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
 
 
-def _random(distance: float, rng) -> Background:
+def _random(distance: float, focal_px: float, rng) -> Background:
     """Seeded bright ellipses and polygons on a dark wall."""
     import cv2
 
@@ -182,23 +183,29 @@ def _random(distance: float, rng) -> Background:
     for _ in range(int(rng.integers(1, 4))):
         pts = rng.integers(10, W - 10, (int(rng.integers(3, 7)), 2)).astype(np.int32)
         cv2.fillPoly(texture, [cv2.convexHull(pts)], int(rng.integers(170, 256)), cv2.LINE_AA)
-    return Background.from_image(texture, 5120.0 * distance / 1000.0, (0, 0), distance)
+    return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
 
 
 #: The preset walls, built by :func:`preset`.
 PRESETS = ("scene-a", "scene-b", "scene-c", "gradient", "skyline", "random")
 
 
-def preset(name: str, seed: int = 0, distance: float = 1000.0) -> Background:
-    """A preset wall: the paper's Scenes A–C (Fig. 5, sized to the paper's camera),
-    ``gradient`` (Fig. 1a), ``skyline`` and ``random`` (seeded)."""
+def preset(
+    name: str, seed: int = 0, distance: float = 1000.0, focal_px: float = 50.0
+) -> Background:
+    """A preset wall at ``Z = distance`` [m]: the paper's Scenes A–C (Fig. 5),
+    ``gradient`` (Fig. 1a), ``skyline`` and ``random`` (seeded), each a 256-pixel
+    texture sized so that a camera of focal length ``focal_px`` [pixels] at the
+    origin looking along +Z sees it whole (the paper's camera: 50)."""
     if not isinstance(name, str) or name not in PRESETS:
         raise InputError(f"scenario must be one of {PRESETS}, got {name!r}")
     distance = as_positive("distance", distance, InputError, MAX_COORDINATE)
+    focal_px = as_positive("focal_px", focal_px)
     rng = np.random.default_rng(_seed(seed))
     if name.startswith("scene-"):
-        return _paper_scene(name[-1].upper(), distance)
-    return {"gradient": _gradient, "skyline": _skyline, "random": _random}[name](distance, rng)
+        return _paper_scene(name[-1].upper(), distance, focal_px)
+    build = {"gradient": _gradient, "skyline": _skyline, "random": _random}[name]
+    return build(distance, focal_px, rng)
 
 
 def _seed(seed) -> int:

@@ -1,0 +1,214 @@
+"""Policies: what the host does each step, behind one small protocol.
+
+A policy has ``act(observation) -> acceleration`` [m/s², world frame] and an optional
+``reset(config)``. The loop (:func:`conic_planner.sim.simulate`) clips the
+acceleration to the host's limits and integrates the double integrator; a user's
+own policy plugs in the same way (any object with ``act``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ConePolicy", "FollowPolicy", "HoverPolicy", "Observation", "Policy", "make_policy"]
+
+
+@dataclass
+class Observation:
+    """What a policy sees at one step.
+
+    Attributes:
+        t: Time [s].
+        host_position, host_velocity: The host's state [m, m/s] (it self-localises
+            perfectly, §II.A).
+        camera: The camera of this frame (at the host, turned to the threat).
+        frame: The rendered camera frame (uint8 gray), noise included.
+        ellipses: The bright regions detected in it.
+        threat_position, threat_velocity: The filter's estimate [m, m/s].
+        threat_covariance: Its 3 × 3 position covariance [m²].
+        background_range: λ, the range to the wall along the optical axis [m].
+        dt: The step [s].
+    """
+
+    t: float
+    host_position: NDArray[np.float64]
+    host_velocity: NDArray[np.float64]
+    camera: object
+    frame: NDArray[np.uint8] | None
+    ellipses: list
+    threat_position: NDArray[np.float64]
+    threat_velocity: NDArray[np.float64]
+    threat_covariance: NDArray[np.float64]
+    background_range: float
+    dt: float
+    info: dict = field(default_factory=dict)
+
+
+class Policy(Protocol):
+    """``act(observation) -> acceleration`` [m/s²]."""
+
+    def act(self, observation: Observation) -> NDArray[np.float64]: ...
+
+
+class _Tracker:
+    """Shared by the policies that track a reference with :class:`TrackingMPC`."""
+
+    def __init__(self, max_speed: float, max_accel: float, dt: float, horizon: int = 20):
+        from ..control import TrackingMPC
+
+        self.mpc = TrackingMPC(dt, horizon, max_speed, max_accel)
+        self.horizon = horizon
+
+    def track(self, obs: Observation, reference) -> NDArray[np.float64]:
+        """The MPC's first acceleration towards ``reference(times) -> (r, ṙ)``; a
+        braking acceleration if the MPC fails (reported in ``obs.info``)."""
+        times = obs.dt * np.arange(1, self.horizon + 1)
+        r, rd = reference(times)
+        plan = self.mpc.solve(obs.host_position, obs.host_velocity, r, rd)
+        obs.info["mpc_status"] = plan.status
+        if plan.found:
+            return plan.first_accel
+        obs.info["reason"] = f"MPC {plan.status}: braking"
+        return -obs.host_velocity / max(obs.dt, 1e-9)
+
+
+class HoverPolicy:
+    """Stay: brake to a stop where the host is."""
+
+    name = "hover"
+
+    def act(self, obs: Observation) -> NDArray[np.float64]:
+        return -obs.host_velocity / max(obs.dt, 1e-9)
+
+
+class FollowPolicy(_Tracker):
+    """§III.B: keep the initial host–threat offset, so that the background point
+    behind the threat stays fixed (for a distant background)."""
+
+    name = "follow"
+
+    def __init__(self, max_speed, max_accel, dt):
+        super().__init__(max_speed, max_accel, dt)
+        self.offset = None
+
+    def act(self, obs: Observation) -> NDArray[np.float64]:
+        if self.offset is None:
+            self.offset = obs.host_position - obs.threat_position
+        p, v = obs.threat_position, obs.threat_velocity
+
+        def reference(times):
+            return p + self.offset + times[:, None] * v, np.tile(v, (len(times), 1))
+
+        return self.track(obs, reference)
+
+
+class ConePolicy(_Tracker):
+    """The paper's planner in the loop: re-plan every ``replan_every`` steps with
+    :meth:`Planner.plan` (or :meth:`Planner.plan_horizon` when ``horizon_steps`` is
+    set), follow the plan's reference with the MPC every step.
+
+    Fallback, logged in ``obs.info["reason"]``: no usable cone (or no bright region)
+    keeps the last plan; with none yet, it hovers.
+    """
+
+    name = "cone"
+
+    def __init__(
+        self,
+        max_speed,
+        max_accel,
+        dt,
+        weights=(0.25, 0.25, 0.25, 0.25),
+        replan_every: int = 5,
+        prediction: float = 1.0,
+        horizon_steps: int | None = None,
+        min_standoff: float = 5.0,
+    ):
+        super().__init__(max_speed, max_accel, dt)
+        self.weights = weights
+        self.replan_every = int(replan_every)
+        self.prediction = float(prediction)
+        self.horizon_steps = horizon_steps
+        self.min_standoff = min_standoff
+        self.max_speed = max_speed
+        self.planner = None
+        self.plan = None
+        self.planned_at = 0.0
+        self.steps = 0
+        if horizon_steps is not None:
+            self.name = "cone-horizon"
+
+    def _replan(self, obs: Observation) -> None:
+        from ..planner import Planner
+
+        if self.planner is None:
+            self.planner = Planner(
+                obs.camera, obs.background_range, self.weights, min_standoff=self.min_standoff
+            )
+        if not obs.ellipses:
+            obs.info["reason"] = "no bright region: holding the last plan"
+            return
+        try:
+            if self.horizon_steps is None:
+                result = self.planner.plan(
+                    obs.ellipses,
+                    obs.host_position,
+                    obs.threat_position,
+                    obs.threat_velocity,
+                    self.prediction,
+                    camera=obs.camera,
+                    background_range=obs.background_range,
+                )
+            else:
+                result = self.planner.plan_horizon(
+                    obs.ellipses,
+                    obs.threat_position,
+                    obs.threat_velocity,
+                    self.prediction,
+                    self.horizon_steps,
+                    self.max_speed,
+                    host=obs.host_position,
+                    camera=obs.camera,
+                    background_range=obs.background_range,
+                )
+        except ValueError as exn:  # the package's InputError: bad geometry this frame
+            obs.info["reason"] = f"not planned: {exn}"
+            return
+        obs.info["planned"] = True
+        obs.info["plan_status"] = result.status
+        if result.best is None:
+            obs.info["reason"] = f"{result.status}: holding the last plan"
+            return
+        self.plan = result.best
+        self.planned_at = obs.t
+
+    def act(self, obs: Observation) -> NDArray[np.float64]:
+        if self.steps % self.replan_every == 0:
+            self._replan(obs)
+        self.steps += 1
+        if self.plan is None:
+            obs.info.setdefault("reason", "no plan yet: hovering")
+            return -obs.host_velocity / max(obs.dt, 1e-9)
+        since = obs.t - self.planned_at
+        return self.track(obs, lambda times: self.plan.reference(times + since))
+
+
+def make_policy(name: str, max_speed: float, max_accel: float, dt: float, **options) -> Policy:
+    """A policy by name: ``hover``, ``follow``, ``cone`` or ``cone-horizon``."""
+    from ..exceptions import InputError
+
+    if name == "hover":
+        return HoverPolicy()
+    if name == "follow":
+        return FollowPolicy(max_speed, max_accel, dt)
+    if name == "cone":
+        return ConePolicy(max_speed, max_accel, dt, **options)
+    if name == "cone-horizon":
+        return ConePolicy(max_speed, max_accel, dt, horizon_steps=10, **options)
+    raise InputError(
+        f"policy must be one of ('hover', 'follow', 'cone', 'cone-horizon'), got {name!r}"
+    )

@@ -1,0 +1,122 @@
+"""The closed loop: its log against an independent recomputation from the world
+(good background, limits, stand-off), planning against not planning, failures
+logged not raised, and bad configs refused by field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conic_planner import InputError
+from conic_planner.sim import LOG_COLUMNS, SimConfig, preset, simulate
+from conic_planner.sim.loop import FOCAL_PX
+
+
+@pytest.fixture(scope="module")
+def runs():
+    out = {}
+    for policy in ("hover", "follow", "cone"):
+        out[policy] = simulate(SimConfig(policy=policy, steps=80, scenario="scene-b", seed=4))
+    return out
+
+
+def good_from_log(log, wall, threshold):
+    """Independently: where the ray from the host through the threat meets the wall
+    (Z = distance), the texture's nearest pixel intensity ≥ threshold."""
+    host = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
+    threat = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
+    d = threat - host
+    t = (wall.distance - host[:, 2]) / d[:, 2]
+    hit = host + t[:, None] * d
+    H, W = wall.texture.shape
+    s = wall.width / W
+    i = (hit[:, 0] - wall.center[0]) / s + (W - 1) / 2
+    j = (hit[:, 1] - wall.center[1]) / s + (H - 1) / 2
+    ok = (i >= 0) & (i <= W - 1) & (j >= 0) & (j <= H - 1)
+    values = np.full(len(log), wall.fill)
+    values[ok] = wall.texture[np.rint(j[ok]).astype(int), np.rint(i[ok]).astype(int)]
+    return values >= threshold, values
+
+
+def test_log_has_the_columns_and_one_row_per_step(runs):
+    for result in runs.values():
+        assert len(result.log) == 80
+        assert tuple(result.log[0]) == LOG_COLUMNS
+
+
+def test_good_background_recomputed_from_the_log(runs):
+    wall = preset("scene-b", focal_px=FOCAL_PX)
+    for result in runs.values():
+        good, values = good_from_log(result.log, wall, 128.0)
+        logged = np.array([r["good"] for r in result.log], bool)
+        # The loop samples the texture bilinearly, this check at the nearest pixel:
+        # they can differ only where the texture crosses the threshold between
+        # neighbouring pixels.
+        disagree = good != logged
+        assert np.all(np.abs(values[disagree] - 128.0) < 128.0)  # only on edges
+        assert disagree.mean() <= 0.05
+        assert result.metrics.good_fraction == pytest.approx(logged.mean())
+
+
+def test_limits_and_standoff_hold_at_every_step(runs):
+    cfg = runs["cone"].config
+    for result in runs.values():
+        log = result.log
+        v = np.array([[r["host_vx"], r["host_vy"], r["host_vz"]] for r in log])
+        a = np.array([[r["accel_x"], r["accel_y"], r["accel_z"]] for r in log])
+        p = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
+        threat = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
+        assert np.abs(v).max() <= cfg.max_speed + 1e-9
+        assert np.abs(a).max() <= cfg.max_accel + 1e-9
+        # The logged positions follow the double integrator with the logged inputs.
+        step = p[:-1] + cfg.dt * v[:-1] + 0.5 * cfg.dt**2 * a[:-1]
+        np.testing.assert_allclose(p[1:], step, atol=1e-9)
+        assert np.linalg.norm(p - threat, axis=1).min() >= cfg.min_standoff
+
+
+def test_planning_the_perspective_beats_not_planning_it(runs):
+    cone, follow, hover = (runs[k].metrics for k in ("cone", "follow", "hover"))
+    assert cone.good_fraction_after(3) >= 0.9
+    assert cone.good_fraction_after(3) >= follow.good_fraction_after(3) + 0.5
+    assert cone.good_fraction_after(3) > hover.good_fraction_after(3)
+    assert cone.detection_rate > follow.detection_rate
+
+
+def test_a_failing_policy_is_logged_and_the_run_goes_on():
+    class Broken:
+        def act(self, observation):
+            raise RuntimeError("boom")
+
+    result = simulate(SimConfig(steps=5), policy=Broken())
+    assert len(result.log) == 5
+    assert all("policy failed (RuntimeError: boom)" in r["reason"] for r in result.log)
+    assert result.metrics.failed_steps == 5
+
+
+def test_a_dark_wall_is_reported_not_raised():
+    import numpy as np
+
+    from conic_planner.sim import Background
+
+    dark = Background.from_image(np.zeros((64, 64), np.uint8), 5000.0)
+    result = simulate(SimConfig(scenario=None, background=dark, steps=12))
+    assert result.metrics.good_fraction == 0.0
+    assert any(
+        "no bright region" in r["reason"] or "no plan yet" in r["reason"] for r in result.log
+    )
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("motion", "zigzag", r"config.motion must be one of"),
+        ("policy", "teleport", r"config.policy must be one of"),
+        ("dt", 0.0, r"config.dt must be > 0"),
+        ("steps", 0, r"config.steps must be a whole number ≥ 1"),
+        ("host", (0, 0), r"config.host must have shape"),
+        ("weights", (1, 2), r"weights must be four numbers"),
+    ],
+)
+def test_bad_configs_name_the_field(field, value, match):
+    with pytest.raises(InputError, match=match):
+        simulate(SimConfig(**{field: value}))
