@@ -270,6 +270,90 @@ def _xyz(x) -> str:
     return "(" + ", ".join(f"{v:.2f}" for v in x) + ")"
 
 
+def _simulate(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from .exceptions import InputError
+    from .sim import Background, SimConfig, simulate
+    from .sim.loop import metrics_dict
+
+    try:
+        background = None
+        if args.background is not None:
+            image, code = _read_image(args.background)
+            if code is not None:
+                return code
+            if image.ndim == 3:
+                image = image[:, :, 2::-1] if image.shape[2] >= 3 else image[:, :, 0]
+            background = Background.from_image(
+                image, args.background_width, (0.0, 0.0), args.background_distance
+            )
+        config = SimConfig(
+            scenario=None if background is not None else args.scenario,
+            background=background,
+            host=tuple(_numbers(args.host, (3,), "host")),
+            threat=tuple(_numbers(args.threat, (3,), "threat")),
+            threat_velocity=tuple(_numbers(args.threat_velocity, (3,), "threat-velocity")),
+            threat_radius=args.threat_radius,
+            motion=args.motion,
+            max_speed=args.max_speed,
+            max_accel=args.max_accel,
+            dt=args.dt,
+            steps=args.steps,
+            seed=args.seed,
+            policy=args.policy,
+            weights=tuple(_numbers(args.weights, (4,), "weights")),
+            noise=args.noise,
+        ).validated()
+        if args.out is not None:
+            out = Path(args.out)
+            out.mkdir(parents=True, exist_ok=True)
+    except (InputError, OSError) as exn:
+        return _error(str(exn))
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=config.steps, desc=f"simulate {config.policy}", file=sys.stderr)
+        except ImportError:
+            bar = None
+    result = simulate(
+        config,
+        progress=(lambda k: bar.update(1)) if bar else None,
+        keep_frames=bool(args.out and args.video),
+    )
+    if bar is not None:
+        bar.close()
+    metrics = metrics_dict(result.metrics)
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+    else:
+        m = result.metrics
+        print(
+            f"{config.policy} on {config.scenario or args.background}: good background "
+            f"{m.good_fraction:.2f} (after 3 s {m.good_after[3]:.2f}), detection rate "
+            f"{m.detection_rate:.2f}, contrast {m.contrast:.2f}, path {m.path_length:.1f} m, "
+            f"min distance {m.min_distance:.1f} m, plan p99 {m.plan_ms_p99:.1f} ms"
+        )
+    try:
+        if args.log:
+            result.write_csv(args.log)
+        if args.out is not None:
+            (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+            result.write_csv(out / "log.csv")
+            from .sim.figures import timeline_figure, trajectory_figure, write_video
+
+            trajectory_figure(result, out / "trajectory.png")
+            timeline_figure(result, out / "timeline.png")
+            if args.video:
+                write_video(result, out / "view.mp4")
+    except (OSError, ImportError) as exn:
+        return _error(f"cannot write the outputs: {exn}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="conic-planner",
@@ -342,6 +426,34 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--metric", choices=("intensity", "clutter"), default="intensity")
     plan.add_argument("--json", action="store_true", help="print the plan as JSON")
     plan.set_defaults(func=_plan)
+    sim = sub.add_parser("simulate", help="run the closed loop and print its metrics")
+    sim.add_argument(
+        "--scenario",
+        default="scene-b",
+        help="a preset wall (scene-a, scene-b, scene-c, gradient, skyline, random)",
+    )
+    sim.add_argument("--background", metavar="IMAGE", help="texture the wall with this image")
+    sim.add_argument("--background-width", type=float, default=1280.0, help="its width [m]")
+    sim.add_argument("--background-distance", type=float, default=1000.0, help="the wall's Z [m]")
+    sim.add_argument("--host", default="0,0,0", metavar="X,Y,Z")
+    sim.add_argument("--threat", default="0,0,50", metavar="X,Y,Z")
+    sim.add_argument("--threat-velocity", default="0,-2,1", metavar="VX,VY,VZ")
+    sim.add_argument("--threat-radius", type=float, default=1.5, help="[m]")
+    sim.add_argument("--motion", default="constant", help="constant, random or weave")
+    sim.add_argument("--max-speed", type=float, default=8.0, help="per axis [m/s]")
+    sim.add_argument("--max-accel", type=float, default=4.0, help="per axis [m/s²]")
+    sim.add_argument("--dt", type=float, default=0.1, help="the step [s]")
+    sim.add_argument("--steps", type=int, default=300)
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--policy", default="cone", help="hover, follow, cone or cone-horizon")
+    sim.add_argument("--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4")
+    sim.add_argument("--noise", type=float, default=4.0, help="sensor noise [gray levels]")
+    sim.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    sim.add_argument("--log", metavar="FILE.csv", help="write one row per step")
+    sim.add_argument("--out", metavar="DIR", help="write metrics.json, log.csv and figures")
+    sim.add_argument("--video", action="store_true", help="with --out: view.mp4 too")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=_simulate)
     return parser
 
 

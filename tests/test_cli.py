@@ -182,3 +182,68 @@ def test_start_up_loads_no_heavy_module():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["True", "False"]
+
+
+# -- conic-planner simulate --------------------------------------------------------
+
+
+def test_simulate_on_a_held_out_background(tmp_path, capsys):
+    import csv
+    import json
+
+    import cv2
+
+    # A wall image not among the presets: a bright disc off-centre on dark.
+    image = np.full((200, 300), 20, np.uint8)
+    cv2.circle(image, (200, 80), 40, 240, -1)
+    path = _write(tmp_path / "wall.png", image)
+    log = tmp_path / "log.csv"
+    args = [
+        "simulate",
+        "--background",
+        path,
+        "--background-width",
+        "1500",
+        "--background-distance",
+        "1000",
+        "--steps",
+        "60",
+        "--quiet",
+        "--json",
+        "--log",
+        str(log),
+    ]
+    assert main(args) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    rows = list(csv.DictReader(open(log)))
+    assert len(rows) == 60
+    # Recompute the good background from the logged positions and the image alone.
+    s = 1500.0 / 300
+    good = []
+    for r in rows:
+        h = np.array([float(r["host_x"]), float(r["host_y"]), float(r["host_z"])])
+        t = np.array([float(r["threat_x"]), float(r["threat_y"]), float(r["threat_z"])])
+        hit = h + (1000.0 - h[2]) / (t[2] - h[2]) * (t - h)
+        i, j = round(hit[0] / s + 149.5), round(hit[1] / s + 99.5)
+        inside = 0 <= i < 300 and 0 <= j < 200
+        good.append(inside and image[j, i] >= 128)
+    assert abs(np.mean(good) - metrics["good_fraction"]) <= 0.05
+    assert [int(r["good"]) for r in rows][:3] == [int(g) for g in good[:3]]
+
+
+def test_simulate_writes_its_outputs_and_refuses_bad_input(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--steps", "15", "--quiet", "--out", str(out), "--video"]) == 0
+    for name in ("metrics.json", "log.csv", "trajectory.png", "timeline.png", "view.mp4"):
+        assert (out / name).stat().st_size > 0, name
+    capsys.readouterr()
+    for bad in (
+        ["--motion", "zigzag"],
+        ["--policy", "teleport"],
+        ["--dt", "0"],
+        ["--host", "1,2"],
+        ["--background", str(tmp_path / "missing.png")],
+    ):
+        assert main(["simulate", "--steps", "3", "--quiet", *bad]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and err.count("\n") == 1

@@ -180,12 +180,13 @@ class Metrics:
 
 @dataclass(frozen=True)
 class SimResult:
-    """A run: its config, its log (one dict per step, :data:`LOG_COLUMNS`) and its
-    metrics."""
+    """A run: its config, its log (one dict per step, :data:`LOG_COLUMNS`), its
+    metrics, and (with ``keep_frames``) each step's frame and detected ellipses."""
 
     config: SimConfig
     log: list[dict] = field(repr=False)
     metrics: Metrics
+    frames: list = field(default_factory=list, repr=False)
 
     def write_csv(self, path) -> None:
         """Write the log as CSV (one row per step)."""
@@ -238,7 +239,7 @@ def _contrast(clean: NDArray, cover: NDArray, centre, radius_px: float) -> float
     return (bg - float(clean[inside].mean())) / max(bg, 1.0)
 
 
-def simulate(config: SimConfig, policy=None, progress=None) -> SimResult:
+def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = False) -> SimResult:
     """Run the closed loop of ``config`` (see the module docstring).
 
     Args:
@@ -247,6 +248,8 @@ def simulate(config: SimConfig, policy=None, progress=None) -> SimResult:
             config's named policy.
         progress: Optional callable ``progress(step)`` after each step (the CLI's
             progress bar).
+        keep_frames: Keep each step's ``(frame, ellipses, selected index)`` in
+            :attr:`SimResult.frames` (for videos).
     """
     from ..detection import detect_ellipses
     from ..estimation import ThreatFilter, measurement_from_pixel
@@ -281,6 +284,7 @@ def simulate(config: SimConfig, policy=None, progress=None) -> SimResult:
     p = np.array(cfg.host, dtype=float)
     v = np.zeros(3)
     log = []
+    frames = []
     for k in range(cfg.steps):
         t0 = time.perf_counter()
         t = k * cfg.dt
@@ -381,12 +385,15 @@ def simulate(config: SimConfig, policy=None, progress=None) -> SimResult:
         v = np.clip(v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
         motion.step(cfg.dt)
         log[-1]["step_ms"] = 1e3 * (time.perf_counter() - t0)
+        if keep_frames:
+            plan = getattr(policy, "plan", None)
+            frames.append((frame, ellipses, getattr(plan, "index", None)))
         if progress is not None:
             progress(k)
     metrics = _metrics(cfg, log)
     for row in log:
         row.pop("_no_cone")
-    return SimResult(cfg, log, metrics)
+    return SimResult(cfg, log, metrics, frames)
 
 
 def _metrics(cfg: SimConfig, log: list[dict]) -> Metrics:

@@ -135,7 +135,14 @@ class ConePolicy(_Tracker):
         self.horizon_steps = horizon_steps
         self.min_standoff = min_standoff
         self.max_speed = max_speed
-        self.planner = None
+        from .. import paper
+        from ..planner import Planner
+
+        # Built here, not in the loop: the first Planner of a process imports cvxpy
+        # and checks its models. The camera and λ are passed per call.
+        self.planner = Planner(
+            paper.CAMERA, paper.BACKGROUND_RANGE, weights, min_standoff=min_standoff
+        )
         self.plan = None
         self.planned_at = 0.0
         self.steps = 0
