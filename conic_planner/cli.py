@@ -354,6 +354,67 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import csv
+    import tomllib
+    from pathlib import Path
+
+    from .exceptions import InputError
+    from .sim import SimConfig, expand, sweep
+
+    path = Path(args.config)
+    if not path.is_file():
+        return _error(f"cannot read {path}: no such file")
+    try:
+        spec = tomllib.loads(path.read_text())
+        base = dict(spec.get("base", {}))
+        for key in ("host", "threat", "threat_velocity", "weights"):
+            if key in base:
+                base[key] = tuple(base[key])
+        unknown = set(base) - set(SimConfig.__dataclass_fields__)
+        if unknown:
+            raise InputError(f"{path}: [base] has unknown fields {sorted(unknown)}")
+        grid = {
+            k: [tuple(v) if isinstance(v, list) else v for v in vs]
+            for k, vs in spec.get("grid", {}).items()
+        }
+        configs = expand(SimConfig(**base), **grid)
+    except (tomllib.TOMLDecodeError, InputError, TypeError) as exn:
+        return _error(f"{path}: {exn}")
+    executor, client = None, None
+    try:
+        if args.scheduler:
+            from distributed import Client
+
+            client = Client(args.scheduler)
+            executor = client.get_executor()
+        elif args.workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            executor = ProcessPoolExecutor(max_workers=args.workers)
+        rows = sweep(configs, executor=executor, progress=not args.quiet and sys.stderr.isatty())
+    except InputError as exn:
+        return _error(str(exn))
+    except ImportError:
+        return _error(
+            '--scheduler needs dask.distributed: pip install "conic-planner[distributed]"'
+        )
+    finally:
+        if client is not None:
+            client.close()
+        elif executor is not None:
+            executor.shutdown()
+    try:
+        with open(args.out, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    except OSError as exn:
+        return _error(f"cannot write {args.out}: {exn}")
+    print(f"{len(rows)} runs written to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="conic-planner",
@@ -454,6 +515,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--video", action="store_true", help="with --out: view.mp4 too")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=_simulate)
+    swp = sub.add_parser("sweep", help="run a grid of closed-loop runs and write a CSV of metrics")
+    swp.add_argument("config", help="a TOML file: [base] SimConfig fields, [grid] lists of values")
+    swp.add_argument("--workers", type=int, default=1, help="local worker processes")
+    swp.add_argument("--scheduler", metavar="ADDRESS", help="a dask.distributed scheduler")
+    swp.add_argument("--out", default="sweep.csv", metavar="FILE.csv")
+    swp.add_argument("--quiet", action="store_true")
+    swp.set_defaults(func=_sweep)
     return parser
 
 

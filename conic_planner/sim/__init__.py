@@ -8,6 +8,7 @@ policies (hover, follow, cone, cone-horizon) and :func:`simulate`.
 from .loop import LOG_COLUMNS, Metrics, SimConfig, SimResult, simulate
 from .policies import ConePolicy, FollowPolicy, HoverPolicy, Observation, make_policy
 from .render import render, sphere_conic, sphere_coverage, wall_homography
+from .sweep import expand, run_one, sweep
 from .world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
 
 __all__ = [
@@ -23,12 +24,15 @@ __all__ = [
     "SimConfig",
     "SimResult",
     "ThreatMotion",
+    "expand",
     "make_motion",
     "make_policy",
     "preset",
     "render",
+    "run_one",
     "simulate",
     "sphere_conic",
     "sphere_coverage",
+    "sweep",
     "wall_homography",
 ]

@@ -140,7 +140,8 @@ class Metrics:
         good_fraction: Share of steps whose background behind the threat (the
             wall's texture where the ray from the host through the threat's centre
             meets it) is at least ``threshold``.
-        good_after: ``{settling time [s]: good fraction after it}`` for 1, 3, 5 s.
+        good_after: ``{settling time [s]: good fraction after it}`` for 1, 3, 5 s
+            (None for a run no longer than that).
         contrast: Mean Weber contrast ``(I_bg − I_threat)/I_bg`` of the threat
             against the wall in an annulus around its silhouette (noise-free frame).
         detection_rate: Share of frames in which OpenCV's ``SimpleBlobDetector``
@@ -404,7 +405,7 @@ def _metrics(cfg: SimConfig, log: list[dict]) -> Metrics:
     acc = np.array([[r["accel_x"], r["accel_y"], r["accel_z"]] for r in log])
     threat = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
     plan_ms = np.array([r["plan_ms"] for r in log])
-    after = {s: float(good[t >= s].mean()) if np.any(t >= s) else float("nan") for s in (1, 3, 5)}
+    after = {s: float(good[t >= s].mean()) if np.any(t >= s) else None for s in (1, 3, 5)}
     first = np.flatnonzero(good)
     return Metrics(
         good_fraction=float(good.mean()),

@@ -1,0 +1,149 @@
+"""Does planning the perspective keep the threat against bright background?
+``python benchmarks/bench_closed_loop.py [--random N] [--steps K]``
+
+Every policy (hover, follow, cone, cone-horizon) flies the presets under constant,
+random and weave motion, and hover, follow and cone fly N seeded ``random``
+scenarios (random walls, threat starts and velocities). Per policy it prints
+``good_fraction_after(3 s)`` (mean and worst), contrast, detection rate, path
+length and the policy's planning time (p99); and the time of one loop step.
+
+Targets (issue #9): ``cone`` ≥ 0.95 after 3 s on every preset under constant
+motion and ≥ 0.85 under random and weave; on the random scenarios on average
+≥ 0.5 above ``follow``; the limits and the stand-off held at every step of every
+run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
+starts on dark background; one step ≤ 3 ms median. Misses are named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from conic_planner.sim import PRESETS, SimConfig, simulate
+
+MISSED: list[str] = []
+
+
+def check_limits(result) -> bool:
+    cfg, log = result.config, result.log
+    v = np.array([[r["host_vx"], r["host_vy"], r["host_vz"]] for r in log])
+    a = np.array([[r["accel_x"], r["accel_y"], r["accel_z"]] for r in log])
+    p = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
+    t = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
+    return bool(
+        np.abs(v).max() <= cfg.max_speed + 1e-9
+        and np.abs(a).max() <= cfg.max_accel + 1e-9
+        and np.linalg.norm(p - t, axis=1).min() >= cfg.min_standoff
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--random", type=int, default=20, help="random scenarios (issue: ≥ 50)")
+    parser.add_argument("--steps", type=int, default=150)
+    args = parser.parse_args()
+    presets = [p for p in PRESETS if p != "random"]
+    policies = ("hover", "follow", "cone", "cone-horizon")
+    step_ms, limits_ok = [], True
+    print(f"Presets, {args.steps} steps of 0.1 s; good background after 3 s per policy:")
+    print(
+        f"  {'preset':<10}{'motion':<10}"
+        + "".join(f"{p:>14}" for p in policies)
+        + "   detection cone / follow"
+    )
+    for preset in presets:
+        for motion in ("constant", "random", "weave"):
+            cells, det = [], {}
+            for policy in policies:
+                r = simulate(
+                    SimConfig(
+                        scenario=preset, motion=motion, policy=policy, steps=args.steps, seed=1
+                    )
+                )
+                limits_ok &= check_limits(r)
+                m = r.metrics
+                cells.append(m.good_fraction_after(3))
+                det[policy] = (m.detection_rate, r.log[0]["good"])
+                if policy == "cone":
+                    step_ms.append(m.step_ms_median)
+                    target = 0.95 if motion == "constant" else 0.85
+                    if m.good_fraction_after(3) < target:
+                        MISSED.append(
+                            f"cone on {preset}/{motion}: {m.good_fraction_after(3):.2f} < {target}"
+                        )
+            mark = ""
+            if not det["follow"][1] and det["cone"][0] <= det["follow"][0]:
+                mark = "  MISSED: detection"
+                MISSED.append(f"detection cone ≤ follow on {preset}/{motion}")
+            print(
+                f"  {preset:<10}{motion:<10}"
+                + "".join(f"{c:14.2f}" for c in cells)
+                + f"   {det['cone'][0]:.2f} / {det['follow'][0]:.2f}{mark}"
+            )
+    rng = np.random.default_rng(7)
+    table = {p: [] for p in ("hover", "follow", "cone")}
+    for k in range(args.random):
+        speed = rng.normal(0, 2.0, 3)
+        threat = (
+            float(rng.uniform(-10, 10)),
+            float(rng.uniform(-10, 10)),
+            float(rng.uniform(40, 80)),
+        )
+        for policy in table:
+            r = simulate(
+                SimConfig(
+                    scenario="random",
+                    seed=100 + k,
+                    policy=policy,
+                    threat=threat,
+                    threat_velocity=tuple(speed),
+                    steps=args.steps,
+                )
+            )
+            limits_ok &= check_limits(r)
+            table[policy].append(r.metrics)
+    print(f"\n{args.random} seeded random scenarios:")
+    print(
+        f"  {'policy':<10}{'good@3s mean':>14}{'worst':>8}{'contrast':>10}{'detect':>8}"
+        f"{'path m':>9}{'plan p99 ms':>13}"
+    )
+    for policy, ms in table.items():
+        g = [m.good_fraction_after(3) for m in ms]
+        contrast = np.mean([m.contrast for m in ms])
+        detect = np.mean([m.detection_rate for m in ms])
+        path = np.mean([m.path_length for m in ms])
+        p99 = np.max([m.plan_ms_p99 for m in ms])
+        print(
+            f"  {policy:<10}{np.mean(g):14.2f}{np.min(g):8.2f}"
+            f"{contrast:10.2f}{detect:8.2f}{path:9.1f}{p99:13.1f}"
+        )
+    gain = np.mean([m.good_fraction_after(3) for m in table["cone"]]) - np.mean(
+        [m.good_fraction_after(3) for m in table["follow"]]
+    )
+    if gain < 0.5:
+        MISSED.append(f"cone − follow on random scenarios: {gain:.2f} < 0.5")
+    print(f"  cone − follow, good after 3 s, mean: {gain:+.2f} (target ≥ +0.5)")
+    if not limits_ok:
+        MISSED.append("limits or stand-off violated")
+    print(f"  limits and stand-off held at every step of every run: {limits_ok}")
+    step = float(np.median(step_ms))
+    if step > 3.0:
+        MISSED.append(f"one step {step:.1f} ms > 3 ms")
+    print(
+        f"\none loop step (render + detect + filter + plan + MPC + metrics), median: "
+        f"{step:.1f} ms (target ≤ 3 ms)"
+    )
+    if MISSED:
+        print("\ntargets missed: " + "; ".join(MISSED))
+        return 1
+    print("\nall targets met")
+    return 0
+
+
+if __name__ == "__main__":
+    t0 = time.perf_counter()
+    code = main()
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    raise SystemExit(code)
