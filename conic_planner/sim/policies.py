@@ -113,6 +113,11 @@ class ConePolicy(_Tracker):
 
     Fallback, logged in ``obs.info["reason"]``: no usable cone (or no bright region)
     keeps the last plan; with none yet, it hovers.
+
+    The planner keeps ``min_standoff + standoff_margin`` from the predicted threat:
+    the host follows its plan through the MPC with bounded acceleration, and the
+    margin (default 2 m) absorbs that tracking lag so that the host itself stays
+    ``min_standoff`` away.
     """
 
     name = "cone"
@@ -127,6 +132,7 @@ class ConePolicy(_Tracker):
         prediction: float = 1.0,
         horizon_steps: int | None = None,
         min_standoff: float = 5.0,
+        standoff_margin: float = 2.0,
     ):
         super().__init__(max_speed, max_accel, dt)
         self.weights = weights
@@ -141,7 +147,10 @@ class ConePolicy(_Tracker):
         # Built here, not in the loop: the first Planner of a process imports cvxpy
         # and checks its models. The camera and λ are passed per call.
         self.planner = Planner(
-            paper.CAMERA, paper.BACKGROUND_RANGE, weights, min_standoff=min_standoff
+            paper.CAMERA,
+            paper.BACKGROUND_RANGE,
+            weights,
+            min_standoff=min_standoff + standoff_margin,
         )
         self.plan = None
         self.planned_at = 0.0
