@@ -97,8 +97,6 @@ class SimConfig:
     def validated(self) -> SimConfig:
         """The config with every field checked (an :class:`InputError` names the
         field that is wrong)."""
-        from .policies import make_policy  # noqa: F401  (the names are checked there)
-
         if self.background is None and self.scenario is None:
             raise InputError("config: give a scenario (a preset name) or a background")
         if self.background is not None and not isinstance(self.background, Background):
