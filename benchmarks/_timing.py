@@ -16,3 +16,12 @@ def median_s(fn, repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
+
+
+def report(missed: list[str]) -> int:
+    """Print the targets missed (by name) or that all were met; the exit code."""
+    if missed:
+        print("\ntargets missed: " + "; ".join(missed))
+        return 1
+    print("\nall targets met")
+    return 0

@@ -20,6 +20,7 @@ import argparse
 import time
 
 import numpy as np
+from _timing import report
 
 from conic_planner.sim import PRESETS, SimConfig, simulate
 
@@ -135,11 +136,7 @@ def main() -> int:
         f"\none loop step (render + detect + filter + plan + MPC + metrics), median: "
         f"{step:.1f} ms (target ≤ 3 ms)"
     )
-    if MISSED:
-        print("\ntargets missed: " + "; ".join(MISSED))
-        return 1
-    print("\nall targets met")
-    return 0
+    return report(MISSED)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import cvxpy as cp
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
-from _timing import median_s
+from _timing import median_s, report
 
 from conic_planner import Planner, paper
 from conic_planner.control import TrackingMPC
@@ -150,11 +150,7 @@ def horizon_rows(repeat: int) -> None:
 def main() -> int:
     mpc_rows(400)
     horizon_rows(60)
-    if MISSED:
-        print("\ntargets missed: " + "; ".join(MISSED))
-        return 1
-    print("\nall targets met")
-    return 0
+    return report(MISSED)
 
 
 if __name__ == "__main__":

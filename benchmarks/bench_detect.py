@@ -20,7 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from _timing import median_s
+from _timing import median_s, report
 
 from conic_planner import Ellipse, detect_ellipses, paper
 from conic_planner.synthetic import render_ellipses
@@ -150,11 +150,7 @@ def main() -> int:
             if not ok:
                 missed.append(name)
         print(f"{name:<32}{ours:9.3f}ms{floor:8.3f}ms{ours / floor:8.1f}x{canny:>11}  {mark}")
-    if missed:
-        print("targets missed: " + "; ".join(missed))
-        return 1
-    print("all targets met")
-    return 0
+    return report(missed)
 
 
 if __name__ == "__main__":

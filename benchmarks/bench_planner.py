@@ -27,7 +27,7 @@ import clarabel
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
-from _timing import median_s
+from _timing import median_s, report
 
 from conic_planner import ConeModel, Ellipse, Planner, paper, scenarios
 from conic_planner.baselines import plan_nlp, solve_cone_nlp
@@ -298,11 +298,7 @@ def main() -> int:
         )
     if args.nlp_trials:
         nlp_statistics(args.nlp_trials)
-    if MISSED:
-        print("\ntargets missed: " + "; ".join(MISSED))
-        return 1
-    print("\nall targets met")
-    return 0
+    return report(MISSED)
 
 
 if __name__ == "__main__":
