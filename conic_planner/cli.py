@@ -331,9 +331,10 @@ def _simulate(args: argparse.Namespace) -> int:
         print(json.dumps(metrics, indent=2))
     else:
         m = result.metrics
+        after = "-" if m.good_after[3] is None else f"{m.good_after[3]:.2f}"
         print(
             f"{config.policy} on {config.scenario or args.background}: good background "
-            f"{m.good_fraction:.2f} (after 3 s {m.good_after[3]:.2f}), detection rate "
+            f"{m.good_fraction:.2f} (after 3 s {after}), detection rate "
             f"{m.detection_rate:.2f}, contrast {m.contrast:.2f}, path {m.path_length:.1f} m, "
             f"min distance {m.min_distance:.1f} m, plan p99 {m.plan_ms_p99:.1f} ms"
         )

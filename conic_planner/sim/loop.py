@@ -278,7 +278,9 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
         policy = make_policy(cfg.policy, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
     if not hasattr(policy, "act"):
         raise InputError("policy must have an act(observation) method")
-    flt = ThreatFilter(accel_std=1.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999)
+    # σa = 3 m/s² lets the filter follow a turning threat (weave motion peaks at
+    # about 6 m/s²); 1 m/s² lagged so far that the cones pointed the wrong way.
+    flt = ThreatFilter(accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999)
     detector = blob_detector()
     p = np.array(cfg.host, dtype=float)
     v = np.zeros(3)

@@ -114,6 +114,7 @@ class ConePolicy(_Tracker):
     Fallback, logged in ``obs.info["reason"]``: no usable cone (or no bright region)
     keeps the last plan; with none yet, it hovers.
 
+    ``prediction`` is the planner's ΔT [s] (eq. (12)), the paper's 1 s by default.
     The planner keeps ``min_standoff + standoff_margin`` from the predicted threat:
     the host follows its plan through the MPC with bounded acceleration, and the
     margin (default 2 m) absorbs that tracking lag so that the host itself stays
