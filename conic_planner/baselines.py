@@ -105,7 +105,7 @@ def solve_cone_nlp(
         status ``"optimal"`` if the best start converged to a point in the cone,
         ``"not_converged"`` if none converged, ``"infeasible"`` if the best point
         is outside the rate term's domain; ``iterations`` sums all starts,
-        ``solve_time`` is the wall time.
+        ``wall_time`` is the wall time.
     """
     from scipy.optimize import Bounds, NonlinearConstraint, minimize
 
