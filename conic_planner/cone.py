@@ -143,20 +143,33 @@ class ConeBatch:
             GeometryError: if the apex is not strictly between the camera and the
                 background plane (``0 < depth < λ``).
         """
+        return cls.build_many(camera, ellipses, background_range, [apex], [apex_name])[0]
+
+    @classmethod
+    def build_many(
+        cls,
+        camera: Camera,
+        ellipses: Sequence[Ellipse],
+        background_range: float,
+        apexes: Sequence[ArrayLike],
+        apex_names: Sequence[str],
+    ) -> list[ConeBatch]:
+        """:meth:`build` for several apexes (a horizon's predicted threats): the
+        world ellipses, the same for every apex, are computed once."""
         if not isinstance(camera, Camera):
             raise CameraError(f"camera must be a conic_planner.Camera, got {type(camera).__name__}")
         ellipses = check_ellipses(ellipses)
         lam = as_in_range(
             "background_range", background_range, MIN_RANGE, MAX_RANGE, GeometryError, " m"
         )
-        apex_arr = as_vector("apex", apex, 3, GeometryError, MAX_COORDINATE)
-        depth = check_between(camera, apex_arr, lam, apex_name)
+        checked = []
+        for apex, name in zip(apexes, apex_names, strict=True):
+            apex_arr = as_vector("apex", apex, 3, GeometryError, MAX_COORDINATE)
+            checked.append((apex_arr, check_between(camera, apex_arr, lam, name)))
         origin, J = camera.plane_map(lam)
         (j00, j01), (j10, j11), (j20, j21) = J.tolist()
         o0, o1, o2 = origin.tolist()
         n = camera.R[2].tolist()
-        a0, a1, a2 = apex = apex_arr.tolist()
-        D = lam - depth  # nᵀd, the same for every cone
         # J⁺ = (JᵀJ)⁻¹ Jᵀ (2x3), written out.
         g00 = j00 * j00 + j10 * j10 + j20 * j20
         g01 = j00 * j01 + j10 * j11 + j20 * j21
@@ -168,8 +181,7 @@ class ConeBatch:
         # √(ab) of the world ellipse: det(MᵀM)^{1/4} = √(ab)_pixels · det(JᵀJ)^{1/4}.
         world_scale = det**0.25
         normal = _readonly(n)
-        apex_ro = _readonly(apex)
-        cones, soc_rows, axes, radii, intensities = [], [], [], [], []
+        worlds = []  # per ellipse: p0, M⁺'s rows, √(ab), and the read-only arrays
         for e in ellipses:
             g = math.radians(e.gamma_deg)
             c, s = math.cos(g), math.sin(g)
@@ -189,36 +201,47 @@ class ConeBatch:
             # M⁺ = A⁻¹ J⁺: exact for any ellipse aspect ratio.
             m0 = (B00 * p00 + B01 * p10, B00 * p01 + B01 * p11, B00 * p02 + B01 * p12)
             m1 = (B01 * p00 + B11 * p10, B01 * p01 + B11 * p11, B01 * p02 + B11 * p12)
-            d = (p0[0] - a0, p0[1] - a1, p0[2] - a2)
-            # H = D M⁺ − (M⁺ d) nᵀ.
-            w0 = m0[0] * d[0] + m0[1] * d[1] + m0[2] * d[2]
-            w1 = m1[0] * d[0] + m1[1] * d[1] + m1[2] * d[2]
-            H = (
-                D * m0[0] - w0 * n[0],
-                D * m0[1] - w0 * n[1],
-                D * m0[2] - w0 * n[2],
-                D * m1[0] - w1 * n[0],
-                D * m1[1] - w1 * n[1],
-                D * m1[2] - w1 * n[2],
-            )
             radius = math.sqrt(e.a * e.b) * world_scale
-            soc_rows.append(H)
-            axes.append(d)
-            radii.append(radius)
-            intensities.append(e.intensity)
-            cones.append(
-                EllipticCone(
+            worlds.append((e, p0, m0, m1, radius, _readonly(p0), _readonly(M)))
+        batches = []
+        for apex_arr, depth in checked:
+            a0, a1, a2 = apex = apex_arr.tolist()
+            D = lam - depth  # nᵀd, the same for every cone
+            apex_ro = _readonly(apex)
+            cones, soc_rows, axes, radii, intensities = [], [], [], [], []
+            for e, p0, m0, m1, radius, p0_ro, M_ro in worlds:
+                d = (p0[0] - a0, p0[1] - a1, p0[2] - a2)
+                # H = D M⁺ − (M⁺ d) nᵀ.
+                w0 = m0[0] * d[0] + m0[1] * d[1] + m0[2] * d[2]
+                w1 = m1[0] * d[0] + m1[1] * d[1] + m1[2] * d[2]
+                H = (
+                    D * m0[0] - w0 * n[0],
+                    D * m0[1] - w0 * n[1],
+                    D * m0[2] - w0 * n[2],
+                    D * m1[0] - w1 * n[0],
+                    D * m1[1] - w1 * n[1],
+                    D * m1[2] - w1 * n[2],
+                )
+                soc_rows.append(H)
+                axes.append(d)
+                radii.append(radius)
+                intensities.append(e.intensity)
+                cone = EllipticCone(
                     apex_ro,
-                    _readonly(p0),
-                    _readonly(M),
+                    p0_ro,
+                    M_ro,
                     normal,
                     lam,
                     e.intensity,
                     _readonly(H).reshape(2, 3),
                     radius,
                 )
+                cone.__dict__["plane_distance"] = D  # known here; the cached property's slot
+                cones.append(cone)
+            batches.append(
+                cls(cones, tuple(apex), tuple(n), lam, D, soc_rows, axes, radii, intensities)
             )
-        return cls(cones, tuple(apex), tuple(n), lam, D, soc_rows, axes, radii, intensities)
+        return batches
 
     def __len__(self) -> int:
         return len(self.cones)

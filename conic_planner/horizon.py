@@ -205,65 +205,76 @@ def _assemble(
     L,
 ):
     """Dense ``(q, A, b, constant)`` of the standard form (inputs trusted); the
-    objective is ``qᵀx + constant``."""
+    objective is ``qᵀx + constant``. Every step's block is filled at once."""
     nb, nonneg, _, per_soc = _layout(steps, with_rate)
-    n = nb * steps
-    m = nonneg + per_soc * steps
-    A = np.zeros((m, n))
-    b = np.zeros(m)
-    q = np.zeros(n)
-    constant = 0.0
     N = steps
-    I3 = np.eye(3)
+    n_vec = cones[0].normal
     lam = cones[0].background_range
     radius = cones[0].equivalent_radius
     vis = (refs.I_ref - cones[0].intensity) / refs.I_ref
-    for k in range(N):
-        c = cones[k]
-        y, t, s = nb * k, nb * k + 3, nb * k + 4
-        A_k = (apexes[k] - host) / L
-        n_vec, H, D = c.normal, c.soc_matrix, c.plane_distance
-        # Non-negative rows: t_k ≤ v_max ΔT / L; s_k ≥ 0; nᵀ(Y_k − A_k) ≤ −σ/L.
-        A[3 * k, t], b[3 * k] = 1.0, max_speed * dt / L
-        A[3 * k + 1, s] = -1.0
-        A[3 * k + 2, y : y + 3], b[3 * k + 2] = n_vec, n_vec @ A_k - min_standoff / L
-        row = nonneg + per_soc * k
-        # ‖Y_k − Y_{k−1}‖ ≤ t_k  (Y_0 = 0: the host is the origin).
-        A[row, t] = -1.0
-        A[row + 1 : row + 4, y : y + 3] = -I3
-        if k > 0:
-            A[row + 1 : row + 4, y - nb : y - nb + 3] = I3
-        # ‖H_k (Y_k − A_k)‖ ≤ −nᵀ(Y_k − A_k) + s_k
-        A[row + 4, y : y + 3], A[row + 4, s], b[row + 4] = n_vec, -1.0, n_vec @ A_k
-        A[row + 5 : row + 7, y : y + 3], b[row + 5 : row + 7] = -H, -H @ A_k
-        # The objective, (1/N) Σ …, in the scaled variables.
-        q[t] = weights.proximity / refs.d_ref * L / N
-        q[s] = entry_weight / refs.d_ref * L
-        g = weights.robustness * radius / (refs.r_ref * D) * L / N
-        q[y : y + 3] += g * n_vec
-        constant += (weights.robustness - g * float(n_vec @ A_k) + weights.visibility * vis) / N
-        if with_rate:
-            r, rho = nb * k + 5, nb * k + 6
-            B_k = (threat + k * dt * velocity - host) / L  # Xt + (k−1)ΔT vt, k 1-based
-            kappa = L / lam
-            A[row + 7, r] = -1.0
-            A[row + 8 : row + 11, y : y + 3], b[row + 8 : row + 11] = -I3, -B_k
-            A[row + 11, r], A[row + 11, rho], b[row + 11] = kappa, -1.0, 1.0
-            b[row + 12] = 2.0
-            A[row + 13, r], A[row + 13, rho], b[row + 13] = -kappa, -1.0, -1.0
-            q[rho] = weights.rate * speed / refs.v_ref / N
-    return q, A, b, constant
+    H = np.array([c.soc_matrix for c in cones])  # (N, 2, 3)
+    D = np.array([c.plane_distance for c in cones])  # (N,)
+    Ak = (np.asarray(apexes) - host) / L  # the apexes, scaled (N, 3)
+    nA = Ak @ n_vec
+    I3 = np.eye(3)
+    # Per step k, the variables (Y_k, t_k, s_k[, r_k, ρ_k]) and the rows of _layout.
+    nn = np.zeros((N, 3, nb))
+    nn[:, 0, 3] = 1.0  # t_k ≤ v_max ΔT / L
+    nn[:, 1, 4] = -1.0  # s_k ≥ 0
+    nn[:, 2, 0:3] = n_vec  # nᵀ(Y_k − A_k) ≤ −σ/L
+    so = np.zeros((N, per_soc, nb))
+    so[:, 0, 3] = -1.0  # ‖Y_k − Y_{k−1}‖ ≤ t_k
+    so[:, 1:4, 0:3] = -I3
+    so[:, 4, 0:3], so[:, 4, 4] = n_vec, -1.0  # ‖H_k (Y_k − A_k)‖ ≤ −nᵀ(Y_k − A_k) + s_k
+    so[:, 5:7, 0:3] = -H
+    b_nn = np.column_stack([np.full(N, max_speed * dt / L), np.zeros(N), nA - min_standoff / L])
+    b_so = np.zeros((N, per_soc))
+    b_so[:, 4] = nA
+    b_so[:, 5:7] = -np.einsum("kij,kj->ki", H, Ak)
+    q = np.zeros((N, nb))
+    q[:, 3] = weights.proximity / refs.d_ref * L / N
+    q[:, 4] = entry_weight / refs.d_ref * L
+    g = weights.robustness * radius / (refs.r_ref * D) * L / N  # (N,)
+    q[:, 0:3] = g[:, None] * n_vec
+    constant = float(np.sum(weights.robustness - g * nA + weights.visibility * vis) / N)
+    if with_rate:
+        kappa = L / lam
+        # Xt + (k−1)ΔT vt for the 1-based step k, scaled.
+        B = (threat + dt * np.arange(N)[:, None] * velocity - host) / L
+        so[:, 7, 5] = -1.0  # ‖Y_k − B_k‖ ≤ r_k
+        so[:, 8:11, 0:3] = -I3
+        so[:, 11, 5], so[:, 11, 6] = kappa, -1.0  # ρ_k (1 − κ r_k) ≥ 1
+        so[:, 13, 5], so[:, 13, 6] = -kappa, -1.0
+        b_so[:, 8:11] = -B
+        b_so[:, 11:14] = (1.0, 2.0, -1.0)
+        q[:, 6] = weights.rate * speed / refs.v_ref / N
+    m, n = nonneg + per_soc * N, nb * N
+    A = np.zeros((m, n))
+    k = np.arange(N)
+    A[:nonneg].reshape(N, 3, N, nb)[k, :, k, :] = nn
+    blocks = A[nonneg:].reshape(N, per_soc, N, nb)
+    blocks[k, :, k, :] = so
+    blocks[k[1:], 1:4, k[:-1], 0:3] = I3  # + Y_{k−1} in the move of step k
+    b = np.concatenate([b_nn.ravel(), b_so.ravel()])
+    return q.ravel(), A, b, constant
 
 
 class HorizonSolver:
     """One Clarabel solver for the horizon SOCP of a given structure (steps, rate
-    term), set up once and updated in place. Not thread-safe."""
+    term), set up once and updated in place. Not thread-safe.
+
+    Its default settings are the planner's with iterative refinement off: on this
+    larger problem refinement costs a third of Clarabel's time, and the tests
+    (tests/test_horizon.py) hold the same bounds without it.
+    """
 
     def __init__(self, steps: int, with_rate: bool, settings=None):
         from .solver import clarabel_settings
 
         self.steps, self.with_rate = steps, with_rate
-        self.settings = settings if settings is not None else clarabel_settings()
+        if settings is None:
+            settings = clarabel_settings(iterative_refinement_enable=False)
+        self.settings = settings
         nb, nonneg, _, per_soc = _layout(steps, with_rate)
         self.shape = (nonneg + per_soc * steps, nb * steps)
         self._mask = None
@@ -276,11 +287,13 @@ class HorizonSolver:
         from .solver import CLARABEL_STATUS
 
         m, n = self.shape
-        mask = A != 0.0
-        if self._mask is None or np.any(mask & ~self._mask):
-            self._solver = None  # a new pattern: set up again
-            self._mask = mask | (self._mask if self._mask is not None else False)
-        cols, rows = np.nonzero(self._mask.T)
+        if self._mask is None or np.any(A[~self._mask]):
+            # A new non-zero (the first call, or a zero of the data that was not
+            # structural): widen the pattern and set Clarabel up again.
+            self._mask = (A != 0.0) | (self._mask if self._mask is not None else False)
+            self._cols, self._rows = np.nonzero(self._mask.T)
+            self._solver = None
+        rows, cols = self._rows, self._cols
         data = A[rows, cols]
         t0 = time.perf_counter()
         try:
@@ -406,16 +419,18 @@ def numpy_horizon_cost(
 
     N = len(cones)
     speed = cross_speed(cones[0].normal, threat_velocity)
-    prev = np.vstack([host, positions[:-1]])
+    apexes = np.array([c.apex for c in cones])
+    axial = ((positions - apexes) @ cones[0].normal) / np.array([c.plane_distance for c in cones])
+    X = positions.tolist()
+    prev = [host.tolist(), *X[:-1]]
+    current = (threat + dt * np.arange(N)[:, None] * threat_velocity).tolist()
     total = 0.0
     for k, c in enumerate(cones):
-        X = positions[k]
-        current = threat + k * dt * threat_velocity
         terms = cost_term_values(
-            tuple(X.tolist()),
-            tuple(prev[k].tolist()),
-            tuple(current.tolist()),
-            float((X - c.apex) @ c.axial_gradient),
+            X[k],
+            prev[k],
+            current[k],
+            float(axial[k]),
             c.equivalent_radius,
             c.intensity,
             c.background_range,

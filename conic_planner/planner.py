@@ -304,12 +304,13 @@ class Planner:
             else as_positive("entry_weight", entry_weight, InputError, 1e9)
         )
         ellipses = check_ellipses(ellipses)
-        batches = [
-            ConeBatch.build(
-                cam, ellipses, lam, threat + k * dt * velocity, f"predicted threat at step {k}"
-            )
-            for k in range(1, steps + 1)
-        ]
+        batches = ConeBatch.build_many(
+            cam,
+            ellipses,
+            lam,
+            [threat + k * dt * velocity for k in range(1, steps + 1)],
+            [f"predicted threat at step {k}" for k in range(1, steps + 1)],
+        )
         return solve_horizon(
             self,
             batches,
