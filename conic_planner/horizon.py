@@ -444,7 +444,6 @@ def numpy_horizon_cost(
 def solve_horizon(
     planner,
     batches,
-    ellipses_count,
     host,
     threat,
     velocity,
@@ -461,6 +460,7 @@ def solve_horizon(
     from .results import select_best_of
 
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
+    ellipses_count = len(batches[0]) if batches else 0
     plans = []
     if ellipses_count:
         speed = cross_speed(batches[0].normal, velocity)  # ‖vt‖ sin φ, the current axis

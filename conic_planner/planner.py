@@ -314,7 +314,6 @@ class Planner:
         return solve_horizon(
             self,
             batches,
-            len(ellipses),
             host,
             threat,
             velocity,

@@ -54,6 +54,12 @@ class Policy(Protocol):
     def act(self, observation: Observation) -> NDArray[np.float64]: ...
 
 
+def brake(obs: Observation) -> NDArray[np.float64]:
+    """The acceleration that stops the host within one step (the loop clips it to
+    the host's limits): every policy's fallback."""
+    return -obs.host_velocity / max(obs.dt, 1e-9)
+
+
 class _Tracker:
     """Shared by the policies that track a reference with :class:`TrackingMPC`."""
 
@@ -73,7 +79,7 @@ class _Tracker:
         if plan.found:
             return plan.first_accel
         obs.info["reason"] = f"MPC {plan.status}: braking"
-        return -obs.host_velocity / max(obs.dt, 1e-9)
+        return brake(obs)
 
 
 class HoverPolicy:
@@ -82,7 +88,7 @@ class HoverPolicy:
     name = "hover"
 
     def act(self, obs: Observation) -> NDArray[np.float64]:
-        return -obs.host_velocity / max(obs.dt, 1e-9)
+        return brake(obs)
 
 
 class FollowPolicy(_Tracker):
@@ -209,7 +215,7 @@ class ConePolicy(_Tracker):
         self.steps += 1
         if self.plan is None:
             obs.info.setdefault("reason", "no plan yet: hovering")
-            return -obs.host_velocity / max(obs.dt, 1e-9)
+            return brake(obs)
         since = obs.t - self.planned_at
         return self.track(obs, lambda times: self.plan.reference(times + since))
 
