@@ -49,6 +49,22 @@ class Ellipse:
     intensity: float
 
     def __post_init__(self) -> None:
+        xc, yc, a, b = self.xc, self.yc, self.a, self.b
+        if (
+            type(xc) is float
+            and type(yc) is float
+            and type(a) is float
+            and type(b) is float
+            and type(self.gamma_deg) is float
+            and type(self.intensity) is float
+            and -MAX_PIXEL <= xc <= MAX_PIXEL
+            and -MAX_PIXEL <= yc <= MAX_PIXEL
+            and 0.0 < a <= MAX_PIXEL
+            and 0.0 < b <= MAX_PIXEL
+            and math.isfinite(self.gamma_deg)
+            and math.isfinite(self.intensity)
+        ):
+            return  # already valid floats (the detector's path): nothing to convert
         set_ = object.__setattr__
         set_(self, "xc", as_scalar("ellipse xc", self.xc, EllipseError, MAX_PIXEL))
         set_(self, "yc", as_scalar("ellipse yc", self.yc, EllipseError, MAX_PIXEL))
@@ -82,19 +98,14 @@ class Ellipse:
             raise EllipseError(
                 f"center must have shape (2,) and shape (2, 2), got {c.shape} and {S.shape}"
             )
-        (p, q), (q2, r) = S
+        (p, q), (q2, r) = S.tolist()
         if abs(q - q2) > 1e-9 * (abs(p) + abs(r)):
             raise EllipseError(f"the shape matrix must be symmetric, got {S.tolist()}")
-        # Eigen-decomposition of the symmetric 2x2 S in closed form: the a axis is
-        # at angle φ = ½ atan2(2q, p − r) in pixel coordinates, and γ = −φ.
-        mid, half = 0.5 * (p + r), math.hypot(0.5 * (p - r), q)
-        lo = mid - half
-        if not lo > 0.0:
+        xc, yc = c.tolist()
+        e = _from_shape_values(xc, yc, p, q, r, as_scalar("intensity", intensity, EllipseError))
+        if e is None:
             raise EllipseError(f"the shape matrix must be positive definite, got {S.tolist()}")
-        gamma = -math.degrees(0.5 * math.atan2(2.0 * q, p - r))
-        if gamma <= -90.0:
-            gamma += 180.0
-        return cls(float(c[0]), float(c[1]), math.sqrt(mid + half), math.sqrt(lo), gamma, intensity)
+        return e
 
     def with_intensity(self, intensity: float) -> Ellipse:
         """The same ellipse with another visibility score."""
@@ -230,3 +241,21 @@ def _image_shape(shape) -> tuple[int, int]:
     except (TypeError, ValueError) as exn:
         raise EllipseError(f"shape must be (H, W), two whole numbers, got {shape!r}") from exn
     return as_int("shape H", H, 0, EllipseError), as_int("shape W", W, 0, EllipseError)
+
+
+def _from_shape_values(
+    xc: float, yc: float, p: float, q: float, r: float, intensity: float
+) -> Ellipse | None:
+    """:meth:`Ellipse.from_shape` on finite floats: the ellipse of centre ``(xc, yc)``
+    and shape matrix ``[[p, q], [q, r]]``, or None if that is not positive definite.
+    Raises :class:`EllipseError` for a centre or semi-axes past the pixel limit."""
+    # Eigen-decomposition of the symmetric 2x2 S in closed form: the a axis is at
+    # angle φ = ½ atan2(2q, p − r) in pixel coordinates, and γ = −φ.
+    mid, half = 0.5 * (p + r), math.hypot(0.5 * (p - r), q)
+    lo = mid - half
+    if not lo > 0.0:
+        return None
+    gamma = -math.degrees(0.5 * math.atan2(2.0 * q, p - r))
+    if gamma <= -90.0:
+        gamma += 180.0
+    return Ellipse(float(xc), float(yc), math.sqrt(mid + half), math.sqrt(lo), gamma, intensity)

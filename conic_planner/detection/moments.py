@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..ellipse import Ellipse
+from ..ellipse import Ellipse, _from_shape_values
 from ..exceptions import EllipseError
 from .regions import Region
 
@@ -83,7 +83,7 @@ class MomentFit:
 def _plane(ring: np.ndarray, S: np.ndarray):
     """Least-squares plane ``(b0, b1, b2)`` of ``S`` over ``ring`` (its normal
     equations from the ring's moments, solved by Cramer's rule), or None."""
-    mr = cv2.moments(ring.view(np.uint8), binaryImage=True)
+    mr = cv2.moments(ring.view(np.uint8))  # 0/1 weights: the ring's own moments
     if mr["m00"] < MIN_RING:
         return None
     ms = cv2.moments(S * ring)
@@ -116,8 +116,10 @@ def moment_fit(reg: Region) -> MomentFit | None:
     inner = cv2.erode(region, _KERNEL, iterations=2)
     grown2 = cv2.dilate(region, _KERNEL, iterations=2)
     grown4 = cv2.dilate(grown2, _KERNEL, iterations=2)
-    ring = (grown4 > grown2) & free
-    band = (grown2 > inner) & (free | reg.region)
+    ring = np.greater(grown4, grown2)
+    ring &= free
+    band = np.greater(grown2, inner)  # within 2 px of the edge, either side,
+    band &= reg.mask <= reg.region  # not another region's passing pixels
     plane = _plane(ring, S)
     if plane is None:
         return None
@@ -125,17 +127,18 @@ def moment_fit(reg: Region) -> MomentFit | None:
     # The region's level: its mean score at least 2 px inside.
     level = cv2.mean(S, mask=inner if inner.any() else region)[0]
     h, w = S.shape
-    corners = b0 + b1 * np.array([0, w - 1, 0, w - 1]) + b2 * np.array([0, 0, h - 1, h - 1])
-    if level - corners.max() < MIN_CONTRAST:
+    corner = b0 + max(0.0, b1 * (w - 1)) + max(0.0, b2 * (h - 1))  # the plane's highest
+    if level - corner < MIN_CONTRAST:
         return None  # the region is not brighter than its surroundings everywhere
     bg = (b0 + b1 * np.arange(w, dtype=np.float32))[None, :] + (
         b2 * np.arange(h, dtype=np.float32)
     )[:, None]
     cover = S - bg
-    cover /= level - bg
+    np.subtract(np.float32(level), bg, out=bg)
+    cover /= bg
     np.clip(cover, -0.25, 1.25, out=cover)
-    cover[~band] = 0.0
-    cover[inner.view(bool)] = 1.0
+    cover *= band  # 0 outside the band, 1 inside it (band and inner are disjoint)
+    cover += inner
     m = cv2.moments(cover)
     if not m["m00"] > 0.0:
         return None
@@ -145,10 +148,13 @@ def moment_fit(reg: Region) -> MomentFit | None:
     cxy = m["mu11"] / m["m00"]
     if not (cxx > 0.0 and cxx * cyy - cxy * cxy > 1e-6 * cxx * cyy):
         return None  # singular: a line or a point
-    center = (m["m10"] / m["m00"], m["m01"] / m["m00"])
     try:
-        e = Ellipse.from_shape(center, [[4.0 * cxx, 4.0 * cxy], [4.0 * cxy, 4.0 * cyy]])
+        e = _from_shape_values(
+            m["m10"] / m["m00"], m["m01"] / m["m00"], 4.0 * cxx, 4.0 * cxy, 4.0 * cyy, 0.0
+        )
     except EllipseError:
+        return None  # past the pixel limit
+    if e is None:
         return None
     return _evaluate(e, reg, cover, band)
 
@@ -159,32 +165,46 @@ def _evaluate(e: Ellipse, reg: Region, cover: np.ndarray, band: np.ndarray) -> M
     The predicted coverage of the band is a one-pixel ramp ``clip(½ − s, 0, 1)``.
     """
     h, w = cover.shape
-    p, q, r = (np.float32(v) for v in e.quadratic_form())
+    p, q, r = e.quadratic_form()
     dx = np.arange(w, dtype=np.float32) - np.float32(e.xc)
     dy = (np.arange(h, dtype=np.float32) - np.float32(e.yc))[:, None]
-    gx = p * dx + q * dy  # ½ ∇ℓ
-    gy = q * dx + r * dy
-    level = gx * dx + gy * dy
+    gx = np.float32(p) * dx + np.float32(q) * dy  # ½ ∇ℓ
+    gy = np.float32(q) * dx + np.float32(r) * dy
+    level = gx * dx
+    level += gy * dy
+    gx *= gx
+    gy *= gy
+    gx += gy
+    grad = np.sqrt(gx, out=gx)
+    np.maximum(grad, np.float32(1e-12), out=grad)
     root = np.sqrt(np.maximum(level, np.float32(1e-12)))
-    s = (root - 1.0) * root / np.maximum(np.sqrt(gx * gx + gy * gy), np.float32(1e-12))
-    predicted = np.clip(0.5 - s[band], 0.0, 1.0)
-    observed = np.clip(cover[band], 0.0, 1.0)
-    residual = float(np.sqrt(np.mean((observed - predicted) ** 2))) if band.any() else math.inf
+    s = root - np.float32(1.0)
+    s *= root
+    s /= grad  # the signed distance to the boundary, to first order [pixels]
+    predicted = np.subtract(np.float32(0.5), s, out=root)
+    np.clip(predicted, 0.0, 1.0, out=predicted)
+    miss = np.clip(cover, 0.0, 1.0, out=grad)
+    miss -= predicted
+    miss *= band  # observed − predicted coverage, on the band only
+    n_band = int(np.count_nonzero(band))
+    residual = cv2.norm(miss, cv2.NORM_L2) / math.sqrt(n_band) if n_band else math.inf
     mask = reg.mask
-    core = s <= -1.0
+    core = s <= np.float32(-1.0)
     n_core = int(np.count_nonzero(core))
-    core_pass = core & mask
-    n_core_pass = int(np.count_nonzero(core_pass))
-    core_mean = float(np.mean(reg.score[core])) if n_core else math.nan
-    grown_hold = int(np.count_nonzero((s <= 1.0) & reg.region))
-    inside = level <= 1.0
+    core_mean = cv2.mean(reg.score, mask=core.view(np.uint8))[0] if n_core else math.nan
+    core &= mask
+    n_core_pass = int(np.count_nonzero(core))
+    grown = s <= np.float32(1.0)
+    grown &= reg.region
+    inside = level <= np.float32(1.0)
     n_inside = int(np.count_nonzero(inside))
+    inside &= mask
     return MomentFit(
         e,
         residual,
         (n_core, n_core_pass, core_mean),
-        grown_hold,
-        (n_inside, int(np.count_nonzero(inside & mask))),
+        int(np.count_nonzero(grown)),
+        (n_inside, int(np.count_nonzero(inside))),
     )
 
 
