@@ -42,6 +42,8 @@ from .exceptions import (
     ModelError,
     WeightsError,
 )
+from .extended import ApexUncertainty
+from .flight import FlightCost
 from .horizon import HorizonPlan, HorizonResult
 from .planner import DEFAULT_MIN_STANDOFF, Planner
 from .results import ConePlan, PlanResult, select_best
@@ -72,6 +74,7 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "DEFAULT_MIN_STANDOFF",
+    "ApexUncertainty",
     "Camera",
     "CameraError",
     "ConeBatch",
@@ -84,6 +87,7 @@ __all__ = [
     "EllipseError",
     "EllipticCone",
     "FilterUpdate",
+    "FlightCost",
     "GeometryError",
     "HorizonPlan",
     "HorizonResult",

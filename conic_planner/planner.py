@@ -37,6 +37,7 @@ from ._validation import (
     MAX_RANGE,
     MAX_SPEED,
     MIN_RANGE,
+    as_choice,
     as_in_range,
     as_int,
     as_positive,
@@ -56,6 +57,8 @@ from .costs import (
 )
 from .ellipse import Ellipse
 from .exceptions import CameraError, GeometryError, InputError, WeightsError
+from .extended import ROBUSTNESS, ApexUncertainty, ExtendedOptions, region_ranges
+from .flight import FlightCost
 from .results import ConePlan, PlanResult, select_best
 from .solver import ConeSolver, SolveOutcome
 
@@ -85,6 +88,15 @@ class Planner:
             predicted threat (default :data:`DEFAULT_MIN_STANDOFF`, 5 m).
         clarabel_settings: Optional Clarabel settings (see
             :func:`conic_planner.solver.clarabel_settings`).
+        robustness: ``"axial"`` (eq. (10), the default) or ``"cross_section"``: the
+            clearance ``c(X) = σ_min(M)(−v − ‖v u‖)`` [m] of X inside its cone's
+            cross-section (:mod:`conic_planner.extended`), for eccentric regions.
+        flight_cost: A :class:`~conic_planner.FlightCost` (or ``(lateral, climb,
+            descend)``) replacing eq. (9)'s distance; None is eq. (9).
+
+    Options beyond the paper's model (``robustness``, ``flight_cost`` and, per
+    call, ``background_ranges`` and ``threat_covariance``) keep one SOCP per cone;
+    with their defaults the plans are the paper's (Table 4).
 
     The first Planner of a process builds the cvxpy models (with and without the
     rate term) and checks them with ``is_dcp(dpp=True)``. A Planner is not
@@ -106,8 +118,13 @@ class Planner:
         refs: References | None = None,
         min_standoff: float = DEFAULT_MIN_STANDOFF,
         clarabel_settings=None,
+        *,
+        robustness: str = "axial",
+        flight_cost: FlightCost | Sequence[float] | None = None,
     ) -> None:
         self.camera = _check_camera(camera)
+        self.robustness = as_choice("robustness", robustness, ROBUSTNESS)
+        self.flight_cost = FlightCost.coerce(flight_cost)
         self.background_range = _check_range(background_range)
         self.weights = Weights.coerce(weights)
         if refs is None:
@@ -171,11 +188,16 @@ class Planner:
         host: ArrayLike,
         threat: ArrayLike,
         threat_velocity: ArrayLike,
+        *,
+        threat_covariance: ArrayLike | None = None,
+        confidence: float = 0.95,
     ):
         """A new cvxpy problem for ``cone``, its parameters set, to print or solve.
 
         Each call returns an independent ``cvxpy.Problem``. The rate term is
-        present only where ``w3 ‖vt‖ sin φ > 0`` (eq. (11)).
+        present only where ``w3 ‖vt‖ sin φ > 0`` (eq. (11)). Under the planner's
+        options (or a ``threat_covariance``) it is the model of
+        :mod:`conic_planner.extended`, in the variable X [m].
         """
         from .model import ConeModel
 
@@ -183,7 +205,17 @@ class Planner:
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
         threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
         velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
-        model = ConeModel(self.rate_term_present(cone, velocity))
+        options = self._options(threat_covariance, confidence)
+        with_rate = self.rate_term_present(cone, velocity)
+        if not options.default:
+            from .extended import extended_problem
+
+            transverse = transverse_speed(cone.normal, velocity)
+            return extended_problem(
+                cone, host, threat, transverse, self.weights, self.refs, self.min_standoff,
+                options, with_rate,
+            )  # fmt: skip
+        model = ConeModel(with_rate)
         model.update(cone, host, threat, velocity, self.weights, self.refs, self.min_standoff)
         return model.problem
 
@@ -195,9 +227,16 @@ class Planner:
         threat: ArrayLike,
         threat_velocity: ArrayLike,
     ) -> tuple[float, CostTerms]:
-        """The cost J of eqs. (8), (13) at ``X`` and its four terms (NumPy)."""
+        """The cost J of eqs. (8), (13) at ``X`` and its four terms (NumPy), under the
+        planner's ``robustness`` and ``flight_cost``."""
         _check_cone(cone)
         terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
+        options = self._options(None, 0.95)
+        if not options.default:
+            from .extended import extended_terms
+
+            transverse = transverse_speed(cone.normal, threat_velocity)
+            terms = extended_terms(X, cone, host, threat, transverse, self.refs, options)
         return terms.total(self.weights), terms
 
     # -- stage 3: the result --------------------------------------------------------
@@ -212,6 +251,9 @@ class Planner:
         *,
         camera: Camera | None = None,
         background_range: float | None = None,
+        background_ranges: Sequence[float] | ArrayLike | None = None,
+        threat_covariance: ArrayLike | None = None,
+        confidence: float = 0.95,
     ) -> PlanResult:
         """Plan one host position per ellipse and select the cheapest (§III.D–E).
 
@@ -227,6 +269,19 @@ class Planner:
             camera: The camera of this frame (pose and intrinsics); default the
                 planner's. Nothing is rebuilt when it changes.
             background_range: λ of this frame [m]; default the planner's.
+            background_ranges: Per-region λ_i (§V: non-constant background depth):
+                a sequence of one λ_i [m] per ellipse, or a depth image (metres,
+                the size of the frame the ellipses were detected in) from which
+                λ_i is the median of the finite positive depths inside ellipse i.
+                Cone i is built on the plane at depth λ_i and its rate term uses
+                λ_i. A region without a valid depth gets the status
+                ``"no_background_range"``; one whose plane is not beyond the
+                predicted threat, ``"infeasible"``. Not with ``background_range``.
+            threat_covariance: Σ, the 3×3 covariance of X̂t [m²]: each plan then
+                lies in the cone of every apex in the confidence ellipsoid
+                ``{X̂t + e : eᵀΣ⁻¹e ≤ κ²}`` (:mod:`conic_planner.extended`); a cone
+                with no such position is ``"infeasible"``.
+            confidence: The ellipsoid's probability, in (0, 1); κ² its χ²₃ quantile.
 
         Returns:
             A :class:`PlanResult`. Solver failures and unbounded cones are reported
@@ -237,11 +292,27 @@ class Planner:
             InputError: (a ``ValueError``) for malformed or inconsistent input.
         """
         t_start = time.perf_counter()
-        cam, lam = self._frame(camera, background_range)
-        host = _host(cam, host)
-        threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
-        batch = ConeBatch.build(cam, ellipses, lam, apex, PREDICTED)
-        plans = self._plan_batch(batch, host, threat, velocity, t_start)
+        options = self._options(threat_covariance, confidence)
+        if background_ranges is None:
+            cam, lam = self._frame(camera, background_range)
+            host = _host(cam, host)
+            threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
+            batch = ConeBatch.build(cam, ellipses, lam, apex, PREDICTED)
+            if options.default:
+                plans = self._plan_batch(batch, host, threat, velocity, t_start)
+            else:
+                plans = self._plan_extended(batch.cones, host, threat, velocity, options)
+        else:
+            if background_range is not None:
+                raise InputError("pass background_range or background_ranges, not both")
+            cam = self.camera if camera is None else _check_camera(camera)
+            ellipses = check_ellipses(ellipses)
+            ranges = region_ranges(ellipses, background_ranges)
+            valid = [r for r in ranges if r is not None]
+            lam = max(valid) if valid else self.background_range
+            host = _host(cam, host)
+            threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
+            plans = self._plan_regions(cam, ellipses, ranges, host, threat, velocity, apex, options)
         best_index, status, message = select_best(plans)
         return PlanResult(
             cones=plans,
@@ -394,6 +465,86 @@ class Planner:
         return replace(plan, iterations=iterations) if iterations else plan
 
     # -- internals ------------------------------------------------------------------
+
+    def _options(self, threat_covariance, confidence) -> ExtendedOptions:
+        uncertainty = None
+        if threat_covariance is not None:
+            uncertainty = ApexUncertainty(threat_covariance, confidence)
+        else:
+            as_in_range("confidence", confidence, 0.0, 1.0)
+        return ExtendedOptions(self.robustness, self.flight_cost, uncertainty)
+
+    def _plan_regions(self, cam, ellipses, ranges, host, threat, velocity, apex, options):
+        """One cone per ellipse, each on its own background plane λ_i."""
+        plans = []
+        for i, (e, lam_i) in enumerate(zip(ellipses, ranges, strict=True)):
+            t0 = time.perf_counter()
+            if lam_i is None:
+                message = f"region {i} has no finite positive depth inside its ellipse"
+                plans.append(ConePlan(i, "no_background_range", None, message=message))
+                continue
+            try:
+                batch = ConeBatch.build(cam, [e], lam_i, apex, PREDICTED)
+            except GeometryError as exn:
+                message = f"region {i}'s background (λ = {lam_i:g} m) is not beyond the threat"
+                message += f": {exn}"
+                plans.append(ConePlan(i, "infeasible", None, message=message))
+                continue
+            if options.default:
+                (plan,) = self._plan_batch(batch, host, threat, velocity, t0)
+            else:
+                (plan,) = self._plan_extended(batch.cones, host, threat, velocity, options)
+            plans.append(replace(plan, index=i))
+        return tuple(plans)
+
+    def _plan_extended(self, cones, host, threat, velocity, options) -> tuple[ConePlan, ...]:
+        """Every cone's plan under options beyond the paper's model
+        (:mod:`conic_planner.extended`): an SOCP per cone, §III.E's axis rule (held
+        to the same stand-off and robust condition) for a host already inside."""
+        from .extended import ConeGeometry, extended_terms, robust_margin, solve_extended
+
+        plans = []
+        unc = options.uncertainty
+        settings = self._solvers[False].settings
+        for i, cone in enumerate(cones):
+            t0 = time.perf_counter()
+            geometry = ConeGeometry.of(cone)
+            transverse = cross_speed(cone.normal, velocity)
+            with_rate = rate_term_present(self.weights, transverse)
+            inside = float(cone.margin(host)) >= 0.0
+            if inside and unc is not None:
+                inside = robust_margin(host, cone, unc, geometry) >= 0.0
+            outcome = solve_extended(
+                cone, host, threat, transverse, self.weights, self.refs, self.min_standoff,
+                options, with_rate, settings, on_axis=inside, geometry=geometry,
+            )  # fmt: skip
+            outcome = _into_cone(outcome, cone, self.min_standoff)
+            terms = cost = margin = robust = X = None
+            if outcome.X is not None:
+                X = tuple(outcome.X.tolist())
+                terms = extended_terms(
+                    outcome.X, cone, host, threat, transverse, self.refs, options, geometry
+                )
+                cost = weighted_total(self.weights, terms)
+                margin = float(cone.margin(outcome.X))
+                if unc is not None:
+                    robust = robust_margin(outcome.X, cone, unc, geometry)
+                    if robust < -float(cone.margin_tolerance(outcome.X)):
+                        outcome = replace(
+                            outcome,
+                            status="inaccurate",
+                            X=None,
+                            message=f"Clarabel's point misses the robust condition by "
+                            f"{-robust:.2g} m",
+                        )
+                        X = None
+            share = time.perf_counter() - t0 - outcome.clarabel_time
+            plan = _make_plan(
+                i, cone, X, terms, cost, margin, inside, "axis" if inside else "socp", outcome,
+                share, threat, velocity,
+            )  # fmt: skip
+            plans.append(replace(plan, robust_margin=robust) if robust is not None else plan)
+        return tuple(plans)
 
     def _solve_cone(
         self, solver, batch, i, host_t, threat_t, transverse, with_rate

@@ -31,7 +31,8 @@ class ConePlan:
             otherwise a named failure (``"infeasible"``, ``"inaccurate"``,
             ``"max_iterations"``, ``"numerical_error"``, ``"solver_error"``, …),
             or ``"outside_rate_domain"`` for a host inside the cone whose axis
-            point lies ‖X − Xt‖ ≥ λ from the threat.
+            point lies ‖X − Xt‖ ≥ λ from the threat, or ``"no_background_range"``
+            for a region without a valid depth (``background_ranges``).
         cost: The normalised J of eqs. (8) and (13) at :attr:`position`, evaluated
             in NumPy; None unless ``status == "optimal"``.
         position: The proposed host position X [m]; None unless optimal.
@@ -53,14 +54,20 @@ class ConePlan:
         primal_residual: Clarabel's primal residual, None when not solved.
         dual_residual: Clarabel's dual residual, None when not solved.
         message: Why the cone has no plan ("" when optimal).
-        cone: The cone itself (eq. (12)).
+        cone: The cone itself (eq. (12)); None for a region given no background
+            range (``"no_background_range"``) or one whose plane is not beyond the
+            threat (``"infeasible"``), see ``Planner.plan(background_ranges=)``.
+        robust_margin: With ``threat_covariance``: the robust condition's slack at
+            the position [m] (:func:`conic_planner.extended.robust_margin`), ≥ 0
+            when every apex of the confidence ellipsoid keeps X in its cone; None
+            otherwise.
         threat: Xt [m] and ``threat_velocity`` vt [m/s] the plan was made for (for
             :meth:`reference`).
     """
 
     index: int
     status: str
-    cone: EllipticCone = field(repr=False)
+    cone: EllipticCone | None = field(repr=False)
     method: str = "socp"
     wall_time: float = 0.0
     cost: float | None = None
@@ -76,6 +83,7 @@ class ConePlan:
     message: str = ""
     threat: NDArray[np.float64] | None = field(default=None, repr=False)
     threat_velocity: NDArray[np.float64] | None = field(default=None, repr=False)
+    robust_margin: float | None = None
 
     @property
     def found(self) -> bool:
@@ -124,11 +132,11 @@ class ConePlan:
     @property
     def verified(self) -> bool:
         """True when the position was checked to lie in its cone (in NumPy)."""
-        return bool(
-            self.found
-            and self.cone_margin is not None
-            and self.cone_margin >= -self.cone.margin_tolerance(self.position)
-        )
+        if not (self.found and self.cone_margin is not None):
+            return False
+        tol = self.cone.margin_tolerance(self.position)
+        robust_ok = self.robust_margin is None or self.robust_margin >= -tol
+        return bool(self.cone_margin >= -tol and robust_ok)
 
 
 @dataclass(frozen=True)

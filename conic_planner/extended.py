@@ -1,0 +1,557 @@
+"""Beyond the paper's model: the options of :class:`~conic_planner.Planner`.
+
+Each option keeps one SOCP per cone. With ``Y = X − X̂t``, ``v = nᵀY/D`` (eq. (7),
+``D`` the apex's distance to the background plane), ``w = HY/D = v·u`` and ``M``
+the world ellipse's 3×2 matrix:
+
+* **Cross-section robustness** (``robustness="cross_section"``, §III.D's
+  direction-dependent robustness). The clearance of X inside its cone's
+  cross-section, ``c(X) = σ_min(M)·(−v − ‖w‖) = σ_min(M)·(−nᵀY − ‖HY‖)/D`` [m], is
+  concave, equals ``|v|·b`` (b the world semi-minor axis) on the axis and 0 on the
+  surface. The cross-section at v is the ellipse ``{|v| M u'}`` about the axis
+  point, and X sits at ``u0 = w/v`` in it; the map ``u ↦ |v| M u`` stretches every
+  direction by at least ``|v| σ_min(M)``, so the disc of radius ``c(X)`` about X in
+  the cross-section plane lies in the cone: ``c`` is a certified lower bound on
+  the distance from X to the cone's surface within that plane. The robustness
+  term becomes ``(r_ref − c(X))/r_ref`` (eq. (13)'s normalisation).
+* **Flight cost** (:class:`~conic_planner.FlightCost`): the proximity distance of
+  eq. (9) with separate lateral, climb and descend factors.
+* **Uncertain apex** (:class:`ApexUncertainty`): the plan lies in the cone of every
+  apex ``X̂t + e`` with ``eᵀΣ⁻¹e ≤ κ²``. Derivation (the README has it in full):
+  the line of sight from X through ``X̂t + e`` meets the background plane at
+  ``P_e`` and, with ``h = −nᵀY`` and ``e = e_⊥ + e_n n``,
+  ``P_e − P_0 = (h + D)/(h (h + e_n)) · (h e_⊥ + Y_⊥ e_n)`` exactly. Inside the
+  nominal cone ``‖Y_⊥‖ ≤ T h`` with ``T = (‖d_⊥‖ + σ_max(M))/D`` (d = p0 − X̂t), and
+  ``‖e_⊥‖ + T|e_n| ≤ R := min(ρ√(1 + T²), ρ_⊥ + T ρ_n)`` over the ellipsoid
+  (ρ = κ√λ_max(Σ), ρ_⊥ = κ√λ_max(PΣP), ρ_n = κ√(nᵀΣn)). So, with ``t = −v`` and
+  ``ε = ρ_n/D``, ``|v|·‖P_e − P_0‖ ≤ R (1 + t) t/(t − ε) = R (t + 1 + ε + ε(1 + ε)/(t − ε))``,
+  and P_e stays in the world ellipse (X in that apex's cone) whenever
+  ``c(X) ≥ R (t + 1 + ε) + R ε (1 + ε)/(t − ε)``, ``t > ε``: concave ≥ convex, one
+  more SOC (the reciprocal). It is sufficient, not first-order.
+
+:func:`solve_extended` writes the model in Clarabel's standard form (a fresh
+solver per cone: the row count depends on the options), :func:`extended_terms`
+evaluates the cost in NumPy, and :func:`extended_problem` gives the same model as
+a cvxpy problem (checked DCP) to print or solve.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import as_in_range, as_points
+from .cone import EllipticCone
+from .costs import CostTerms, References, Weights
+from .exceptions import InputError
+from .flight import FlightCost
+from .solver import CLARABEL_STATUS, SolveOutcome
+
+__all__ = [
+    "ROBUSTNESS",
+    "ApexUncertainty",
+    "ConeGeometry",
+    "ExtendedOptions",
+    "extended_problem",
+    "extended_terms",
+    "robust_margin",
+    "solve_extended",
+]
+
+#: The robustness terms :class:`~conic_planner.Planner` accepts.
+ROBUSTNESS = ("axial", "cross_section")
+
+#: Relative safety factor on the robust condition's R: Clarabel meets constraints
+#: to 10⁻⁸ relative, so the condition is imposed with R·(1 + 10⁻⁶) to keep the
+#: returned point on the safe side of the exact bound.
+ROBUST_SAFETY = 1e-6
+
+
+@dataclass(frozen=True)
+class ApexUncertainty:
+    """The confidence ellipsoid ``{X̂t + e : eᵀΣ⁻¹e ≤ κ²}`` of the predicted threat.
+
+    Args:
+        covariance: Σ, the 3×3 covariance of X̂t [m²], symmetric positive
+            semi-definite (e.g. ``ThreatFilter.predicted(dt)[1]``).
+        confidence: Probability mass of the ellipsoid, in (0, 1); κ² is its
+            chi-square quantile with 3 degrees of freedom.
+    """
+
+    covariance: NDArray[np.float64]
+    confidence: float = 0.95
+
+    def __post_init__(self) -> None:
+        S = as_points("threat_covariance", self.covariance, 3)
+        if S.shape != (3, 3):
+            raise InputError(f"threat_covariance must have shape (3, 3), got {S.shape}")
+        scale = float(np.abs(S).max())
+        if scale > 1e12:
+            raise InputError(f"threat_covariance must have entries ≤ 1e12 m², got {scale:g}")
+        if not np.allclose(S, S.T, rtol=1e-9, atol=1e-12 * (scale or 1.0)):
+            raise InputError("threat_covariance must be symmetric")
+        S = 0.5 * (S + S.T)
+        lowest = float(np.linalg.eigvalsh(S)[0])
+        if lowest < -1e-9 * (scale or 1.0):
+            raise InputError(
+                f"threat_covariance must be positive semi-definite, got an eigenvalue {lowest:g}"
+            )
+        conf = as_in_range("confidence", self.confidence, 0.0, 1.0)
+        if not 0.0 < conf < 1.0:
+            raise InputError(f"confidence must lie strictly between 0 and 1, got {conf:g}")
+        S.setflags(write=False)
+        object.__setattr__(self, "covariance", S)
+        object.__setattr__(self, "confidence", conf)
+
+    @property
+    def kappa(self) -> float:
+        """κ = √(χ²₃ quantile of :attr:`confidence`)."""
+        from .estimation import chi2_quantile_3
+
+        return math.sqrt(chi2_quantile_3(self.confidence))
+
+    def radii(self, normal: ArrayLike) -> tuple[float, float, float]:
+        """``(ρ, ρ_⊥, ρ_n)`` [m]: the ellipsoid's largest extent, its largest extent
+        within the plane ⊥ ``normal``, and its extent along ``normal``."""
+        n = np.asarray(normal, float)
+        S = self.covariance
+        k = self.kappa
+        P = np.eye(3) - np.outer(n, n)
+        top = max(float(np.linalg.eigvalsh(S)[-1]), 0.0)
+        top_perp = max(float(np.linalg.eigvalsh(P @ S @ P)[-1]), 0.0)
+        along = max(float(n @ S @ n), 0.0)
+        return k * math.sqrt(top), k * math.sqrt(top_perp), k * math.sqrt(along)
+
+    def sample(self, rng: np.random.Generator, count: int) -> NDArray[np.float64]:
+        """``count`` offsets e in the ellipsoid, half of them on its surface [m]."""
+        z = rng.normal(size=(count, 3))
+        z /= np.linalg.norm(z, axis=1, keepdims=True)
+        radius = np.ones(count)
+        radius[count // 2 :] = rng.uniform(0.0, 1.0, count - count // 2) ** (1.0 / 3.0)
+        w, V = np.linalg.eigh(self.covariance)
+        root = V @ np.diag(np.sqrt(np.maximum(w, 0.0))) @ V.T
+        return self.kappa * (radius[:, None] * z) @ root.T
+
+
+@dataclass(frozen=True)
+class ConeGeometry:
+    """Per-cone quantities of the options (from the cone alone).
+
+    Attributes:
+        D: The apex's distance to the background plane [m].
+        b_min: σ_min(M), the world ellipse's semi-minor axis [m].
+        tan_max: T = (‖d_⊥‖ + σ_max(M))/D, the largest tangent of the cone's rays
+            to the optical axis.
+    """
+
+    D: float
+    b_min: float
+    tan_max: float
+
+    @classmethod
+    def of(cls, cone: EllipticCone) -> ConeGeometry:
+        M = cone.directrix
+        s = np.linalg.svd(M, compute_uv=False)
+        n = cone.normal
+        d = cone.center - cone.apex
+        D = float(n @ d)
+        d_perp = d - (n @ d) * n
+        return cls(D, float(s[-1]), (float(np.linalg.norm(d_perp)) + float(s[0])) / D)
+
+
+@dataclass(frozen=True)
+class ExtendedOptions:
+    """The options a plan is made with (the defaults are the paper's model)."""
+
+    robustness: str = "axial"
+    flight_cost: FlightCost | None = None
+    uncertainty: ApexUncertainty | None = None
+
+    @property
+    def default(self) -> bool:
+        """Whether these options are the paper's model."""
+        return (
+            self.robustness == "axial"
+            and (self.flight_cost is None or self.flight_cost.isotropic)
+            and self.uncertainty is None
+        )
+
+
+def robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -> tuple:
+    """``(R, ε)`` of the robust condition for one cone (module docstring) [m, –]."""
+    rho, rho_perp, rho_n = uncertainty.radii(normal)
+    T = geometry.tan_max
+    R = min(rho * math.sqrt(1.0 + T * T), rho_perp + T * rho_n)
+    return R, rho_n / geometry.D
+
+
+def robust_margin(
+    X: ArrayLike, cone: EllipticCone, uncertainty: ApexUncertainty, geometry=None
+) -> float:
+    """``c(X) − R (1 + t) t/(t − ε)`` [m]: ≥ 0 where the robust condition holds
+    (−inf where ``t ≤ ε``: X is not beyond the confidence ellipsoid)."""
+    geometry = geometry or ConeGeometry.of(cone)
+    R, eps = robust_bound(geometry, uncertainty, cone.normal)
+    Y = np.asarray(X, float) - cone.apex
+    t = -float(cone.normal @ Y) / geometry.D
+    if not t > eps:
+        return -math.inf
+    clearance = geometry.b_min * float(cone.margin(X)) / geometry.D
+    return clearance - R * (1.0 + t) * t / (t - eps)
+
+
+def extended_terms(
+    X: ArrayLike,
+    cone: EllipticCone,
+    host: ArrayLike,
+    threat: ArrayLike,
+    transverse: float,
+    refs: References,
+    options: ExtendedOptions,
+    geometry: ConeGeometry | None = None,
+) -> CostTerms:
+    """The four normalised terms of eq. (13) at ``X`` under ``options`` (NumPy):
+    the proximity of eq. (9) or of the flight cost, the robustness of eq. (10) or
+    of the cross-section clearance, the rate of eq. (11) with the cone's own λ."""
+    X = np.asarray(X, float)
+    geometry = geometry or ConeGeometry.of(cone)
+    move = X - np.asarray(host, float)
+    fc = options.flight_cost
+    distance = float(np.linalg.norm(move)) if fc is None else fc.distance(move)
+    Y = X - cone.apex
+    if options.robustness == "cross_section":
+        clearance = geometry.b_min * float(cone.margin(X)) / geometry.D
+    else:
+        clearance = abs(float(cone.normal @ Y)) / geometry.D * cone.equivalent_radius
+    lam = cone.background_range
+    if transverse == 0.0:
+        rate = 0.0
+    else:
+        gap = lam - float(np.linalg.norm(X - np.asarray(threat, float)))
+        rate = lam / gap * transverse / refs.v_ref if gap > 0 else math.inf
+    return CostTerms(
+        distance / refs.d_ref,
+        (refs.r_ref - clearance) / refs.r_ref,
+        rate,
+        (refs.I_ref - cone.intensity) / refs.I_ref,
+    )
+
+
+class _Rows:
+    """Clarabel's ``b − A x ∈ K``, assembled one cone at a time (dense: ≤ 30 × 10)."""
+
+    def __init__(self, nvar: int) -> None:
+        self.n = nvar
+        self.A: list[np.ndarray] = []
+        self.b: list[float] = []
+        self.cones: list = []
+
+    def add(self, kind, rows: list[tuple[np.ndarray, float]]) -> None:
+        """Append rows ``k + cᵀx`` (given as ``(c, k)``) that lie in cone ``kind``."""
+        for c, k in rows:
+            self.A.append(-c)
+            self.b.append(k)
+        self.cones.append(kind(len(rows)))
+
+
+def solve_extended(
+    cone: EllipticCone,
+    host: NDArray[np.float64],
+    threat: NDArray[np.float64],
+    transverse: float,
+    weights: Weights,
+    refs: References,
+    min_standoff: float,
+    options: ExtendedOptions,
+    with_rate: bool,
+    settings: clarabel.DefaultSettings,
+    *,
+    on_axis: bool = False,
+    geometry: ConeGeometry | None = None,
+) -> SolveOutcome:
+    """One cone's SOCP under ``options`` through Clarabel; failures are statuses.
+
+    With ``on_axis`` the point is held on the cone's axis (``HY = 0``) and only
+    its (flight) distance from the host is minimised: §III.E's rule for a host
+    already inside, under the same stand-off and robust condition.
+
+    Variables, in lengths scaled by ``L = max(‖Xh − X̂t‖, σ, 10⁻³ D)``:
+    ``y`` (3), the proximity epigraph τ, then as the options need them the
+    vertical epigraph z, the cross-section epigraph ``s ≥ ‖Hy‖``, the rate's
+    ``r ≥ ‖y − yt‖`` and ρ, and the robust condition's reciprocal ψ.
+    """
+    geometry = geometry or ConeGeometry.of(cone)
+    D = geometry.D
+    a = cone.apex
+    n = cone.normal
+    H = cone.soc_matrix
+    yh = host - a
+    L = max(float(np.linalg.norm(yh)), min_standoff, 1e-3 * D)
+    yh = yh / L
+    fc = options.flight_cost if options.flight_cost is not None else FlightCost()
+    flight = not fc.isotropic
+    cross = options.robustness == "cross_section"
+    unc = options.uncertainty
+    rate = with_rate and not on_axis
+    R = eps = 0.0
+    if unc is not None:
+        R, eps = robust_bound(geometry, unc, n)
+        R *= 1.0 + ROBUST_SAFETY
+        if eps >= 1.0:
+            return SolveOutcome.failure(
+                "infeasible",
+                f"the threat's confidence ellipsoid reaches the background plane "
+                f"(ρ_n = {eps * D:.3g} m ≥ D = {D:.3g} m): no cone holds every apex",
+            )
+    names = ["y0", "y1", "y2", "tau"]
+    if flight:
+        names.append("z")
+    if cross or unc is not None:
+        names.append("s")
+    if rate:
+        names += ["r", "rho"]
+    if unc is not None and eps > 0.0:
+        names.append("psi")
+    col = {name: i for i, name in enumerate(names)}
+    nv = len(names)
+
+    def e(name: str, value: float = 1.0) -> np.ndarray:
+        c = np.zeros(nv)
+        c[col[name]] = value
+        return c
+
+    def on_y(vec) -> np.ndarray:
+        c = np.zeros(nv)
+        c[:3] = vec
+        return c
+
+    rows = _Rows(nv)
+    zero = np.zeros(nv)
+    # Stand-off: −σ/L − nᵀy ≥ 0.
+    nonneg = [(on_y(-n), -min_standoff / L)]
+    if flight:
+        up = np.asarray(fc.up)
+        # z ≥ climb·upᵀ(y − yh) and z ≥ −descend·upᵀ(y − yh).
+        nonneg.append((e("z") - on_y(fc.climb * up), fc.climb * float(up @ yh)))
+        nonneg.append((e("z") + on_y(fc.descend * up), -fc.descend * float(up @ yh)))
+    if "s" in col and unc is None:
+        nonneg.append((on_y(-n) - e("s"), 0.0))  # c(X) ≥ 0: in the cone
+    if unc is not None:
+        # b_min(−nᵀy − s)/D − (R/L)(t + 1 + ε) − (R/L) ε (1 + ε) ψ ≥ 0, t = −(L/D) nᵀy.
+        g = geometry.b_min / D
+        c = on_y(-g * n + (R / L) * (L / D) * n) - g * e("s")
+        if "psi" in col:
+            c = c - (R / L) * eps * (1.0 + eps) * e("psi")
+        nonneg.append((c, -(R / L) * (1.0 + eps)))
+    rows.add(clarabel.NonnegativeConeT, nonneg)
+    if on_axis:
+        rows.add(clarabel.ZeroConeT, [(on_y(H[0]), 0.0), (on_y(H[1]), 0.0)])
+    # Proximity: τ ≥ ‖y − yh‖, or τ ≥ ‖(lateral·P(y − yh), z)‖.
+    if flight:
+        up = np.asarray(fc.up)
+        P = fc.lateral * (np.eye(3) - np.outer(up, up))
+        prox = [(e("tau"), 0.0)] + [(on_y(P[i]), -float(P[i] @ yh)) for i in range(3)]
+        prox.append((e("z"), 0.0))
+    else:
+        prox = [(e("tau"), 0.0)] + [(on_y(np.eye(3)[i]), -yh[i]) for i in range(3)]
+    rows.add(clarabel.SecondOrderConeT, prox)
+    # The cone: ‖Hy‖ ≤ −nᵀy, or ‖Hy‖ ≤ s.
+    head = e("s") if "s" in col else on_y(-n)
+    rows.add(clarabel.SecondOrderConeT, [(head, 0.0), (on_y(H[0]), 0.0), (on_y(H[1]), 0.0)])
+    if rate:
+        yt = (threat - a) / L
+        kappa = L / cone.background_range
+        soc = [(e("r"), 0.0)] + [(on_y(np.eye(3)[i]), -yt[i]) for i in range(3)]
+        rows.add(clarabel.SecondOrderConeT, soc)
+        # ρ (1 − κ r) ≥ 1: (ρ + 1 − κ r, 2, ρ − 1 + κ r) ∈ SOC.
+        rows.add(
+            clarabel.SecondOrderConeT,
+            [
+                (e("rho") - kappa * e("r"), 1.0),
+                (zero, 2.0),
+                (e("rho") + kappa * e("r"), -1.0),
+            ],
+        )
+    if "psi" in col:
+        # ψ (t − ε) ≥ 1 with t = −(L/D) nᵀy: (ψ + t − ε, 2, ψ − t + ε) ∈ SOC.
+        tv = on_y(-(L / D) * n)
+        rows.add(
+            clarabel.SecondOrderConeT,
+            [(e("psi") + tv, -eps), (zero, 2.0), (e("psi") - tv, eps)],
+        )
+    # The objective.
+    q = np.zeros(nv)
+    offset = 0.0
+    if on_axis:
+        q[col["tau"]] = 1.0
+    else:
+        q[col["tau"]] = weights.proximity * L / refs.d_ref
+        if cross:
+            g = weights.robustness * geometry.b_min * L / (refs.r_ref * D)
+            q[:3] += g * n
+            q[col["s"]] += g
+        else:
+            q[:3] += weights.robustness * cone.equivalent_radius * L / (refs.r_ref * D) * n
+        if rate:
+            q[col["rho"]] = weights.rate * transverse / refs.v_ref
+        dark = (refs.I_ref - cone.intensity) / refs.I_ref
+        offset = weights.robustness + weights.visibility * dark
+    scale = float(np.max(np.abs(q))) or 1.0
+    q = q / scale
+    import scipy.sparse as sp
+
+    A = sp.csc_matrix(np.array(rows.A))
+    b = np.array(rows.b)
+    t0 = time.perf_counter()
+    try:
+        solver = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, A, b, rows.cones, settings)
+        sol = solver.solve()
+    except Exception as exn:  # reported in the status, never raised
+        return SolveOutcome.failure(
+            "solver_error",
+            f"Clarabel raised {type(exn).__name__}: {exn}",
+            clarabel_time=time.perf_counter() - t0,
+        )
+    elapsed = time.perf_counter() - t0
+    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    if status != "optimal":
+        message = f"Clarabel status {sol.status}"
+        if status == "infeasible" and unc is not None:
+            message = (
+                f"no position in this cone keeps every apex of the threat's confidence "
+                f"ellipsoid (κ = {unc.kappa:.3g}, R = {R:.3g} m) in front of the region, "
+                f"whose world semi-minor axis is {geometry.b_min:.3g} m"
+            )
+        return SolveOutcome.failure(
+            status, message, iterations=int(sol.iterations), clarabel_time=elapsed
+        )
+    X = a + L * np.asarray(sol.x[:3])
+    if not np.all(np.isfinite(X)):
+        return SolveOutcome.failure(
+            "numerical_error", "Clarabel returned a non-finite point", clarabel_time=elapsed
+        )
+    return SolveOutcome(
+        status=status,
+        X=X,
+        objective=sol.obj_val * scale + offset,
+        dual_objective=sol.obj_val_dual * scale + offset,
+        primal_residual=sol.r_prim,
+        dual_residual=sol.r_dual,
+        iterations=sol.iterations,
+        clarabel_time=elapsed,
+    )
+
+
+def extended_problem(
+    cone: EllipticCone,
+    host: ArrayLike,
+    threat: ArrayLike,
+    transverse: float,
+    weights: Weights,
+    refs: References,
+    min_standoff: float,
+    options: ExtendedOptions,
+    with_rate: bool,
+):
+    """The model of :func:`solve_extended` as a cvxpy problem in X [m] (checked
+    DCP), to print, inspect or solve; its variable is ``problem.variables()[0]``."""
+    import cvxpy as cp
+
+    from .exceptions import ModelError
+
+    geometry = ConeGeometry.of(cone)
+    D = geometry.D
+    a, n, H = cone.apex, cone.normal, cone.soc_matrix
+    X = cp.Variable(3, name="X")
+    Y = X - a
+    move = X - np.asarray(host, float)
+    fc = options.flight_cost
+    cons = [n @ Y <= -min_standoff]
+    if fc is None or fc.isotropic:
+        distance = cp.norm(move)
+    else:
+        up = np.asarray(fc.up)
+        z = cp.Variable(name="z")  # the vertical epigraph
+        cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
+        lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
+        distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
+    clearance_cs = geometry.b_min * (-(n @ Y) - cp.norm(H @ Y)) / D
+    if options.robustness == "cross_section":
+        robust = (refs.r_ref - clearance_cs) / refs.r_ref
+    else:
+        robust = (refs.r_ref + cone.equivalent_radius * (n @ Y) / D) / refs.r_ref
+    cons.append(cp.norm(H @ Y) <= -(n @ Y))
+    unc = options.uncertainty
+    if unc is not None:
+        R, eps = robust_bound(geometry, unc, n)
+        t = -(n @ Y) / D
+        rhs = R * (t + 1.0 + eps)
+        if eps > 0.0:
+            rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
+        cons.append(clearance_cs >= rhs)
+    cost = weights.proximity * distance / refs.d_ref + weights.robustness * robust
+    if with_rate:
+        r = cp.Variable(name="r")
+        cons.append(cp.norm(X - np.asarray(threat, float)) <= r)
+        lam = cone.background_range
+        cost = cost + weights.rate * transverse / refs.v_ref * cp.inv_pos(1.0 - r / lam)
+    cost = cost + weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
+    problem = cp.Problem(cp.Minimize(cost), cons)
+    if not problem.is_dcp():
+        raise ModelError("the extended cone model is not DCP (a bug in conic_planner)")
+    return problem
+
+
+def region_ranges(ellipses, background_ranges) -> list[float | None]:
+    """λ_i per ellipse [m] from ``background_ranges``: a sequence of one λ_i per
+    ellipse, or a depth image (metres) from which λ_i is the median of the finite
+    positive depths whose pixel centres lie inside ellipse i (the depth at its
+    centre pixel when none does). None where a region has no valid depth."""
+    from ._validation import MAX_RANGE, MIN_RANGE, is_numeric
+
+    if not is_numeric(background_ranges):
+        raise InputError(
+            "background_ranges must be a sequence of λ_i [m] or a depth image (metres), "
+            f"got {type(background_ranges).__name__}"
+        )
+    arr = np.asarray(background_ranges, dtype=float)
+    if arr.ndim == 1:
+        if arr.shape != (len(ellipses),):
+            raise InputError(
+                f"background_ranges must hold one λ_i per ellipse ({len(ellipses)}), "
+                f"got {arr.shape[0]}"
+            )
+        return [
+            as_in_range(f"background_ranges[{i}]", v, MIN_RANGE, MAX_RANGE, InputError, " m")
+            for i, v in enumerate(arr.tolist())
+        ]
+    if arr.ndim != 2 or arr.size == 0:
+        raise InputError(
+            f"a depth image must be a non-empty (H, W) array of metres, got shape {arr.shape}"
+        )
+    H, W = arr.shape
+    out: list[float | None] = []
+    for i, e in enumerate(ellipses):
+        if not (-0.5 <= e.xc <= W - 0.5 and -0.5 <= e.yc <= H - 0.5):
+            raise InputError(
+                f"ellipse {i}'s centre ({e.xc:g}, {e.yc:g}) lies outside the depth image of "
+                f"shape {arr.shape}; pass the depth image of the frame the ellipses came from"
+            )
+        box, inside = e.pixels_inside(arr.shape)
+        if inside.any():
+            values = arr[box][inside]
+        else:
+            j = min(max(math.floor(e.yc + 0.5), 0), H - 1)
+            values = arr[j, min(max(math.floor(e.xc + 0.5), 0), W - 1)][None]
+        good = values[np.isfinite(values) & (values > 0.0)]
+        if good.size == 0:
+            out.append(None)
+            continue
+        lam = float(np.median(good))
+        out.append(lam if MIN_RANGE <= lam <= MAX_RANGE else None)
+    return out
