@@ -34,9 +34,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import as_int, as_vector
-from .cone import EllipticCone
+from .cone import EllipticCone, check_ellipses
 from .ellipse import Ellipse
-from .exceptions import InputError
+from .exceptions import GeometryError, InputError
+from .extended import ApexUncertainty, ConeGeometry, region_ranges, robust_bound, robust_margin
 from .planner import Planner
 from .results import ConePlan, PlanResult, select_best
 
@@ -83,6 +84,8 @@ def solve_cone_nlp(
     x0: ArrayLike | None = None,
     index: int = 0,
     maxiter: int = 200,
+    threat_covariance: ArrayLike | None = None,
+    confidence: float = 0.95,
 ) -> ConePlan:
     """Minimise one cone's cost over (u, v) of eq. (12) with a local NLP solver.
 
@@ -99,6 +102,13 @@ def solve_cone_nlp(
         x0: First start ``(u1, u2, v)``.
         index: The ``ConePlan.index`` to report.
         maxiter: Iteration limit per start.
+        threat_covariance: Σ of X̂t [m²]: adds the robust condition of
+            :mod:`conic_planner.extended` as ``robust_margin(X) ≥ 0`` (and
+            ``t = −v ≥ ε`` as a bound), as :meth:`Planner.plan` does.
+        confidence: The confidence ellipsoid's probability.
+
+    The cost is :meth:`Planner.evaluate`, so the planner's ``robustness`` and
+    ``flight_cost`` apply.
 
     Returns:
         A :class:`ConePlan` (``method`` is ``"nlp-slsqp"`` or ``"nlp-trust-constr"``):
@@ -123,6 +133,9 @@ def solve_cone_nlp(
     threat = as_vector("threat", threat)
     velocity = as_vector("threat_velocity", threat_velocity)
     with_rate = planner.rate_term_present(cone, velocity)
+    uncertainty = None
+    if threat_covariance is not None:
+        uncertainty = ApexUncertainty(threat_covariance, confidence)
     t0 = time.perf_counter()
     M, p0, apex = cone.directrix, cone.center, cone.apex
     lam = cone.background_range
@@ -143,6 +156,16 @@ def solve_cone_nlp(
         lambda z: np.linalg.norm(point(z) - threat), -np.inf, (1.0 - 1e-9) * lam
     )
     constraints = [disc, domain] if with_rate else [disc]
+    robust_ok = None
+    if uncertainty is not None:
+        geometry = ConeGeometry.of(cone)
+        _, eps = robust_bound(geometry, uncertainty, cone.normal)
+        v_max = min(v_max, -eps * (1.0 + 1e-6))  # t = −v > ε: beyond the ellipsoid
+
+        def robust_ok(X):
+            return robust_margin(X, cone, uncertainty, geometry)
+
+        constraints.append(NonlinearConstraint(lambda z: robust_ok(point(z)), 0.0, np.inf))
     bounds = Bounds([-1.0, -1.0, -np.inf], [1.0, 1.0, v_max])
     best, iterations = None, 0
     errors = []
@@ -170,6 +193,8 @@ def solve_cone_nlp(
         X = point(z)
         cost = objective(z)
         feasible = bool(cone.margin(X) >= -cone.margin_tolerance(X))
+        if robust_ok is not None:
+            feasible = feasible and robust_ok(X) >= -cone.margin_tolerance(X)
         if not np.isfinite(cost):
             continue
         key = (not (res.success and feasible), cost)
@@ -199,6 +224,8 @@ def solve_cone_nlp(
         method=name,
         wall_time=elapsed,
         iterations=iterations,
+        threat_covariance=threat_covariance,
+        confidence=confidence,
     )
 
 
@@ -213,12 +240,16 @@ def plan_nlp(
     method: Method = "SLSQP",
     starts: int = 1,
     seed: int = 0,
+    background_ranges=None,
+    threat_covariance: ArrayLike | None = None,
+    confidence: float = 0.95,
 ) -> PlanResult:
     """The planner's selection with every cone solved by :func:`solve_cone_nlp`.
 
     Hosts already inside a cone get the §III.E axis point, as in
     :meth:`Planner.plan` (:meth:`Planner.axis_plan`); the selector is the same
-    (:func:`~conic_planner.select_best`).
+    (:func:`~conic_planner.select_best`). ``background_ranges``,
+    ``threat_covariance`` and ``confidence`` are those of :meth:`Planner.plan`.
     """
     t0 = time.perf_counter()
     if not isinstance(planner, Planner):
@@ -229,11 +260,36 @@ def plan_nlp(
     as_int("seed", seed, 0)
     host = as_vector("host", host)
     velocity = as_vector("threat_velocity", threat_velocity)
-    cones = planner.cones(ellipses, threat, velocity, dt)
+    robust = {"threat_covariance": threat_covariance, "confidence": confidence}
+    uncertainty = None
+    if threat_covariance is not None:
+        uncertainty = ApexUncertainty(threat_covariance, confidence)
+    lam_max = None
+    if background_ranges is None:
+        cones = planner.cones(ellipses, threat, velocity, dt)
+    else:
+        ellipses = check_ellipses(ellipses)
+        ranges = region_ranges(ellipses, background_ranges)
+        lam_max = max((lam for lam in ranges if lam is not None), default=None)
+        cones = []
+        for e, lam in zip(ellipses, ranges, strict=True):
+            if lam is None:
+                cones.append(("no_background_range", "no valid depth inside this region"))
+                continue
+            try:
+                cones.append(planner.cones([e], threat, velocity, dt, None, lam)[0])
+            except GeometryError as exn:
+                cones.append(("infeasible", f"the region's plane is not beyond the threat: {exn}"))
     plans = []
     for i, cone in enumerate(cones):
-        if cone.contains(host):  # §III.E, exactly as the planner does it
-            plans.append(planner.axis_plan(i, cone, host, threat, velocity))
+        if isinstance(cone, tuple):
+            plans.append(ConePlan(i, cone[0], None, message=cone[1]))
+            continue
+        inside = cone.contains(host)
+        if inside and uncertainty is not None:
+            inside = robust_margin(host, cone, uncertainty) >= 0.0
+        if inside:  # §III.E, exactly as the planner does it
+            plans.append(planner.axis_plan(i, cone, host, threat, velocity, **robust))
             continue
         plans.append(
             solve_cone_nlp(
@@ -246,6 +302,7 @@ def plan_nlp(
                 starts=starts,
                 seed=seed + i,
                 index=i,
+                **robust,
             )
         )
     best_index, status, message = select_best(plans)
@@ -255,5 +312,7 @@ def plan_nlp(
         status=status,
         message=message,
         wall_time=time.perf_counter() - t0,
-        predicted_threat=planner.predict_threat(threat, threat_velocity, dt),
+        predicted_threat=planner.predict_threat(
+            threat, threat_velocity, dt, background_range=lam_max
+        ),
     )

@@ -411,12 +411,23 @@ class Planner:
         host: ArrayLike,
         threat: ArrayLike,
         threat_velocity: ArrayLike,
+        *,
+        threat_covariance: ArrayLike | None = None,
+        confidence: float = 0.95,
     ) -> ConePlan:
         """§III.E for a host inside ``cone``: the nearest point of its axis ray that
-        keeps the stand-off, with its cost and checks (``method="axis"``)."""
+        keeps the stand-off, with its cost and checks (``method="axis"``). Under a
+        flight cost "nearest" is in its distance, and with ``threat_covariance`` the
+        point also meets the robust condition (one small SOCP then)."""
         index = as_int("index", index, 0)
         _check_cone(cone)
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
+        options = self._options(threat_covariance, confidence)
+        if not options.default:
+            threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
+            velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
+            plan = self._extended_cone(cone, host, threat, velocity, options, inside=True)
+            return replace(plan, index=index)
         X = cone.nearest_axis_point(host, self.min_standoff)
         return self.finish(index, cone, X, host, threat, threat_velocity, inside=True)
 
@@ -434,15 +445,24 @@ class Planner:
         outcome: SolveOutcome | None = None,
         wall_time: float = 0.0,
         iterations: int = 0,
+        threat_covariance: ArrayLike | None = None,
+        confidence: float = 0.95,
     ) -> ConePlan:
         """The :class:`ConePlan` for a position ``X`` found in ``cone`` by any method:
-        its cost evaluated in NumPy and its cone margin checked. Used by the
-        planner's §III.E rule and by the NLP baselines."""
+        its cost evaluated in NumPy (under the planner's options) and its cone
+        margin checked, and with ``threat_covariance`` its robust margin. Used by
+        the planner's §III.E rule and by the NLP baselines."""
         index = as_int("index", index, 0)
         _check_cone(cone)
         X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
-        terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
+        options = self._options(threat_covariance, confidence)
+        _, terms = self.evaluate(X, cone, host, threat, threat_velocity)
+        robust = None
+        if options.uncertainty is not None:
+            from .extended import robust_margin
+
+            robust = robust_margin(X, cone, options.uncertainty)
         method = method or ("axis" if inside else "socp")
         margin = float(cone.margin(X))
         cost = weighted_total(self.weights, terms)
@@ -462,6 +482,8 @@ class Planner:
             threat,
             velocity,
         )
+        if robust is not None:
+            plan = replace(plan, robust_margin=robust)
         return replace(plan, iterations=iterations) if iterations else plan
 
     # -- internals ------------------------------------------------------------------
@@ -499,52 +521,54 @@ class Planner:
 
     def _plan_extended(self, cones, host, threat, velocity, options) -> tuple[ConePlan, ...]:
         """Every cone's plan under options beyond the paper's model
-        (:mod:`conic_planner.extended`): an SOCP per cone, §III.E's axis rule (held
-        to the same stand-off and robust condition) for a host already inside."""
+        (:mod:`conic_planner.extended`)."""
+        plans = []
+        for i, cone in enumerate(cones):
+            plan = self._extended_cone(cone, host, threat, velocity, options)
+            plans.append(replace(plan, index=i) if i else plan)
+        return tuple(plans)
+
+    def _extended_cone(self, cone, host, threat, velocity, options, inside=None) -> ConePlan:
+        """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
+        the same stand-off and robust condition) for a host already inside (the
+        robust set's inside, with an uncertain apex). Index 0."""
         from .extended import ConeGeometry, extended_terms, robust_margin, solve_extended
 
-        plans = []
+        t0 = time.perf_counter()
         unc = options.uncertainty
-        settings = self._solvers[False].settings
-        for i, cone in enumerate(cones):
-            t0 = time.perf_counter()
-            geometry = ConeGeometry.of(cone)
-            transverse = cross_speed(cone.normal, velocity)
-            with_rate = rate_term_present(self.weights, transverse)
+        geometry = ConeGeometry.of(cone)
+        transverse = cross_speed(cone.normal, velocity)
+        with_rate = rate_term_present(self.weights, transverse)
+        if inside is None:
             inside = float(cone.margin(host)) >= 0.0
             if inside and unc is not None:
                 inside = robust_margin(host, cone, unc, geometry) >= 0.0
-            outcome = solve_extended(
-                cone, host, threat, transverse, self.weights, self.refs, self.min_standoff,
-                options, with_rate, settings, on_axis=inside, geometry=geometry,
-            )  # fmt: skip
-            outcome = _into_cone(outcome, cone, self.min_standoff)
-            terms = cost = margin = robust = X = None
-            if outcome.X is not None:
-                X = tuple(outcome.X.tolist())
-                terms = extended_terms(
-                    outcome.X, cone, host, threat, transverse, self.refs, options, geometry
-                )
-                cost = weighted_total(self.weights, terms)
-                margin = float(cone.margin(outcome.X))
-                if unc is not None:
-                    robust = robust_margin(outcome.X, cone, unc, geometry)
-                    if robust < -float(cone.margin_tolerance(outcome.X)):
-                        outcome = replace(
-                            outcome,
-                            status="inaccurate",
-                            X=None,
-                            message=f"Clarabel's point misses the robust condition by "
-                            f"{-robust:.2g} m",
-                        )
-                        X = None
-            share = time.perf_counter() - t0 - outcome.clarabel_time
-            plan = _make_plan(
-                i, cone, X, terms, cost, margin, inside, "axis" if inside else "socp", outcome,
-                share, threat, velocity,
-            )  # fmt: skip
-            plans.append(replace(plan, robust_margin=robust) if robust is not None else plan)
-        return tuple(plans)
+        settings = self._solvers[False].settings
+        outcome = solve_extended(
+            cone, host, threat, transverse, self.weights, self.refs, self.min_standoff,
+            options, with_rate, settings, on_axis=inside, geometry=geometry,
+        )  # fmt: skip
+        outcome = _into_cone(outcome, cone, self.min_standoff)
+        terms = cost = margin = robust = X = None
+        if outcome.X is not None:
+            terms = extended_terms(
+                outcome.X, cone, host, threat, transverse, self.refs, options, geometry
+            )
+            cost = weighted_total(self.weights, terms)
+            margin = float(cone.margin(outcome.X))
+            X = tuple(outcome.X.tolist())
+            if unc is not None:
+                robust = robust_margin(outcome.X, cone, unc, geometry)
+                if robust < -float(cone.margin_tolerance(outcome.X)):
+                    message = f"Clarabel's point misses the robust condition by {-robust:.2g} m"
+                    outcome = replace(outcome, status="inaccurate", X=None, message=message)
+                    X = None
+        share = time.perf_counter() - t0 - outcome.clarabel_time
+        plan = _make_plan(
+            0, cone, X, terms, cost, margin, inside, "axis" if inside else "socp", outcome,
+            share, threat, velocity,
+        )  # fmt: skip
+        return replace(plan, robust_margin=robust) if robust is not None else plan
 
     def _solve_cone(
         self, solver, batch, i, host_t, threat_t, transverse, with_rate

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from conic_planner import Camera, Ellipse, InputError, Planner, paper
+from conic_planner import Camera, Ellipse, FlightCost, InputError, Planner, paper, scenarios
 from conic_planner.baselines import axis_start, plan_nlp, solve_cone_nlp
 
 # SOCP never worse: Clarabel stops at a 1e-8 relative gap, so its J is within
@@ -124,6 +124,67 @@ def test_trust_constr_agrees_with_socp(inst):
     _, _, _, host, threat, velocity, _, _ = inst
     nlp = solve_cone_nlp(planner, plan.cone, host, threat, velocity, method="trust-constr")
     check_against(planner, plan, inst, nlp)
+
+
+# Under threat_covariance the planner imposes the robust condition with R·(1 + 1e-6)
+# (extended.ROBUST_SAFETY) and the NLP the exact one, so the NLP may come out
+# ahead by about 1e-6 of J's sensitivity to R: 1e-5 allowed there.
+ROBUST_NEVER_WORSE = 1e-5
+
+OPTION_KINDS = ["cross_section", "flight", "robust", "robust_cross_flight"]
+
+
+def option_planner(inst, kind, scale):
+    cam, lam, _, _, threat, _, _, w = inst
+    kw = {}
+    if "cross" in kind:
+        kw["robustness"] = "cross_section"
+    if "flight" in kind:
+        kw["flight_cost"] = FlightCost(0.8, 3.0, 0.5)
+    cov = None
+    if "robust" in kind:
+        depth = float(cam.optical_axis @ (threat - cam.position))
+        cov = (scale * depth) ** 2 * np.diag([1.0, 0.5, 2.0])
+    return Planner(cam, lam, w, **kw), cov
+
+
+@settings(SLOW, max_examples=40)
+@given(instances(), st.sampled_from(OPTION_KINDS), st.floats(0.001, 0.02))
+def test_socp_never_worse_than_slsqp_under_options(inst, kind, scale):
+    """The property tests, under each option beyond the paper's model."""
+    _, _, ellipse, host, threat, velocity, dt, _ = inst
+    planner, cov = option_planner(inst, kind, scale)
+    plan = planner.plan([ellipse], host, threat, velocity, dt, threat_covariance=cov).cones[0]
+    assume(plan.found and not plan.inside)
+    assert plan.verified
+    nlp = solve_cone_nlp(
+        planner, plan.cone, host, threat, velocity, method="SLSQP", starts=6,
+        threat_covariance=cov,
+    )  # fmt: skip
+    if not nlp.found:
+        return
+    assert nlp.cone_margin >= -plan.cone.margin_tolerance(nlp.position)
+    if cov is not None:
+        assert nlp.robust_margin >= -plan.cone.margin_tolerance(nlp.position)
+    slack = ROBUST_NEVER_WORSE if cov is not None else NEVER_WORSE
+    assert plan.cost <= nlp.cost + slack
+
+
+def test_plan_nlp_takes_the_options():
+    rng = np.random.default_rng(2)
+    s = scenarios.random_scenario(rng, n_ellipses=2)
+    depth = float(s.camera.optical_axis @ (s.apex - s.camera.position))
+    cov = (0.01 * depth) ** 2 * np.eye(3)
+    planner = Planner(s.camera, s.background_range, robustness="cross_section")
+    lams = [s.background_range, 1.2 * s.background_range]
+    socp = planner.plan(*s.plan_args(), background_ranges=lams, threat_covariance=cov)
+    nlp = plan_nlp(planner, *s.plan_args(), starts=6, background_ranges=lams, threat_covariance=cov)
+    for a, b in zip(socp.cones, nlp.cones, strict=True):
+        assert a.status == b.status
+        if a.found:
+            assert a.cone.background_range == b.cone.background_range
+            assert a.cost <= b.cost + ROBUST_NEVER_WORSE
+            assert b.robust_margin >= -b.cone.margin_tolerance(b.position)
 
 
 def test_paper_examples_nlp_matches_socp():
