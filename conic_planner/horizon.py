@@ -368,13 +368,20 @@ def horizon_problem(
     refs,
     min_standoff,
     entry_weight,
+    options=None,
 ):
     """The horizon SOCP of one region written in cvxpy, constants and all:
     ``(problem, X, s)`` with ``X`` (steps, 3) the positions and ``s`` the slacks.
 
     ``max_speed_dt`` is ``v_max ΔT`` [m]. The reference route of
     :meth:`Planner.plan_horizon` (the tests solve it and compare), and the form
-    cvxpy checks for DCP.
+    cvxpy checks for DCP. With ``options``
+    (:class:`~conic_planner.extended.ExtendedOptions`) each step's move is priced
+    by the flight cost, its robustness is the cross-section clearance, and with an
+    uncertain apex each step must also meet the robust condition, softened by the
+    same slack: ``c_k(X_k) + s_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
+    (``t_k > ε_k`` hard); :meth:`Planner.plan_horizon` solves this form through
+    cvxpy and Clarabel.
     """
     import cvxpy as cp
 
@@ -387,6 +394,11 @@ def horizon_problem(
     lam = background_range
     terms = []
     cons = [s >= 0]
+    fc = None if options is None else options.flight_cost
+    if fc is not None and fc.isotropic:
+        fc = None
+    unc = None if options is None else options.uncertainty
+    cross = options is not None and options.robustness == "cross_section"
     for k, c in enumerate(cones):
         y = X[k] - c.apex
         cons += [
@@ -395,9 +407,33 @@ def horizon_problem(
             c.normal @ y <= -min_standoff,
         ]
         v = (c.normal @ y) / c.plane_distance
+        distance = moves[k]
+        if fc is not None:
+            up = np.asarray(fc.up)
+            move = X[k] - prev[k]
+            z = cp.Variable(name=f"z{k}")  # the vertical epigraph
+            cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
+            lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
+            distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
+        if cross or unc is not None:
+            from .extended import ConeGeometry, robust_bound
+
+            geometry = ConeGeometry.of(c)
+            clearance = geometry.b_min * (-(c.normal @ y) - cp.norm(c.soc_matrix @ y)) / geometry.D
+        if cross:
+            robust = (refs.r_ref - clearance) / refs.r_ref
+        else:
+            robust = (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
+        if unc is not None:
+            R, eps = robust_bound(geometry, unc, c.normal)
+            t = -v
+            rhs = R * (t + 1.0 + eps)
+            if eps > 0.0:
+                rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
+            cons.append(clearance + s[k] >= rhs)
         term = (
-            weights.proximity / refs.d_ref * moves[k]
-            + weights.robustness * (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
+            weights.proximity / refs.d_ref * distance
+            + weights.robustness * robust
             + weights.visibility * (refs.I_ref - c.intensity) / refs.I_ref
         )
         if weights.rate * speed > 0:
@@ -443,7 +479,7 @@ def numpy_horizon_cost(
 
 def solve_horizon(
     planner,
-    batches,
+    regions,
     host,
     threat,
     velocity,
@@ -452,22 +488,33 @@ def solve_horizon(
     max_speed,
     entry_weight,
     t_start,
+    options=None,
 ) -> HorizonResult:
     """Every region's horizon SOCP (see the module docstring); inputs validated by
-    :meth:`Planner.plan_horizon`. ``batches[k]`` holds the cones of step k + 1."""
+    :meth:`Planner.plan_horizon`. ``regions[i]`` holds region i's cones of steps
+    1 … N, or ``(status, message)`` for a region without a plan."""
     from ._kernels import cross_speed, soc_margin
     from .costs import rate_term_present
     from .results import select_best_of
 
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
-    ellipses_count = len(batches[0]) if batches else 0
     plans = []
-    if ellipses_count:
-        speed = cross_speed(batches[0].normal, velocity)  # ‖vt‖ sin φ, the current axis
-        with_rate = rate_term_present(weights, speed)
-        check_horizon_model(steps, with_rate)
-    for i in range(ellipses_count):
-        cones = tuple(batch.cones[i] for batch in batches)
+    speed = with_rate = None
+    for i, cones in enumerate(regions):
+        if isinstance(cones[0], str):
+            status, message = cones
+            plans.append(_no_plan(i, status, message, dt, threat, velocity, host))
+            continue
+        if speed is None:
+            speed = cross_speed(cones[0].normal, velocity)  # ‖vt‖ sin φ, the current axis
+            with_rate = rate_term_present(weights, speed)
+            check_horizon_model(steps, with_rate)
+        if options is not None and not options.default:
+            plan = _solve_extended_horizon(
+                planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
+            )
+            plans.append(plan)
+            continue
         apexes = [c.apex for c in cones]
         L = max(float(np.linalg.norm(host - apexes[0])), sigma, 1.0)
         q, A, b, _ = _assemble(
@@ -539,3 +586,99 @@ def solve_horizon(
         )
     best_index, status, message = select_best_of(plans)
     return HorizonResult(tuple(plans), best_index, status, message, time.perf_counter() - t_start)
+
+
+def _no_plan(i, status, message, dt, threat, velocity, host) -> HorizonPlan:
+    return HorizonPlan(
+        i,
+        status,
+        cones=(),
+        dt=dt,
+        threat=threat,
+        threat_velocity=velocity,
+        host=host,
+        message=message,
+    )
+
+
+#: cvxpy's statuses mapped onto conic_planner's.
+_CVXPY_STATUS = {
+    "optimal": "optimal",
+    "optimal_inaccurate": "inaccurate",
+    "infeasible": "infeasible",
+    "infeasible_inaccurate": "infeasible",
+    "unbounded": "unbounded",
+    "unbounded_inaccurate": "unbounded",
+}
+
+
+def _solve_extended_horizon(
+    planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
+) -> HorizonPlan:
+    """One region's horizon under the planner's options: :func:`horizon_problem`
+    with ``options``, through cvxpy and Clarabel; the cost re-evaluated in NumPy."""
+    import cvxpy as cp
+
+    from .costs import weighted_total
+    from .extended import ConeGeometry, extended_terms, robust_margin
+
+    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
+    problem, X, _ = horizon_problem(
+        cones,
+        host,
+        threat,
+        velocity,
+        dt,
+        max_speed * dt,
+        cones[0].background_range,
+        weights,
+        refs,
+        sigma,
+        entry_weight,
+        options,
+    )
+    t0 = time.perf_counter()
+    try:
+        problem.solve(solver=cp.CLARABEL)
+        status = _CVXPY_STATUS.get(problem.status, "solver_error")
+        message = "" if status == "optimal" else f"cvxpy/Clarabel status {problem.status}"
+    except cp.error.SolverError as exn:  # reported, never raised
+        status, message = "solver_error", f"Clarabel failed: {exn}"
+    elapsed = time.perf_counter() - t0
+    common = dict(
+        cones=cones,
+        dt=dt,
+        threat=threat,
+        threat_velocity=velocity,
+        host=host,
+        clarabel_time=elapsed,
+    )
+    if status != "optimal" or X.value is None or not np.all(np.isfinite(X.value)):
+        if status == "optimal":
+            status, message = "numerical_error", "Clarabel returned a non-finite point"
+        return HorizonPlan(i, status, message=f"no plan for this region: {message}", **common)
+    positions = np.array(X.value)
+    speed = float(np.linalg.norm(np.cross(cones[0].normal, velocity)))
+    prev = np.vstack([host, positions[:-1]])
+    slacks = np.zeros(len(cones))
+    inside = np.zeros(len(cones), bool)
+    total = 0.0
+    for k, c in enumerate(cones):
+        geometry = ConeGeometry.of(c)
+        current = threat + k * dt * velocity
+        terms = extended_terms(positions[k], c, prev[k], current, speed, refs, options, geometry)
+        total += weighted_total(weights, terms)
+        need = max(0.0, -float(c.margin(positions[k])))
+        if options.uncertainty is not None:
+            need = max(need, -robust_margin(positions[k], c, options.uncertainty, geometry))
+        tol = float(c.margin_tolerance(positions[k]))
+        inside[k] = need <= tol
+        slacks[k] = 0.0 if inside[k] else need
+    cost = total / len(cones) + entry_weight / refs.d_ref * float(np.sum(slacks))
+    if not np.isfinite(cost):
+        return HorizonPlan(i, "numerical_error", message="the cost is not finite", **common)
+    positions.setflags(write=False)
+    entry = int(np.argmax(inside)) + 1 if inside.any() else None
+    return HorizonPlan(
+        i, "optimal", positions=positions, cost=cost, entry_step=entry, slacks=slacks, **common
+    )

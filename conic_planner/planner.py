@@ -212,9 +212,16 @@ class Planner:
 
             transverse = transverse_speed(cone.normal, velocity)
             return extended_problem(
-                cone, host, threat, transverse, self.weights, self.refs, self.min_standoff,
-                options, with_rate,
-            )  # fmt: skip
+                cone,
+                host,
+                threat,
+                transverse,
+                self.weights,
+                self.refs,
+                self.min_standoff,
+                options,
+                with_rate,
+            )
         model = ConeModel(with_rate)
         model.update(cone, host, threat, velocity, self.weights, self.refs, self.min_standoff)
         return model.problem
@@ -336,6 +343,9 @@ class Planner:
         *,
         background_range: float | None = None,
         entry_weight: float | None = None,
+        background_ranges: Sequence[float] | ArrayLike | None = None,
+        threat_covariance: ArrayLike | None = None,
+        confidence: float = 0.95,
     ):
         """Plan ``steps`` positions per region that enter its cone as soon as the
         speed limit allows and keep the perspective while the threat moves
@@ -354,6 +364,16 @@ class Planner:
             background_range: λ of this frame [m]; default the planner's.
             entry_weight: The slack's price w_e (default
                 :data:`~conic_planner.horizon.DEFAULT_ENTRY_WEIGHT`).
+            background_ranges: Per-region λ_i, as in :meth:`plan`.
+            threat_covariance: Σ [m²] of the threat's position, applied at every
+                step (each step's robust condition is softened by its slack, like
+                its cone membership), as in :meth:`plan`.
+            confidence: The confidence ellipsoid's probability.
+
+        The planner's ``robustness`` and ``flight_cost`` (each step's move) apply.
+        Under any option beyond the paper's model the horizon SOCP is solved
+        through cvxpy and Clarabel (:func:`~conic_planner.horizon.horizon_problem`),
+        several times slower than the default path's direct Clarabel form.
 
         Returns:
             A :class:`~conic_planner.horizon.HorizonResult`; failures are statuses.
@@ -361,7 +381,15 @@ class Planner:
         from .horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
 
         t_start = time.perf_counter()
+        options = self._options(threat_covariance, confidence)
+        if background_ranges is not None and background_range is not None:
+            raise InputError("pass background_range or background_ranges, not both")
         cam, lam = self._frame(camera, background_range)
+        ranges = None
+        if background_ranges is not None:
+            ellipses = check_ellipses(ellipses)
+            ranges = region_ranges(ellipses, background_ranges)
+            lam = max((r for r in ranges if r is not None), default=lam)
         host = _host(cam, host)
         threat, velocity, _, _ = self._check_threat(cam, lam, threat, threat_velocity, 0.0)
         dt = as_in_range("dt", dt, 1e-6, MAX_DT, GeometryError, " s")
@@ -375,24 +403,27 @@ class Planner:
             else as_positive("entry_weight", entry_weight, InputError, 1e9)
         )
         ellipses = check_ellipses(ellipses)
-        batches = ConeBatch.build_many(
-            cam,
-            ellipses,
-            lam,
-            [threat + k * dt * velocity for k in range(1, steps + 1)],
-            [f"predicted threat at step {k}" for k in range(1, steps + 1)],
-        )
+        apexes = [threat + k * dt * velocity for k in range(1, steps + 1)]
+        names = [f"predicted threat at step {k}" for k in range(1, steps + 1)]
+        if ranges is None:
+            batches = ConeBatch.build_many(cam, ellipses, lam, apexes, names)
+            regions = [tuple(b.cones[i] for b in batches) for i in range(len(ellipses))]
+        else:
+            regions = []
+            for i, (e, lam_i) in enumerate(zip(ellipses, ranges, strict=True)):
+                if lam_i is None:
+                    message = f"region {i} has no finite positive depth inside its ellipse"
+                    regions.append(("no_background_range", message))
+                    continue
+                try:
+                    batches = ConeBatch.build_many(cam, [e], lam_i, apexes, names)
+                except GeometryError as exn:
+                    message = f"region {i}'s background (λ = {lam_i:g} m) is not beyond the "
+                    regions.append(("infeasible", message + f"threat over the horizon: {exn}"))
+                    continue
+                regions.append(tuple(b.cones[0] for b in batches))
         return solve_horizon(
-            self,
-            batches,
-            host,
-            threat,
-            velocity,
-            dt,
-            steps,
-            max_speed,
-            w_e,
-            t_start,
+            self, regions, host, threat, velocity, dt, steps, max_speed, w_e, t_start, options
         )
 
     def _horizon_solver(self, steps: int, with_rate: bool):
@@ -545,9 +576,19 @@ class Planner:
                 inside = robust_margin(host, cone, unc, geometry) >= 0.0
         settings = self._solvers[False].settings
         outcome = solve_extended(
-            cone, host, threat, transverse, self.weights, self.refs, self.min_standoff,
-            options, with_rate, settings, on_axis=inside, geometry=geometry,
-        )  # fmt: skip
+            cone,
+            host,
+            threat,
+            transverse,
+            self.weights,
+            self.refs,
+            self.min_standoff,
+            options,
+            with_rate,
+            settings,
+            on_axis=inside,
+            geometry=geometry,
+        )
         outcome = _into_cone(outcome, cone, self.min_standoff)
         terms = cost = margin = robust = X = None
         if outcome.X is not None:
@@ -565,9 +606,19 @@ class Planner:
                     X = None
         share = time.perf_counter() - t0 - outcome.clarabel_time
         plan = _make_plan(
-            0, cone, X, terms, cost, margin, inside, "axis" if inside else "socp", outcome,
-            share, threat, velocity,
-        )  # fmt: skip
+            0,
+            cone,
+            X,
+            terms,
+            cost,
+            margin,
+            inside,
+            "axis" if inside else "socp",
+            outcome,
+            share,
+            threat,
+            velocity,
+        )
         return replace(plan, robust_margin=robust) if robust is not None else plan
 
     def _solve_cone(

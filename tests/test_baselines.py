@@ -158,9 +158,15 @@ def test_socp_never_worse_than_slsqp_under_options(inst, kind, scale):
     assume(plan.found and not plan.inside)
     assert plan.verified
     nlp = solve_cone_nlp(
-        planner, plan.cone, host, threat, velocity, method="SLSQP", starts=6,
+        planner,
+        plan.cone,
+        host,
+        threat,
+        velocity,
+        method="SLSQP",
+        starts=6,
         threat_covariance=cov,
-    )  # fmt: skip
+    )
     if not nlp.found:
         return
     assert nlp.cone_margin >= -plan.cone.margin_tolerance(nlp.position)

@@ -157,9 +157,14 @@ def test_options_match_an_independent_socp(option):
         )
         plan = planner.plan(*s.plan_args()).cones[0]
         prob, _ = reference_socp(
-            s, s.ellipse, s.background_range, s.host, weights=WEIGHTS, robustness=robustness,
+            s,
+            s.ellipse,
+            s.background_range,
+            s.host,
+            weights=WEIGHTS,
+            robustness=robustness,
             flight=flight,
-        )  # fmt: skip
+        )
         assert prob.status == "optimal"
         assert plan.status == "optimal" and plan.verified
         assert plan.cost == pytest.approx(prob.value, abs=1e-6)
@@ -345,9 +350,14 @@ def test_robust_plan_matches_an_independent_socp():
         planner = Planner(s.camera, s.background_range, WEIGHTS, robustness="cross_section")
         plan = planner.plan(*s.plan_args(), threat_covariance=cov).cones[0]
         prob, _ = reference_socp(
-            s, s.ellipse, s.background_range, s.host, weights=WEIGHTS,
-            robustness="cross_section", cov=cov,
-        )  # fmt: skip
+            s,
+            s.ellipse,
+            s.background_range,
+            s.host,
+            weights=WEIGHTS,
+            robustness="cross_section",
+            cov=cov,
+        )
         if prob.status == "infeasible":
             assert plan.status == "infeasible"
             continue

@@ -137,3 +137,126 @@ def test_horizon_reference_follows_the_plan_then_its_cone():
     np.testing.assert_allclose(mid[0], 0.5 * (s.host + plan.positions[0]), atol=1e-12)
     after, _ = plan.reference([3.0 + 1e-9, 4.0])
     np.testing.assert_allclose(after[0], plan.positions[-1], atol=1e-6)
+
+
+# -- the options of issue #10 over a horizon --------------------------------------------
+
+
+def _options_planner(s, kind):
+    from conic_planner import FlightCost
+
+    kw = {}
+    if "cross" in kind:
+        kw["robustness"] = "cross_section"
+    if "flight" in kind:
+        kw["flight_cost"] = FlightCost(0.8, 3.0, 0.5)
+    return Planner(s.camera, s.background_range, (0.4, 0.2, 0.2, 0.2), **kw)
+
+
+@pytest.mark.parametrize("kind", ["cross", "flight", "cross_flight"])
+@pytest.mark.parametrize("seed", range(3))
+def test_one_step_horizon_under_options_is_plan(kind, seed):
+    """N = 1 with a loose speed limit is plan() under the same options."""
+    rng = np.random.default_rng(2200 + seed)
+    s = random_scenario(rng, n_ellipses=2)
+    planner = _options_planner(s, kind)
+    dt = max(s.dt, 0.05)
+    one = planner.plan(s.ellipses, s.host, s.threat, s.threat_velocity, dt)
+    horizon = planner.plan_horizon(s.ellipses, s.threat, s.threat_velocity, dt, 1, 1e5, host=s.host)
+    compared = 0
+    for a, b in zip(one.cones, horizon.plans, strict=True):
+        if a.inside or not a.found:
+            continue
+        assert b.found and b.entry_step == 1
+        # As above: J to ~1e-6 (cvxpy's Clarabel call at its default 1e-8 gap).
+        assert b.cost == pytest.approx(a.cost, abs=1e-6 * (1 + abs(a.cost)))
+        compared += 1
+    assert compared >= 1
+
+
+def test_flight_cost_prices_each_horizon_move():
+    """Every step's move is priced by the flight cost: the NumPy cost of the plan
+    recomputed here from FlightCost.distance matches the reported cost."""
+    from conic_planner import FlightCost
+
+    rng = np.random.default_rng(2300)
+    s = random_scenario(rng)
+    fc = FlightCost(0.8, 3.0, 0.5)
+    planner = Planner(s.camera, s.background_range, (0.6, 0.2, 0.0, 0.2), flight_cost=fc)
+    dt, steps = 0.5, 6
+    plan = planner.plan_horizon(
+        s.ellipses, s.threat, s.threat_velocity, dt, steps, 8.0, host=s.host
+    )
+    p = plan.plans[0]
+    assert p.found
+    refs, w = planner.refs, planner.weights
+    path = np.vstack([s.host, p.positions])
+    total = 0.0
+    for k, c in enumerate(p.cones):
+        move = fc.distance(path[k + 1] - path[k])
+        v = float(c.normal @ (path[k + 1] - c.apex)) / c.plane_distance
+        total += w.proximity * move / refs.d_ref
+        total += w.robustness * (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
+        total += w.visibility * (refs.I_ref - c.intensity) / refs.I_ref
+    total = total / steps + DEFAULT_ENTRY_WEIGHT / refs.d_ref * float(np.sum(p.slacks))
+    assert p.cost == pytest.approx(total, rel=1e-9)
+    assert np.all(np.linalg.norm(np.diff(path, axis=0), axis=1) <= 8.0 * dt * (1 + 1e-6))
+
+
+def test_robust_horizon_positions_after_entry_keep_every_sampled_apex():
+    from conic_planner import ApexUncertainty
+
+    rng = np.random.default_rng(2400)
+    done = 0
+    while done < 3:
+        s = random_scenario(rng)
+        depth = float(s.camera.optical_axis @ (s.threat - s.camera.position))
+        cov = (0.01 * depth) ** 2 * np.eye(3)
+        planner = Planner(s.camera, s.background_range, (0.4, 0.2, 0.2, 0.2))
+        dt, steps = 0.5, 5
+        result = planner.plan_horizon(
+            s.ellipses,
+            s.threat,
+            s.threat_velocity,
+            dt,
+            steps,
+            30.0,
+            host=s.host,
+            threat_covariance=cov,
+        )
+        p = result.plans[0]
+        if not p.found or p.entry_step is None:
+            continue
+        offsets = ApexUncertainty(cov).sample(rng, 300)
+        n = s.camera.R[2]
+        for c, X in zip(p.cones[p.entry_step - 1 :], p.positions[p.entry_step - 1 :], strict=True):
+            for e in offsets:
+                apex = c.apex + e
+                # Ray casting through the displaced apex onto the plane.
+                t = (s.background_range - n @ (X - s.camera.position)) / (n @ (apex - X))
+                P = X + t * (apex - X)
+                u, _ = c.coordinates(P)  # on the plane: v = 1, u its ellipse coordinates
+                assert np.linalg.norm(u) <= 1.0 + 1e-9
+        done += 1
+
+
+def test_per_region_ranges_over_a_horizon_equal_single_range_planners():
+    rng = np.random.default_rng(2500)
+    s = random_scenario(rng, n_ellipses=2)
+    lams = [s.background_range, 1.3 * s.background_range]
+    planner = Planner(s.camera, s.background_range, (0.4, 0.2, 0.2, 0.2))
+    got = planner.plan_horizon(
+        s.ellipses, s.threat, s.threat_velocity, 0.5, 4, 10.0, host=s.host, background_ranges=lams
+    )
+    for i, lam in enumerate(lams):
+        alone = Planner(s.camera, lam, (0.4, 0.2, 0.2, 0.2)).plan_horizon(
+            [s.ellipses[i]], s.threat, s.threat_velocity, 0.5, 4, 10.0, host=s.host
+        )
+        a, b = got.plans[i], alone.plans[0]
+        assert a.status == b.status
+        if b.found:
+            # Two Clarabel solvers with their own scaling history, each to a 1e-8
+            # relative gap on an objective whose slack terms reach 100 per d_ref (as
+            # in test_horizon_equals_an_independent_socp): J to 1e-6 relative.
+            assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-6)
+            assert a.cones[0].background_range == lam
