@@ -73,6 +73,37 @@ def _read_image(path_text: str):
     return image, None
 
 
+def _read_depth(path_text: str):
+    """``(depth [m], None)`` from a ``.npy`` of metres or a 16-bit PNG/TIFF of
+    millimetres (0: no depth, as depth cameras write it), or ``(None, exit code)``."""
+    from pathlib import Path
+
+    import numpy as np
+
+    path = Path(path_text)
+    if not path.is_file():
+        return None, _error(f"cannot read the depth image {path}: no such file")
+    if path.suffix.lower() == ".npy":
+        try:
+            depth = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exn:
+            return None, _error(f"cannot read the depth image {path}: {exn}")
+    else:
+        import cv2
+
+        depth = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if depth is None:
+            return None, _error(f"cannot decode the depth image {path} (.npy, PNG or TIFF)")
+        if depth.dtype == np.uint16:
+            depth = np.where(depth > 0, depth / 1000.0, np.nan)  # millimetres, 0 = none
+    if depth.ndim != 2 or depth.dtype.kind not in "uif":
+        return None, _error(
+            f"the depth image {path} must be one channel of numbers, got shape {depth.shape} "
+            f"and dtype {depth.dtype}"
+        )
+    return depth.astype(float), None
+
+
 def _check_overlay(path_text: str | None) -> int | None:
     """None if the overlay can be written there, else the exit code (2)."""
     if path_text is None:
@@ -206,14 +237,44 @@ def _plan(args: argparse.Namespace) -> int:
         velocity = _numbers(args.velocity, (3,), "velocity")
         weights = _numbers(args.weights, (4,), "weights")
         host = None if args.host is None else _numbers(args.host, (3,), "host")
-        planner = Planner(camera, args.background_range, weights, min_standoff=args.min_standoff)
+        flight = None
+        if args.flight_cost is not None:
+            flight = _numbers(args.flight_cost, (3,), "flight-cost")
+        covariance = None
+        if args.threat_sigma is not None:
+            sigma = _numbers(args.threat_sigma, (1, 3), "threat-sigma")
+            covariance = [[0.0] * 3 for _ in range(3)]
+            for i in range(3):
+                covariance[i][i] = (sigma[i] if len(sigma) == 3 else sigma[0]) ** 2
+        planner = Planner(
+            camera,
+            args.background_range,
+            weights,
+            min_standoff=args.min_standoff,
+            robustness=args.robustness,
+            flight_cost=flight,
+        )
     except InputError as exn:
         return _error(str(exn))
+    depth = None
+    if args.depth_image is not None:
+        depth, code = _read_depth(args.depth_image)
+        if code is not None:
+            return code
     ellipses, code = _detect_in(args, image)
     if code is not None:
         return code
     try:
-        result = planner.plan(ellipses, host, threat, velocity, args.dt)
+        result = planner.plan(
+            ellipses,
+            host,
+            threat,
+            velocity,
+            args.dt,
+            background_ranges=depth,
+            threat_covariance=covariance,
+            confidence=args.confidence,
+        )
     except InputError as exn:
         return _error(str(exn))
     if args.json:
@@ -237,6 +298,8 @@ def _result_json(result, ellipses) -> dict:
             "inside": plan.inside,
             "method": plan.method,
             "verified": plan.verified,
+            "background_range": None if plan.cone is None else plan.cone.background_range,
+            "robust_margin": plan.robust_margin,
             "message": plan.message,
         }
 
@@ -486,6 +549,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plan.add_argument("--method", choices=("moments", "canny"), default="moments")
     plan.add_argument("--metric", choices=("intensity", "clutter"), default="intensity")
+    plan.add_argument(
+        "--robustness",
+        choices=("axial", "cross_section"),
+        default="axial",
+        help="eq. (10) (axial, default) or the cross-section clearance",
+    )
+    plan.add_argument(
+        "--flight-cost",
+        metavar="L,C,D",
+        help="lateral, climb and descend factors of the proximity term (up is world -Y)",
+    )
+    plan.add_argument(
+        "--depth-image",
+        metavar="DEPTH",
+        help="per-region background range: .npy of metres, or 16-bit PNG/TIFF of millimetres "
+        "(0 = no depth), the size of IMAGE; each region's λ is its median depth",
+    )
+    plan.add_argument(
+        "--threat-sigma",
+        metavar="S | SX,SY,SZ",
+        help="standard deviation of the threat position [m]: plans robust to it",
+    )
+    plan.add_argument(
+        "--confidence", type=float, default=0.95, help="of the robust cones (default 0.95)"
+    )
     plan.add_argument("--json", action="store_true", help="print the plan as JSON")
     plan.set_defaults(func=_plan)
     sim = sub.add_parser("simulate", help="run the closed loop and print its metrics")

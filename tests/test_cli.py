@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from conic_planner import paper
 from conic_planner.cli import main
@@ -267,3 +268,60 @@ def test_sweep_writes_a_csv_of_metrics(tmp_path, capsys):
     config.write_text("[base]\ncolour = 3\n")
     assert main(["sweep", str(config), "--out", str(out)]) == 2
     assert "unknown fields ['colour']" in capsys.readouterr().err
+
+
+def test_plan_with_the_options_of_issue_10_matches_the_python_api(tmp_path, capsys):
+    import json
+
+    import cv2
+
+    from conic_planner import FlightCost, Planner, detect_ellipses
+
+    image = _write(tmp_path / "b.png", paper.scene_image("B"))
+    # Depth in metres (.npy): the left half at 900 m, the right at 1100 m.
+    depth_mm = np.full((256, 256), 60000, np.uint16)  # 60 m (uint16 holds ≤ 65.535 m)
+    depth_mm[:3, :3] = 0  # no depth there: skipped
+    depth_png = str(tmp_path / "depth.png")
+    cv2.imwrite(depth_png, depth_mm)
+    depth_npy = str(tmp_path / "depth.npy")
+    depth_m = np.where(np.arange(256)[None, :] < 128, 900.0, 1100.0) * np.ones((256, 1))
+    np.save(depth_npy, depth_m)
+    args = ["plan", image, "--threat", "0,0,50", "--velocity", "0,-5,2", "--json"]
+    opts = ["--robustness", "cross_section", "--flight-cost", "1,3,0.5", "--threat-sigma", "0.5"]
+    assert main([*args, *opts, "--depth-image", depth_npy]) == 0
+    got = json.loads(capsys.readouterr().out)
+    planner = Planner(
+        paper.CAMERA, 1000.0, robustness="cross_section", flight_cost=FlightCost(1, 3, 0.5)
+    )
+    ref = planner.plan(
+        detect_ellipses(paper.scene_image("B")),
+        None,
+        [0, 0, 50],
+        [0, -5, 2],
+        1.0,
+        background_ranges=depth_m,
+        threat_covariance=0.25 * np.eye(3),
+    )
+    assert got["best_index"] == ref.best_index
+    assert got["position"] == ref.position.tolist()
+    assert [c["background_range"] for c in got["cones"]] == [
+        c.cone.background_range for c in ref.cones
+    ]
+    assert all(c["robust_margin"] >= 0 for c in got["cones"] if c["status"] == "optimal")
+    # Millimetres in a 16-bit PNG: 60 m everywhere, beyond the threat at 50 m.
+    assert main([*args, "--depth-image", depth_png]) in (0, 1)
+    got = json.loads(capsys.readouterr().out)
+    assert {c["background_range"] for c in got["cones"] if c["background_range"]} == {60.0}
+    for bad in (
+        ["--flight-cost", "1,2"],
+        ["--flight-cost", "1,-2,1"],
+        ["--threat-sigma", "a"],
+        ["--confidence", "1.5", "--threat-sigma", "1"],
+        ["--depth-image", str(tmp_path / "none.npy")],
+        ["--depth-image", str(tmp_path / "b.png.missing")],
+    ):
+        assert main([*args, *bad]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and err.count("\n") == 1
+    with pytest.raises(SystemExit):  # argparse's choices
+        main([*args, "--robustness", "eccentric"])
