@@ -12,12 +12,18 @@ motion and ≥ 0.85 under random and weave; on the random scenarios on average
 ≥ 0.5 above ``follow``; the limits and the stand-off held at every step of every
 run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
 starts on dark background; one step ≤ 3 ms median. Misses are named.
+
+Issue #10's options in the loop: the ``cone`` policy again with
+``robustness="cross_section"``, with cones robust to the filter's predicted
+covariance (``robust_cones``, 95 %), and with both, on every preset and motion and
+on the random scenarios, so that the tables show whether each helps (no target).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 from _timing import report
@@ -25,6 +31,14 @@ from _timing import report
 from conic_planner.sim import PRESETS, SimConfig, simulate
 
 MISSED: list[str] = []
+
+#: The cone policy under issue #10's options (SimConfig fields).
+VARIANTS = {
+    "cone": {},
+    "cone/cross": {"robustness": "cross_section"},
+    "cone/robust": {"robust_cones": True},
+    "cone/both": {"robustness": "cross_section", "robust_cones": True},
+}
 
 
 def check_limits(result) -> bool:
@@ -83,8 +97,19 @@ def main() -> int:
                 + "".join(f"{c:14.2f}" for c in cells)
                 + f"   {det['cone'][0]:.2f} / {det['follow'][0]:.2f}{mark}"
             )
+    print("\nIssue #10's options, policy cone, good background after 3 s:")
+    print(f"  {'preset':<10}{'motion':<10}" + "".join(f"{v:>14}" for v in VARIANTS))
+    for preset in presets:
+        for motion in ("constant", "random", "weave"):
+            cells = []
+            for options in VARIANTS.values():
+                config = SimConfig(scenario=preset, motion=motion, steps=args.steps, seed=1)
+                r = simulate(replace(config, **options))
+                limits_ok &= check_limits(r)
+                cells.append(r.metrics.good_fraction_after(3))
+            print(f"  {preset:<10}{motion:<10}" + "".join(f"{c:14.2f}" for c in cells))
     rng = np.random.default_rng(7)
-    table = {p: [] for p in ("hover", "follow", "cone")}
+    table = {p: [] for p in ("hover", "follow", "cone", *list(VARIANTS)[1:])}
     for k in range(args.random):
         speed = rng.normal(0, 2.0, 3)
         threat = (
@@ -93,21 +118,20 @@ def main() -> int:
             float(rng.uniform(40, 80)),
         )
         for policy in table:
-            r = simulate(
-                SimConfig(
-                    scenario="random",
-                    seed=100 + k,
-                    policy=policy,
-                    threat=threat,
-                    threat_velocity=tuple(speed),
-                    steps=args.steps,
-                )
+            config = SimConfig(
+                scenario="random",
+                seed=100 + k,
+                policy=policy.split("/")[0],
+                threat=threat,
+                threat_velocity=tuple(speed),
+                steps=args.steps,
             )
+            r = simulate(replace(config, **VARIANTS.get(policy, {})))
             limits_ok &= check_limits(r)
             table[policy].append(r.metrics)
     print(f"\n{args.random} seeded random scenarios:")
     print(
-        f"  {'policy':<10}{'good@3s mean':>14}{'worst':>8}{'contrast':>10}{'detect':>8}"
+        f"  {'policy':<12}{'good@3s mean':>14}{'worst':>8}{'contrast':>10}{'detect':>8}"
         f"{'path m':>9}{'plan p99 ms':>13}"
     )
     for policy, ms in table.items():
@@ -117,7 +141,7 @@ def main() -> int:
         path = np.mean([m.path_length for m in ms])
         p99 = np.max([m.plan_ms_p99 for m in ms])
         print(
-            f"  {policy:<10}{np.mean(g):14.2f}{np.min(g):8.2f}"
+            f"  {policy:<12}{np.mean(g):14.2f}{np.min(g):8.2f}"
             f"{contrast:10.2f}{detect:8.2f}{path:9.1f}{p99:13.1f}"
         )
     gain = np.mean([m.good_fraction_after(3) for m in table["cone"]]) - np.mean(

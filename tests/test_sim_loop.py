@@ -115,8 +115,41 @@ def test_a_dark_wall_is_reported_not_raised():
         ("steps", 0, r"config.steps must be a whole number ≥ 1"),
         ("host", (0, 0), r"config.host must have shape"),
         ("weights", (1, 2), r"weights must be four numbers"),
+        ("robustness", "eccentric", r"config.robustness must be one of"),
+        ("flight_cost", (1, -1, 1), r"FlightCost.climb must lie in"),
+        ("robust_cones", "yes", r"config.robust_cones must be True or False"),
+        ("confidence", 1.0, r"config.confidence must lie in"),
     ],
 )
 def test_bad_configs_name_the_field(field, value, match):
     with pytest.raises(InputError, match=match):
         simulate(SimConfig(**{field: value}))
+
+
+def test_cone_policy_under_the_options_of_issue_10():
+    """The options reach the planner: the loop's plans are robust to the filter's
+    predicted covariance (their robust margin ≥ 0), priced by the flight cost and
+    scored by the cross-section clearance."""
+    from conic_planner import FlightCost
+    from conic_planner.sim.policies import ConePolicy
+
+    seen = []
+
+    class Recording(ConePolicy):
+        def _replan(self, obs):
+            super()._replan(obs)
+            if self.plan is not None and obs.info.get("planned"):
+                seen.append((self.plan, obs.predicted_covariance is not None))
+
+    policy = Recording(
+        8.0, 4.0, 0.1, robustness="cross_section", flight_cost=(1, 3, 0.5), confidence=0.95
+    )
+    result = simulate(SimConfig(scenario="scene-b", steps=40), policy=policy)
+    assert len(result.log) == 40 and seen
+    assert policy.planner.robustness == "cross_section"
+    assert policy.planner.flight_cost == FlightCost(1, 3, 0.5)
+    robust = [plan for plan, has_cov in seen if has_cov]
+    assert robust and all(p.robust_margin is not None and p.robust_margin >= 0 for p in robust)
+    # And through SimConfig: the same fields, validated, reach the default policy.
+    r = simulate(SimConfig(scenario="scene-b", steps=20, robust_cones=True))
+    assert len(r.log) == 20

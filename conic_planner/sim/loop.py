@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import as_in_range, as_int, as_positive, as_vector
+from .._validation import as_bool, as_in_range, as_int, as_positive, as_vector
 from ..exceptions import InputError
 from .world import MOTIONS, Background, ThreatMotion, preset
 
@@ -73,6 +73,12 @@ class SimConfig:
         replan_every: Re-plan every this many steps (the MPC runs every step).
         threshold: The detection threshold, and the "good background" level.
         min_standoff: σ [m] of the planner.
+        robustness: The cone policies' robustness term, ``"axial"`` (eq. (10)) or
+            ``"cross_section"`` (:mod:`conic_planner.extended`).
+        flight_cost: ``(lateral, climb, descend)`` of the cone policies' proximity
+            term (world −Y up), or None for eq. (9).
+        robust_cones: Whether the cone policies plan cones robust to the filter's
+            predicted covariance of X̂t (``threat_covariance``), at ``confidence``.
     """
 
     scenario: str | None = "scene-b"
@@ -93,6 +99,10 @@ class SimConfig:
     replan_every: int = 5
     threshold: float = 128.0
     min_standoff: float = 5.0
+    robustness: str = "axial"
+    flight_cost: tuple[float, float, float] | None = None
+    robust_cones: bool = False
+    confidence: float = 0.95
 
     def validated(self) -> SimConfig:
         """The config with every field checked (an :class:`InputError` names the
@@ -119,8 +129,17 @@ class SimConfig:
         as_in_range("config.threshold", self.threshold, 0.0, 255.0)
         as_in_range("config.min_standoff", self.min_standoff, 0.0, 1e6)
         from ..costs import Weights
+        from ..extended import ROBUSTNESS
+        from ..flight import FlightCost
 
         Weights.coerce(self.weights)
+        if self.robustness not in ROBUSTNESS:
+            raise InputError(
+                f"config.robustness must be one of {ROBUSTNESS}, got {self.robustness!r}"
+            )
+        FlightCost.coerce(self.flight_cost)
+        as_bool("config.robust_cones", self.robust_cones)
+        as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
         return self
 
     def wall(self) -> Background:
@@ -274,6 +293,9 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
                 "weights": cfg.weights,
                 "replan_every": cfg.replan_every,
                 "min_standoff": cfg.min_standoff,
+                "robustness": cfg.robustness,
+                "flight_cost": cfg.flight_cost,
+                "confidence": cfg.confidence if cfg.robust_cones else None,
             }
         policy = make_policy(cfg.policy, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
     if not hasattr(policy, "act"):
@@ -329,6 +351,7 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
             float(lam) if lam > 0 else wall.distance,
             cfg.dt,
             info,
+            (lambda h: flt.predicted(h)[1]) if flt.initialised else None,
         )
         t_plan = time.perf_counter()
         try:

@@ -8,6 +8,7 @@ own policy plugs in the same way (any object with ``act``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -32,6 +33,9 @@ class Observation:
         threat_covariance: Its 3 × 3 position covariance [m²].
         background_range: λ, the range to the wall along the optical axis [m].
         dt: The step [s].
+        predicted_covariance: ``h ↦`` the 3 × 3 covariance [m²] of the threat's
+            position ``h`` seconds ahead (the filter's ``predicted(h)[1]``), or None
+            before the filter has a state.
     """
 
     t: float
@@ -46,6 +50,7 @@ class Observation:
     background_range: float
     dt: float
     info: dict = field(default_factory=dict)
+    predicted_covariance: Callable[[float], NDArray[np.float64]] | None = None
 
 
 class Policy(Protocol):
@@ -125,6 +130,11 @@ class ConePolicy(_Tracker):
     the host follows its plan through the MPC with bounded acceleration, and the
     margin (default 2 m) absorbs that tracking lag so that the host itself stays
     ``min_standoff`` away.
+
+    ``robustness`` and ``flight_cost`` are the planner's options
+    (:class:`~conic_planner.Planner`); with ``confidence`` set (e.g. 0.95) every
+    plan is robust to the filter's predicted covariance of X̂t at that confidence
+    (``threat_covariance`` of :meth:`Planner.plan`).
     """
 
     name = "cone"
@@ -140,8 +150,12 @@ class ConePolicy(_Tracker):
         horizon_steps: int | None = None,
         min_standoff: float = 5.0,
         standoff_margin: float = 2.0,
+        robustness: str = "axial",
+        flight_cost=None,
+        confidence: float | None = None,
     ):
         super().__init__(max_speed, max_accel, dt)
+        self.confidence = confidence
         self.weights = weights
         self.replan_every = int(replan_every)
         self.prediction = float(prediction)
@@ -158,6 +172,8 @@ class ConePolicy(_Tracker):
             paper.BACKGROUND_RANGE,
             weights,
             min_standoff=min_standoff + standoff_margin,
+            robustness=robustness,
+            flight_cost=flight_cost,
         )
         self.plan = None
         self.planned_at = 0.0
@@ -175,6 +191,14 @@ class ConePolicy(_Tracker):
         if not obs.ellipses:
             obs.info["reason"] = "no bright region: holding the last plan"
             return
+        robust = {}
+        if self.confidence is not None and obs.predicted_covariance is not None:
+            # ΔT ahead: the apex of plan(), and the first step of plan_horizon
+            # (applied to every step of the horizon).
+            robust = {
+                "threat_covariance": obs.predicted_covariance(self.prediction),
+                "confidence": self.confidence,
+            }
         try:
             if self.horizon_steps is None:
                 result = self.planner.plan(
@@ -185,6 +209,7 @@ class ConePolicy(_Tracker):
                     self.prediction,
                     camera=obs.camera,
                     background_range=obs.background_range,
+                    **robust,
                 )
             else:
                 result = self.planner.plan_horizon(
@@ -197,6 +222,7 @@ class ConePolicy(_Tracker):
                     host=obs.host_position,
                     camera=obs.camera,
                     background_range=obs.background_range,
+                    **robust,
                 )
         except ValueError as exn:  # the package's InputError: bad geometry this frame
             obs.info["reason"] = f"not planned: {exn}"
