@@ -37,7 +37,14 @@ from ._validation import as_int, as_vector
 from .cone import EllipticCone, check_ellipses
 from .ellipse import Ellipse
 from .exceptions import GeometryError, InputError
-from .extended import ApexUncertainty, ConeGeometry, region_ranges, robust_bound, robust_margin
+from .extended import (
+    ApexUncertainty,
+    ConeGeometry,
+    region_ranges,
+    robust_bound,
+    robust_margin,
+    robust_margin_of,
+)
 from .planner import Planner
 from .results import ConePlan, PlanResult, select_best
 
@@ -162,8 +169,7 @@ def solve_cone_nlp(
         _, eps = robust_bound(geometry, uncertainty, cone.normal)
         v_max = min(v_max, -eps * (1.0 + 1e-6))  # t = −v > ε: beyond the ellipsoid
 
-        def robust_ok(X):
-            return robust_margin(X, cone, uncertainty, geometry)
+        robust_ok = robust_margin_of(cone, uncertainty, geometry)
 
         constraints.append(NonlinearConstraint(lambda z: robust_ok(point(z)), 0.0, np.inf))
     bounds = Bounds([-1.0, -1.0, -np.inf], [1.0, 1.0, v_max])

@@ -19,15 +19,20 @@ the world ellipse's 3×2 matrix:
 * **Uncertain apex** (:class:`ApexUncertainty`): the plan lies in the cone of every
   apex ``X̂t + e`` with ``eᵀΣ⁻¹e ≤ κ²``. Derivation (the README has it in full):
   the line of sight from X through ``X̂t + e`` meets the background plane at
-  ``P_e`` and, with ``h = −nᵀY`` and ``e = e_⊥ + e_n n``,
-  ``P_e − P_0 = (h + D)/(h (h + e_n)) · (h e_⊥ + Y_⊥ e_n)`` exactly. Inside the
-  nominal cone ``‖Y_⊥‖ ≤ T h`` with ``T = (‖d_⊥‖ + σ_max(M))/D`` (d = p0 − X̂t), and
-  ``‖e_⊥‖ + T|e_n| ≤ R := min(ρ√(1 + T²), ρ_⊥ + T ρ_n)`` over the ellipsoid
-  (ρ = κ√λ_max(Σ), ρ_⊥ = κ√λ_max(PΣP), ρ_n = κ√(nᵀΣn)). So, with ``t = −v`` and
-  ``ε = ρ_n/D``, ``|v|·‖P_e − P_0‖ ≤ R (1 + t) t/(t − ε) = R (t + 1 + ε + ε(1 + ε)/(t − ε))``,
-  and P_e stays in the world ellipse (X in that apex's cone) whenever
-  ``c(X) ≥ R (t + 1 + ε) + R ε (1 + ε)/(t − ε)``, ``t > ε``: concave ≥ convex, one
-  more SOC (the reciprocal). It is sufficient, not first-order.
+  ``P_e``; with ``h = −nᵀY``, ``e = e_⊥ + e_n n`` and ``u = M⁺(P − p0)`` the
+  ellipse coordinate of a plane point, exactly
+  ``u_e − u_0 = (h + D)/(h + e_n) · (M⁺e_⊥ + (M⁺Y_⊥/h) e_n)``. Inside the nominal
+  cone ``‖M⁺Y_⊥‖ ≤ T h`` with ``T = (‖M⁺d_⊥‖ + 1)/D`` (d = p0 − X̂t), and over the
+  ellipsoid ``‖M⁺e_⊥‖ + T|e_n| ≤ R := κ‖M⁺PΣ^{1/2}‖₂ + T κ√(nᵀΣn)`` (P the
+  projector onto the plane; R is in units of the region: 1 is its size) and
+  ``e_n ≥ −ρ_n = −κ√(nᵀΣn)``. So with ``t = −v`` and ``ε = ρ_n/D``,
+  ``‖u_e − u_0‖ ≤ R (t + 1)/(t − ε)``, and ``P_e`` stays in the world ellipse (X
+  in that apex's cone) whenever ``‖u_0‖ + R (t + 1)/(t − ε) ≤ 1``. Multiplied by
+  t, with ``t (1 − ‖u_0‖) = −v − ‖w‖ = margin(X)/D``:
+  ``margin(X)/D ≥ R (t + 1 + ε) + R ε (1 + ε)/(t − ε)``, ``t > ε``: concave ≥
+  convex, one more SOC (the reciprocal). It is sufficient, not first-order; the
+  robust set is empty when ``R ≥ 1`` (the uncertainty, seen on the background
+  plane, is as large as the region).
 
 :func:`solve_extended` writes the model in Clarabel's standard form (a fresh
 solver per cone: the row count depends on the options), :func:`extended_terms`
@@ -145,23 +150,34 @@ class ConeGeometry:
     Attributes:
         D: The apex's distance to the background plane [m].
         b_min: σ_min(M), the world ellipse's semi-minor axis [m].
-        tan_max: T = (‖d_⊥‖ + σ_max(M))/D, the largest tangent of the cone's rays
-            to the optical axis.
+        pinv: M⁺ (2 × 3) [1/m]: a plane point's ellipse coordinates ``u = M⁺(P − p0)``.
+        tan_u: T = (‖M⁺d_⊥‖ + 1)/D [1/m], the largest ``‖M⁺Y_⊥‖/h`` in the cone.
     """
 
     D: float
     b_min: float
-    tan_max: float
+    pinv: NDArray[np.float64]
+    tan_u: float
 
     @classmethod
     def of(cls, cone: EllipticCone) -> ConeGeometry:
+        """The cone's geometry (computed once per cone: cones are immutable)."""
+        cached = cone.__dict__.get("_extended_geometry")
+        if cached is None:
+            cached = cls._compute(cone)
+            cone.__dict__["_extended_geometry"] = cached
+        return cached
+
+    @classmethod
+    def _compute(cls, cone: EllipticCone) -> ConeGeometry:
         M = cone.directrix
-        s = np.linalg.svd(M, compute_uv=False)
         n = cone.normal
         d = cone.center - cone.apex
         D = float(n @ d)
+        pinv = np.linalg.pinv(M)
         d_perp = d - (n @ d) * n
-        return cls(D, float(s[-1]), (float(np.linalg.norm(d_perp)) + float(s[0])) / D)
+        b_min = float(np.linalg.svd(M, compute_uv=False)[-1])
+        return cls(D, b_min, pinv, (float(np.linalg.norm(pinv @ d_perp)) + 1.0) / D)
 
 
 @dataclass(frozen=True)
@@ -183,26 +199,42 @@ class ExtendedOptions:
 
 
 def robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -> tuple:
-    """``(R, ε)`` of the robust condition for one cone (module docstring) [m, –]."""
-    rho, rho_perp, rho_n = uncertainty.radii(normal)
-    T = geometry.tan_max
-    R = min(rho * math.sqrt(1.0 + T * T), rho_perp + T * rho_n)
-    return R, rho_n / geometry.D
+    """``(R, ε)`` of the robust condition for one cone (module docstring), both
+    dimensionless: R in units of the region, ε = ρ_n/D."""
+    n = np.asarray(normal, float)
+    w, V = np.linalg.eigh(uncertainty.covariance)
+    root = V @ np.diag(np.sqrt(np.maximum(w, 0.0))) @ V.T  # Σ^{1/2}
+    kappa = uncertainty.kappa
+    P = np.eye(3) - np.outer(n, n)
+    rho_u = kappa * float(np.linalg.norm(geometry.pinv @ P @ root, 2))
+    rho_n = kappa * float(np.linalg.norm(root @ n))
+    return rho_u + geometry.tan_u * rho_n, rho_n / geometry.D
 
 
 def robust_margin(
     X: ArrayLike, cone: EllipticCone, uncertainty: ApexUncertainty, geometry=None
 ) -> float:
-    """``c(X) − R (1 + t) t/(t − ε)`` [m]: ≥ 0 where the robust condition holds
-    (−inf where ``t ≤ ε``: X is not beyond the confidence ellipsoid)."""
+    """``margin(X) − D R (1 + t) t/(t − ε)`` [m]: ≥ 0 where the robust condition
+    holds (−inf where ``t ≤ ε``: X is not beyond the confidence ellipsoid)."""
+    return robust_margin_of(cone, uncertainty, geometry)(X)
+
+
+def robust_margin_of(cone: EllipticCone, uncertainty: ApexUncertainty, geometry=None):
+    """:func:`robust_margin` as a function of X alone, with R and ε computed once
+    (for the many evaluations of an NLP)."""
     geometry = geometry or ConeGeometry.of(cone)
     R, eps = robust_bound(geometry, uncertainty, cone.normal)
-    Y = np.asarray(X, float) - cone.apex
-    t = -float(cone.normal @ Y) / geometry.D
-    if not t > eps:
-        return -math.inf
-    clearance = geometry.b_min * float(cone.margin(X)) / geometry.D
-    return clearance - R * (1.0 + t) * t / (t - eps)
+    D, n, H, apex = geometry.D, cone.normal, cone.soc_matrix, cone.apex
+
+    def margin(X: ArrayLike) -> float:
+        Y = np.asarray(X, float) - apex
+        nY = float(n @ Y)
+        t = -nY / D
+        if not t > eps:
+            return -math.inf
+        return -nY - float(np.linalg.norm(H @ Y)) - D * R * (1.0 + t) * t / (t - eps)
+
+    return margin
 
 
 def extended_terms(
@@ -342,12 +374,13 @@ def solve_extended(
     if "s" in col and unc is None:
         nonneg.append((on_y(-n) - e("s"), 0.0))  # c(X) ≥ 0: in the cone
     if unc is not None:
-        # b_min(−nᵀy − s)/D − (R/L)(t + 1 + ε) − (R/L) ε (1 + ε) ψ ≥ 0, t = −(L/D) nᵀy.
-        g = geometry.b_min / D
-        c = on_y(-g * n + (R / L) * (L / D) * n) - g * e("s")
+        # (L/D)(−nᵀy − s) − R (t + 1 + ε) − R ε (1 + ε) ψ ≥ 0 with t = −(L/D) nᵀy:
+        # margin(X)/D ≥ the bound.
+        g = L / D
+        c = on_y(-g * n + R * g * n) - g * e("s")
         if "psi" in col:
-            c = c - (R / L) * eps * (1.0 + eps) * e("psi")
-        nonneg.append((c, -(R / L) * (1.0 + eps)))
+            c = c - R * eps * (1.0 + eps) * e("psi")
+        nonneg.append((c, -R * (1.0 + eps)))
     rows.add(clarabel.NonnegativeConeT, nonneg)
     if on_axis:
         rows.add(clarabel.ZeroConeT, [(on_y(H[0]), 0.0), (on_y(H[1]), 0.0)])
@@ -424,8 +457,9 @@ def solve_extended(
         if status == "infeasible" and unc is not None:
             message = (
                 f"no position in this cone keeps every apex of the threat's confidence "
-                f"ellipsoid (κ = {unc.kappa:.3g}, R = {R:.3g} m) in front of the region, "
-                f"whose world semi-minor axis is {geometry.b_min:.3g} m"
+                f"ellipsoid (κ = {unc.kappa:.3g}) in front of the region: seen on the "
+                f"background plane the uncertainty is R = {R:.3g} of the region's size"
+                + (" (≥ 1: the robust set is empty)" if R >= 1.0 else "")
             )
         return SolveOutcome.failure(
             status, message, iterations=int(sol.iterations), clarabel_time=elapsed
@@ -480,9 +514,9 @@ def extended_problem(
         cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
         lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
         distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
-    clearance_cs = geometry.b_min * (-(n @ Y) - cp.norm(H @ Y)) / D
+    margin = -(n @ Y) - cp.norm(H @ Y)  # concave: the cone's margin [m]
     if options.robustness == "cross_section":
-        robust = (refs.r_ref - clearance_cs) / refs.r_ref
+        robust = (refs.r_ref - geometry.b_min * margin / D) / refs.r_ref
     else:
         robust = (refs.r_ref + cone.equivalent_radius * (n @ Y) / D) / refs.r_ref
     cons.append(cp.norm(H @ Y) <= -(n @ Y))
@@ -493,7 +527,7 @@ def extended_problem(
         rhs = R * (t + 1.0 + eps)
         if eps > 0.0:
             rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
-        cons.append(clearance_cs >= rhs)
+        cons.append(margin / D >= rhs)
     cost = weights.proximity * distance / refs.d_ref + weights.robustness * robust
     if with_rate:
         r = cp.Variable(name="r")

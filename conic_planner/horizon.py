@@ -379,7 +379,7 @@ def horizon_problem(
     (:class:`~conic_planner.extended.ExtendedOptions`) each step's move is priced
     by the flight cost, its robustness is the cross-section clearance, and with an
     uncertain apex each step must also meet the robust condition, softened by the
-    same slack: ``c_k(X_k) + s_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
+    same slack: ``(margin_k(X_k) + s_k)/D_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
     (``t_k > ε_k`` hard); :meth:`Planner.plan_horizon` solves this form through
     cvxpy and Clarabel.
     """
@@ -419,9 +419,9 @@ def horizon_problem(
             from .extended import ConeGeometry, robust_bound
 
             geometry = ConeGeometry.of(c)
-            clearance = geometry.b_min * (-(c.normal @ y) - cp.norm(c.soc_matrix @ y)) / geometry.D
+            margin = -(c.normal @ y) - cp.norm(c.soc_matrix @ y)  # the cone's margin [m]
         if cross:
-            robust = (refs.r_ref - clearance) / refs.r_ref
+            robust = (refs.r_ref - geometry.b_min * margin / geometry.D) / refs.r_ref
         else:
             robust = (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
         if unc is not None:
@@ -430,7 +430,7 @@ def horizon_problem(
             rhs = R * (t + 1.0 + eps)
             if eps > 0.0:
                 rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
-            cons.append(clearance + s[k] >= rhs)
+            cons.append((margin + s[k]) / geometry.D >= rhs)
         term = (
             weights.proximity / refs.d_ref * distance
             + weights.robustness * robust

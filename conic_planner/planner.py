@@ -237,11 +237,15 @@ class Planner:
         """The cost J of eqs. (8), (13) at ``X`` and its four terms (NumPy), under the
         planner's ``robustness`` and ``flight_cost``."""
         _check_cone(cone)
-        terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
         options = self._options(None, 0.95)
-        if not options.default:
+        if options.default:
+            terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
+        else:
             from .extended import extended_terms
 
+            X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
+            host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
+            threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
             transverse = transverse_speed(cone.normal, threat_velocity)
             terms = extended_terms(X, cone, host, threat, transverse, self.refs, options)
         return terms.total(self.weights), terms

@@ -148,10 +148,11 @@ def option_planner(inst, kind, scale):
     return Planner(cam, lam, w, **kw), cov
 
 
-@settings(SLOW, max_examples=40)
+@settings(SLOW, max_examples=24)
 @given(instances(), st.sampled_from(OPTION_KINDS), st.floats(0.001, 0.02))
 def test_socp_never_worse_than_slsqp_under_options(inst, kind, scale):
-    """The property tests, under each option beyond the paper's model."""
+    """The property tests, under each option beyond the paper's model (24 examples
+    of 4 starts: SLSQP's finite differences under the options cost ~1 s each)."""
     _, _, ellipse, host, threat, velocity, dt, _ = inst
     planner, cov = option_planner(inst, kind, scale)
     plan = planner.plan([ellipse], host, threat, velocity, dt, threat_covariance=cov).cones[0]
@@ -164,7 +165,7 @@ def test_socp_never_worse_than_slsqp_under_options(inst, kind, scale):
         threat,
         velocity,
         method="SLSQP",
-        starts=6,
+        starts=4,
         threat_covariance=cov,
     )
     if not nlp.found:

@@ -75,17 +75,17 @@ def reference_socp(s, e, lam, host, *, weights, robustness, flight=None, cov=Non
     else:
         robust = (refs.r_ref + v * root_ab) / refs.r_ref
     if cov is not None:
+        # R = κ‖M⁺PΣ^½‖ + T κ√(nᵀΣn), T = (‖M⁺d_⊥‖ + 1)/D, ε = κ√(nᵀΣn)/D (README).
         kappa = np.sqrt(chi2_quantile_3(conf))
         P = np.eye(3) - np.outer(n, n)
-        rho = kappa * np.sqrt(np.linalg.eigvalsh(cov)[-1])
-        rho_perp = kappa * np.sqrt(max(np.linalg.eigvalsh(P @ cov @ P)[-1], 0))
+        Mp = np.linalg.solve(M.T @ M, M.T)
+        L = np.linalg.cholesky(cov)  # any square root: ‖M⁺PΣ^½‖₂ = ‖M⁺P L‖₂
         rho_n = kappa * np.sqrt(n @ cov @ n)
-        T = (np.linalg.norm(P @ d) + sv[0]) / D
-        R = min(rho * np.sqrt(1 + T * T), rho_perp + T * rho_n)
+        T = (np.linalg.norm(Mp @ P @ d) + 1) / D
+        R = kappa * np.linalg.norm(Mp @ P @ L, 2) + T * rho_n
         eps = rho_n / D
         cons.append(
-            b_min * (-v - cp.norm(w))
-            >= R * (-v + 1 + eps) + R * eps * (1 + eps) * cp.inv_pos(-v - eps)
+            -v - cp.norm(w) >= R * (-v + 1 + eps) + R * eps * (1 + eps) * cp.inv_pos(-v - eps)
         )
     transverse = np.linalg.norm(np.cross(n, s.threat_velocity))
     cost = weights[0] * distance / refs.d_ref + weights[1] * robust
