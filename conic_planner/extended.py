@@ -216,12 +216,21 @@ def robust_margin(
 ) -> float:
     """``margin(X) − D R (1 + t) t/(t − ε)`` [m]: ≥ 0 where the robust condition
     holds (−inf where ``t ≤ ε``: X is not beyond the confidence ellipsoid)."""
+    from ._validation import MAX_COORDINATE, as_vector
+
+    X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
     return robust_margin_of(cone, uncertainty, geometry)(X)
 
 
 def robust_margin_of(cone: EllipticCone, uncertainty: ApexUncertainty, geometry=None):
-    """:func:`robust_margin` as a function of X alone, with R and ε computed once
-    (for the many evaluations of an NLP)."""
+    """:func:`robust_margin` as a function of X alone (X trusted), with R and ε
+    computed once (for the many evaluations of an NLP)."""
+    if not isinstance(cone, EllipticCone):
+        raise InputError(f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}")
+    if not isinstance(uncertainty, ApexUncertainty):
+        raise InputError(
+            f"uncertainty must be a conic_planner.ApexUncertainty, got {type(uncertainty).__name__}"
+        )
     geometry = geometry or ConeGeometry.of(cone)
     R, eps = robust_bound(geometry, uncertainty, cone.normal)
     D, n, H, apex = geometry.D, cone.normal, cone.soc_matrix, cone.apex

@@ -30,6 +30,7 @@ from conic_planner import (
 )
 from conic_planner.baselines import axis_start, plan_nlp, solve_cone_nlp
 from conic_planner.detection import prepare_image, score_map
+from conic_planner.extended import robust_margin
 from conic_planner.model import ConeModel, solve_with_cvxpy
 from conic_planner.plotting import cone_surface, overlay_ellipses
 from conic_planner.solver import ConeSolver, clarabel_settings
@@ -278,6 +279,43 @@ CASES = {
     "ConePlan.reference": (PLAN.reference, ([0.0, 0.5],), {}, {0: [[-1.0], [[1, 2], [3, 4]]]}),
     "HorizonPlan.reference": (HORIZON.reference, ([0.0, 0.5],), {}, {0: [[-1.0]]}),
     "cone_surface": (cone_surface, (CONE,), {"n_u": 8}, {"n_u": [1]}),
+    # Issue #10's options.
+    "Planner (options)": (
+        Planner,
+        (CAM, 1000.0),
+        {"robustness": "cross_section", "flight_cost": (1.0, 3.0, 0.5)},
+        {"robustness": ["eccentric", 1.0], "flight_cost": [(1, 2), (1, -1, 1), (0, 0, 0)]},
+    ),
+    "Planner.plan (options)": (
+        PLANNER.plan,
+        (E, HOST, THREAT, VT, 1.0),
+        {"background_ranges": [900.0, 1100.0], "threat_covariance": np.eye(3), "confidence": 0.9},
+        {
+            "background_ranges": [[900.0], np.ones((2, 2, 2)), [900.0, -1.0]],
+            "threat_covariance": [np.eye(2), -np.eye(3), np.arange(9.0).reshape(3, 3)],
+            "confidence": [0.0, 1.0, 1.5],
+        },
+    ),
+    "FlightCost": (cp.FlightCost, (1.0, 3.0, 0.5), {"up": (0, 0, 1)}, {0: [-1.0, 1e9]}),
+    "FlightCost.distance": (cp.FlightCost().distance, ([1.0, 2.0, 3.0],), {}, {0: [[1, 2]]}),
+    "ApexUncertainty": (
+        cp.ApexUncertainty,
+        (np.eye(3),),
+        {"confidence": 0.95},
+        {0: [-np.eye(3), np.eye(2)], "confidence": [0.0, 1.0]},
+    ),
+    "robust_margin": (
+        robust_margin,
+        ([0.0, 0.0, 0.0], CONE, cp.ApexUncertainty(np.eye(3))),
+        {},
+        {0: [[0, 0]]},
+    ),
+    "solve_cone_nlp (robust)": (
+        solve_cone_nlp,
+        (PLANNER, CONE, HOST, THREAT, VT),
+        {"threat_covariance": np.eye(3), "starts": 1},
+        {"threat_covariance": [-np.eye(3)]},
+    ),
 }
 
 
@@ -288,6 +326,11 @@ ACCEPTS = {
     ("Camera.with_pose", "position"): [None],
     ("Planner.plan", 1): [None],
     ("Planner.plan", "background_range"): [None],
+    ("Planner.plan (options)", 1): [None],
+    ("Planner.plan (options)", "background_ranges"): [None],
+    ("Planner.plan (options)", "threat_covariance"): [None],
+    ("Planner (options)", "flight_cost"): [None],
+    ("solve_cone_nlp (robust)", "threat_covariance"): [None],
     ("Planner.plan_horizon", "host"): [None],
     ("ThreatFilter", "gate"): [None],
     ("TrackingMPC", "min_altitude"): [None],
