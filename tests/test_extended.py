@@ -364,6 +364,10 @@ def test_robust_plan_matches_an_independent_socp():
         assert plan.found
         # The package imposes R·(1 + 1e-6) (ROBUST_SAFETY): J moves by about 1e-6.
         assert plan.cost == pytest.approx(prob.value, abs=1e-5)
+        # Planner.model() with the covariance is the same problem (exact R there).
+        model = planner.model(plan.cone, s.host, s.threat, s.threat_velocity, threat_covariance=cov)
+        model.solve(solver=cp.CLARABEL)
+        assert model.value == pytest.approx(prob.value, abs=1e-6)
 
 
 def test_robust_cone_too_small_for_the_uncertainty_is_infeasible():
