@@ -19,8 +19,7 @@ def configs():
 
 def comparable(rows):
     """The rows without the wall-clock timings (which differ run to run)."""
-    drop = {"plan_ms_median", "plan_ms_p99", "step_ms_median"}
-    return [{k: v for k, v in r.items() if k not in drop} for r in rows]
+    return [{k: v for k, v in r.items() if not k.endswith(("_ms_median", "_ms_p99"))} for r in rows]
 
 
 def test_expand_makes_the_grid():

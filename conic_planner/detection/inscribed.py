@@ -59,12 +59,20 @@ def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
     """Edge points (x, y) of ``region``: halfway between each pixel outside the
     region (or outside the array) and each of its 8 neighbours inside it."""
     framed = np.pad(region, 1)
-    points = []
+    outside = ~framed
+    h, w = framed.shape
+    xs, ys = [], []
     for dj, di in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
-        neighbour_in = np.roll(framed, (-dj, -di), axis=(0, 1))
-        oj, oi = np.nonzero(neighbour_in & ~framed)
-        points.append(np.column_stack([oi - 1.0 + 0.5 * di, oj - 1.0 + 0.5 * dj]))
-    return np.vstack(points)  # duplicates are harmless: only the minimum counts
+        # Pixel (y, x) outside with its neighbour (y + dj, x + di) inside; the frame
+        # row and column are outside, so the slices lose no pair.
+        ys0, ys1 = max(0, -dj), h - max(0, dj)
+        xs0, xs1 = max(0, -di), w - max(0, di)
+        pair = outside[ys0:ys1, xs0:xs1] & framed[ys0 + dj : ys1 + dj, xs0 + di : xs1 + di]
+        oj, oi = np.nonzero(pair)
+        xs.append(oi + (xs0 - 1.0 + 0.5 * di))
+        ys.append(oj + (ys0 - 1.0 + 0.5 * dj))
+    # Duplicates are harmless: only the minimum counts.
+    return np.column_stack([np.concatenate(xs), np.concatenate(ys)])
 
 
 def inscribed_ellipse(

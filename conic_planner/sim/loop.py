@@ -47,6 +47,9 @@ LOG_COLUMNS = (
     "detected",
     "ellipses",
     "planned",
+    "render_ms",
+    "detect_ms",
+    "filter_ms",
     "plan_ms",
     "step_ms",
     "reason",
@@ -79,6 +82,10 @@ class SimConfig:
             term (world −Y up), or None for eq. (9).
         robust_cones: Whether the cone policies plan cones robust to the filter's
             predicted covariance of X̂t (``threat_covariance``), at ``confidence``.
+        mask_threat: Whether detection sees the frame with the threat's disc filled
+            from its surroundings (:func:`fill_threat`), so that the threat does
+            not carve a hole in the region behind it. The metrics always use the
+            frame as rendered.
     """
 
     scenario: str | None = "scene-b"
@@ -103,6 +110,7 @@ class SimConfig:
     flight_cost: tuple[float, float, float] | None = None
     robust_cones: bool = False
     confidence: float = 0.95
+    mask_threat: bool = True
 
     def validated(self) -> SimConfig:
         """The config with every field checked (an :class:`InputError` names the
@@ -139,6 +147,7 @@ class SimConfig:
             )
         FlightCost.coerce(self.flight_cost)
         as_bool("config.robust_cones", self.robust_cones)
+        as_bool("config.mask_threat", self.mask_threat)
         as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
         return self
 
@@ -168,8 +177,13 @@ class Metrics:
         path_length: The host's path length [m].
         peak_speed, peak_accel: The largest per-axis |v| and |a| [m/s, m/s²].
         min_distance: The smallest host–threat distance [m].
-        plan_ms_median, plan_ms_p99: Time of the policy's call per step [ms].
-        step_ms_median: Time of the whole step [ms].
+        plan_ms_median, plan_ms_p99: Time of the policy's call per step (plan,
+            when it re-plans, and the MPC) [ms].
+        render_ms_median, detect_ms_median, filter_ms_median: Time of the render
+            (noise included), of ``detect_ellipses`` and of the measurement and
+            filter update per step [ms].
+        step_ms_median: Time of the pipeline per step, render + detect + filter +
+            plan + MPC [ms] (the metrics' own work is not counted).
         no_cone_steps: Steps whose re-plan found no usable cone.
         failed_steps: Steps logged with a reason (fallbacks).
     """
@@ -185,6 +199,9 @@ class Metrics:
     min_distance: float
     plan_ms_median: float
     plan_ms_p99: float
+    render_ms_median: float
+    detect_ms_median: float
+    filter_ms_median: float
     step_ms_median: float
     no_cone_steps: int
     failed_steps: int
@@ -233,6 +250,37 @@ def blob_detector():
     return cv2.SimpleBlobDetector_create(p)
 
 
+def fill_threat(frame: NDArray[np.uint8], pixel, radius_px: float, margin: float = 2.0):
+    """``frame`` with the threat's disc filled from its surroundings, for detection.
+
+    The threat in front of a bright region carves a dark hole in it, and a region
+    with a hole is not an ellipse: detection would fall back to an inscribed
+    ellipse beside the threat, and the next plan would move the threat off the
+    region it is in front of. The pipeline knows where the threat is (its measured
+    pixel) and how large (``radius_px = f·r/ρ`` from its measured range ρ), so the
+    disc of ``radius_px + margin`` pixels about ``pixel`` is set to the median of
+    the ring 1–3 pixels outside it: bright when the threat is in front of a bright
+    region, dark when it is not. Returns a new array (``frame`` is unchanged)."""
+    H, W = frame.shape
+    cx, cy = float(pixel[0]), float(pixel[1])
+    inner = radius_px + margin
+    outer = inner + 3.0
+    i0, i1 = max(0, math.floor(cx - outer)), min(W, math.ceil(cx + outer) + 1)
+    j0, j1 = max(0, math.floor(cy - outer)), min(H, math.ceil(cy + outer) + 1)
+    if i0 >= i1 or j0 >= j1:
+        return frame
+    jj, ii = np.ogrid[j0:j1, i0:i1]
+    r2 = (ii - cx) ** 2 + (jj - cy) ** 2
+    disc = r2 <= inner * inner
+    ring = (r2 > (inner + 1.0) ** 2) & (r2 <= outer * outer)
+    if not ring.any() or not disc.any():
+        return frame
+    out = frame.copy()
+    patch = out[j0:j1, i0:i1]
+    patch[disc] = np.uint8(np.median(patch[ring]))
+    return out
+
+
 def _camera_at(position, target):
     from ..camera import Camera
 
@@ -242,19 +290,29 @@ def _camera_at(position, target):
     return cam.looking_at(target)
 
 
-def _contrast(clean: NDArray, cover: NDArray, centre, radius_px: float) -> float:
-    """Weber contrast of the threat in ``clean`` against an annulus around it."""
+def _contrast(camera, threat, radius, clean: NDArray, centre, radius_px: float) -> float:
+    """Weber contrast of the threat in ``clean`` against an annulus around it
+    (1.5–2.5 silhouette radii, off the silhouette), computed in the annulus' box."""
+    from .render import sphere_box, sphere_coverage
+
+    H, W = clean.shape
+    reach = 2.5 * radius_px + 4.0
+    i0, i1 = max(0, math.floor(centre[0] - reach)), min(W, math.ceil(centre[0] + reach) + 1)
+    j0, j1 = max(0, math.floor(centre[1] - reach)), min(H, math.ceil(centre[1] + reach) + 1)
+    if i0 >= i1 or j0 >= j1 or sphere_box(camera, threat, radius, (W, H)) is None:
+        return 0.0
+    cover = sphere_coverage(camera, threat, radius, (W, H))[j0:j1, i0:i1]
+    patch = clean[j0:j1, i0:i1].astype(float)
     inside = cover > 0.5
     if not inside.any():
         return 0.0
-    H, W = clean.shape
-    jj, ii = np.mgrid[0:H, 0:W]
+    jj, ii = np.mgrid[j0:j1, i0:i1]
     r = np.hypot(ii - centre[0], jj - centre[1])
     ring = (cover == 0) & (r >= 1.5 * radius_px + 1) & (r <= 2.5 * radius_px + 3)
     if not ring.any():
         return 0.0
-    bg = float(clean[ring].mean())
-    return (bg - float(clean[inside].mean())) / max(bg, 1.0)
+    bg = float(patch[ring].mean())
+    return (bg - float(patch[inside].mean())) / max(bg, 1.0)
 
 
 def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = False) -> SimResult:
@@ -272,7 +330,7 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
     from ..detection import detect_ellipses
     from ..estimation import ThreatFilter, measurement_from_pixel
     from .policies import Observation, make_policy
-    from .render import render, sphere_coverage
+    from .render import render
 
     if not isinstance(config, SimConfig):
         raise InputError(f"config must be a SimConfig, got {type(config).__name__}")
@@ -321,15 +379,24 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
         clean = render(camera, wall, threat, cfg.threat_radius, IMAGE_SIZE, 0.0)
         frame = clean
         if cfg.noise > 0:
-            noisy = clean + rng.normal(0.0, cfg.noise, clean.shape)
+            noisy = rng.standard_normal(clean.shape, dtype=np.float32)
+            noisy *= np.float32(cfg.noise)
+            noisy += clean
             frame = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-        ellipses = detect_ellipses(frame, cfg.threshold, max_regions=8)
+        t_detect = time.perf_counter()
         # The measurement: the threat's pixel and range, with noise (§II.B).
         depth = float(camera.depth(threat))
-        info: dict = {}
+        pixel = rho = None
         if depth > 0:
             pixel = camera.project(threat) + rng.normal(0.0, 0.5, 2)
             rho = float(np.linalg.norm(threat - p)) + float(rng.normal(0.0, 0.5))
+        seen = frame
+        if cfg.mask_threat and pixel is not None:
+            seen = fill_threat(frame, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
+        ellipses = detect_ellipses(seen, cfg.threshold, max_regions=8)
+        t_filter = time.perf_counter()
+        info: dict = {}
+        if pixel is not None:
             z, R = measurement_from_pixel(camera, pixel, max(rho, 1e-3), 0.5, 0.5)
             if flt.initialised:
                 flt.predict(cfg.dt)
@@ -354,6 +421,8 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
             (lambda h: flt.predicted(h)[1]) if flt.initialised else None,
         )
         t_plan = time.perf_counter()
+        render_ms, detect_ms = 1e3 * (t_detect - t0), 1e3 * (t_filter - t_detect)
+        filter_ms = 1e3 * (t_plan - t_filter)
         try:
             a = np.asarray(policy.act(obs), dtype=float)
             if a.shape != (3,) or not np.all(np.isfinite(a)):
@@ -362,6 +431,7 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
             info["reason"] = f"policy failed ({type(exn).__name__}: {exn}): hovering"
             a = -v / cfg.dt
         plan_ms = 1e3 * (time.perf_counter() - t_plan)
+        step_ms = render_ms + detect_ms + filter_ms + plan_ms  # the pipeline, no metrics
         a = np.clip(a, -cfg.max_accel, cfg.max_accel)
         # Metrics of this step, from the world.
         hit = wall.hit(p, threat)[0]
@@ -371,9 +441,8 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
         detected = False
         if depth > 0:
             centre = camera.project(threat)
-            cover = sphere_coverage(camera, threat, cfg.threat_radius, IMAGE_SIZE)
             radius_px = FOCAL_PX * cfg.threat_radius / max(depth, 1e-9)
-            contrast = _contrast(clean.astype(float), cover, centre, radius_px)
+            contrast = _contrast(camera, threat, cfg.threat_radius, clean, centre, radius_px)
             for kp in detector.detect(frame):
                 if math.hypot(kp.pt[0] - centre[0], kp.pt[1] - centre[1]) <= 2.0:
                     detected = True
@@ -398,8 +467,11 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
                 "detected": int(detected),
                 "ellipses": len(ellipses),
                 "planned": int(bool(info.get("planned"))),
+                "render_ms": render_ms,
+                "detect_ms": detect_ms,
+                "filter_ms": filter_ms,
                 "plan_ms": plan_ms,
-                "step_ms": 0.0,
+                "step_ms": step_ms,
                 "reason": info.get("reason", ""),
                 "_no_cone": info.get("plan_status") == "no_usable_cone",
             }
@@ -408,7 +480,6 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
         p = p + cfg.dt * v + 0.5 * cfg.dt**2 * a
         v = np.clip(v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
         motion.step(cfg.dt)
-        log[-1]["step_ms"] = 1e3 * (time.perf_counter() - t0)
         if keep_frames:
             plan = getattr(policy, "plan", None)
             frames.append((frame, ellipses, getattr(plan, "index", None)))
@@ -442,6 +513,9 @@ def _metrics(cfg: SimConfig, log: list[dict]) -> Metrics:
         min_distance=float(np.linalg.norm(host - threat, axis=1).min()),
         plan_ms_median=float(np.median(plan_ms)),
         plan_ms_p99=float(np.percentile(plan_ms, 99)),
+        render_ms_median=float(np.median([r["render_ms"] for r in log])),
+        detect_ms_median=float(np.median([r["detect_ms"] for r in log])),
+        filter_ms_median=float(np.median([r["filter_ms"] for r in log])),
         step_ms_median=float(np.median([r["step_ms"] for r in log])),
         no_cone_steps=int(sum(r["_no_cone"] for r in log)),
         failed_steps=int(sum(bool(r["reason"]) for r in log)),

@@ -5,7 +5,9 @@ A world point on the wall is ``X = M [i, j, 1]ᵀ`` (texture pixel (i, j), see
 :meth:`Background.texture_to_world`); eq. (6) maps it to the image by
 ``x ~ K R (X − c) = K R (M − c e₃ᵀ) [i, j, 1]ᵀ``: the homography
 ``G = K R (M − c e₃ᵀ)`` that ``cv2.warpPerspective`` applies to the texture
-(rendered at ``supersample``× and area-averaged down, for anti-aliasing). Pixels
+(rendered at ``supersample``× and area-averaged down, for anti-aliasing, wherever
+an image pixel covers more than :data:`MINIFY_AREA` texture pixels; bilinear
+sampling alone elsewhere). Pixels
 whose ray meets the wall behind the camera, or never, get the wall's ``fill``.
 
 The sphere of centre P and radius r, at camera coordinates ``Pc``, covers the
@@ -25,7 +27,7 @@ from ..camera import Camera
 from ..exceptions import InputError
 from .world import Background
 
-__all__ = ["render", "sphere_conic", "sphere_coverage", "wall_homography"]
+__all__ = ["render", "sphere_box", "sphere_conic", "sphere_coverage", "wall_homography"]
 
 
 def wall_homography(camera: Camera, background: Background) -> NDArray[np.float64]:
@@ -65,15 +67,59 @@ def sphere_conic(camera: Camera, center, radius: float) -> NDArray[np.float64]:
     return camera.K_inv.T @ Q @ camera.K_inv
 
 
+def sphere_box(camera: Camera, center, radius: float, size, margin: int = 2):
+    """``(rows, cols)`` slices of the pixels the sphere's silhouette can touch (its
+    bounding box from the dual conic, grown by ``margin`` pixels for the edge ramp,
+    clipped to the image), the whole image when the silhouette is not a bounded
+    ellipse, or None when the sphere is behind the camera or off the image."""
+    W, H = (int(v) for v in size)
+    Pc = camera.to_camera(center)
+    dist2 = float(Pc @ Pc)
+    if Pc[2] <= 0 or dist2 <= radius * radius:
+        return None
+    # The silhouette is bounded (an ellipse) when the whole sphere is ahead of the
+    # camera plane: its angular radius plus the centre's angle off the axis < 90°.
+    alpha0 = math.asin(radius / math.sqrt(dist2))
+    if math.acos(min(1.0, Pc[2] / math.sqrt(dist2))) + alpha0 >= 0.5 * math.pi - 1e-3:
+        return slice(0, H), slice(0, W)
+    dual = np.linalg.inv(sphere_conic(camera, center, radius))
+    bounds = []
+    for a in (0, 1):  # the tangent lines x = x0 (a = 0) and y = y0 (a = 1)
+        c2, c1, c0 = dual[2, 2], -2.0 * dual[a, 2], dual[a, a]
+        disc = c1 * c1 - 4.0 * c2 * c0
+        if not (disc >= 0.0 and c2 != 0.0):
+            return slice(0, H), slice(0, W)
+        r = math.sqrt(disc)
+        lo, hi = sorted(((-c1 - r) / (2 * c2), (-c1 + r) / (2 * c2)))
+        bounds.append((lo, hi))
+    (x0, x1), (y0, y1) = bounds
+    i0, i1 = max(0, math.floor(x0) - margin), min(W, math.ceil(x1) + margin + 1)
+    j0, j1 = max(0, math.floor(y0) - margin), min(H, math.ceil(y1) + margin + 1)
+    if i0 >= i1 or j0 >= j1:
+        return None
+    return slice(j0, j1), slice(i0, i1)
+
+
 def sphere_coverage(camera: Camera, center, radius: float, size) -> NDArray[np.float64]:
-    """The fraction of each pixel the sphere covers, (H, W) in [0, 1]."""
+    """The fraction of each pixel the sphere covers, (H, W) in [0, 1] (computed in
+    the silhouette's bounding box, :func:`sphere_box`; 0 elsewhere)."""
+    W, H = (int(v) for v in size)
+    cover = np.zeros((H, W))
+    box = sphere_box(camera, center, radius, size)
+    if box is None:
+        return cover
+    cover[box] = _coverage_in(camera, center, radius, box)
+    return cover
+
+
+def _coverage_in(camera: Camera, center, radius: float, box) -> NDArray[np.float64]:
+    """The sphere's coverage of the pixels of ``box`` (rows, cols slices)."""
     Pc = camera.to_camera(center)
     dist = float(np.linalg.norm(Pc))
-    cover = np.zeros((size[1], size[0]))
-    if Pc[2] <= 0 or dist <= radius:
-        return cover
     alpha0 = math.asin(radius / dist)
-    ii, jj = _pixel_grid(size)
+    rows, cols = box
+    ii = np.arange(cols.start, cols.stop, dtype=np.float64)[None, :]
+    jj = np.arange(rows.start, rows.stop, dtype=np.float64)[:, None]
     Ki = camera.K_inv
     dx = Ki[0, 0] * ii + Ki[0, 1] * jj + Ki[0, 2]
     dy = Ki[1, 1] * jj + Ki[1, 2]
@@ -103,8 +149,8 @@ def render(
     import cv2
 
     W, H = (int(v) for v in size)
-    k = int(supersample)
     G = wall_homography(camera, background)
+    k = int(supersample) if _minifies(G, W, H) else 1
     S = (
         np.diag([k, k, 1.0])
         @ np.array([[1, 0, 0.5 * (k - 1) / k], [0, 1, 0.5 * (k - 1) / k], [0, 0, 1.0]])
@@ -120,10 +166,46 @@ def render(
         borderValue=float(background.fill),
     )
     wall = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if k > 1 else big
-    wall = np.where(_wall_visible(camera, background, (W, H)), wall, background.fill)
-    cover = sphere_coverage(camera, threat, radius, (W, H))
-    image = wall * (1.0 - cover) + threat_level * cover
+    if not _all_visible(camera, background, (W, H)):
+        wall = np.where(_wall_visible(camera, background, (W, H)), wall, background.fill)
+    image = wall.astype(np.float64)
+    box = sphere_box(camera, threat, radius, (W, H))
+    if box is not None:
+        cover = _coverage_in(camera, threat, radius, box)
+        image[box] = image[box] * (1.0 - cover) + threat_level * cover
     if noise_std > 0:
         gen = rng if rng is not None else np.random.default_rng()
         image = image + gen.normal(0.0, noise_std, image.shape)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+#: Texture area (in texture pixels) above which one image pixel is supersampled:
+#: below 2 (1.4 texture pixels across) bilinear sampling already averages the
+#: texels a pixel covers, and the 2× render costs four times the warp.
+MINIFY_AREA = 2.0
+
+
+def _minifies(G: NDArray[np.float64], W: int, H: int) -> bool:
+    """Whether some image pixel covers more than :data:`MINIFY_AREA` texture pixels
+    (so that bilinear sampling alone would alias). The area scale of ``G⁻¹`` is
+    ``|det G⁻¹| / w³`` with w affine in the pixel, so the image's corners bound it;
+    a wall edge in view (w changing sign) counts as minifying."""
+    try:
+        Gi = np.linalg.inv(G)
+    except np.linalg.LinAlgError:
+        return True
+    det = abs(float(np.linalg.det(Gi)))
+    ws = [Gi[2, 0] * i + Gi[2, 1] * j + Gi[2, 2] for i in (0, W - 1) for j in (0, H - 1)]
+    if min(ws) * max(ws) <= 0.0:
+        return True
+    return max(det / abs(w) ** 3 for w in ws) > MINIFY_AREA
+
+
+def _all_visible(camera: Camera, background: Background, size) -> bool:
+    """Whether every pixel's ray meets the wall ahead (the ray's world Z is linear
+    in the pixel, so the four corners decide)."""
+    W, H = size
+    r = (camera.R.T @ camera.K_inv)[2]
+    ahead = background.distance - camera.position[2]
+    corners = [r[0] * i + r[1] * j + r[2] for i in (0, W - 1) for j in (0, H - 1)]
+    return all(dz * ahead > 0 and abs(dz) > 1e-12 for dz in corners)
