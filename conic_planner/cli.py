@@ -368,6 +368,11 @@ def _simulate(args: argparse.Namespace) -> int:
             policy=args.policy,
             weights=tuple(_numbers(args.weights, (4,), "weights")),
             noise=args.noise,
+            hosts=args.hosts,
+            separation=args.separation,
+            faults=args.faults,
+            robustness=args.robustness,
+            robust_cones=args.robust_cones,
         ).validated()
         if args.out is not None:
             out = Path(args.out)
@@ -401,6 +406,15 @@ def _simulate(args: argparse.Namespace) -> int:
             f"{m.detection_rate:.2f}, contrast {m.contrast:.2f}, path {m.path_length:.1f} m, "
             f"min distance {m.min_distance:.1f} m, plan p99 {m.plan_ms_p99:.1f} ms"
         )
+        if config.hosts > 1:
+            covered = "-" if m.covered_after[3] is None else f"{m.covered_after[3]:.2f}"
+            print(
+                f"{config.hosts} hosts: covered {m.covered_fraction:.2f} (after 3 s {covered}), "
+                f"each {', '.join(f'{g:.2f}' for g in m.host_good_fractions)}, "
+                f"min separation {m.min_separation:.1f} m"
+            )
+        if any(m.fault_counts.values()):
+            print("faults: " + ", ".join(f"{k} {v}" for k, v in m.fault_counts.items()))
     try:
         if args.log:
             result.write_csv(args.log)
@@ -589,13 +603,30 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--threat", default="0,0,50", metavar="X,Y,Z")
     sim.add_argument("--threat-velocity", default="0,-2,1", metavar="VX,VY,VZ")
     sim.add_argument("--threat-radius", type=float, default=1.5, help="[m]")
-    sim.add_argument("--motion", default="constant", help="constant, random or weave")
+    sim.add_argument("--motion", default="constant", help="constant, random, weave or evasive")
     sim.add_argument("--max-speed", type=float, default=8.0, help="per axis [m/s]")
     sim.add_argument("--max-accel", type=float, default=4.0, help="per axis [m/s²]")
     sim.add_argument("--dt", type=float, default=0.1, help="the step [s]")
     sim.add_argument("--steps", type=int, default=300)
     sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--policy", default="cone", help="hover, follow, cone or cone-horizon")
+    sim.add_argument(
+        "--policy", default="cone", help="hover, follow, cone, cone-horizon or team (several hosts)"
+    )
+    sim.add_argument("--hosts", type=int, default=1, help="how many hosts fly (1-8)")
+    sim.add_argument(
+        "--separation", type=float, default=10.0, help="distance the hosts keep apart [m]"
+    )
+    sim.add_argument(
+        "--faults",
+        metavar="drop=P,outlier=P,delay=K,miss=P",
+        help="injected faults: dropped frames, 10σ outliers, K-frame delay, missed regions",
+    )
+    sim.add_argument(
+        "--robustness", choices=("axial", "cross_section"), default="axial", help="cone policies"
+    )
+    sim.add_argument(
+        "--robust-cones", action="store_true", help="cones robust to the filter's covariance"
+    )
     sim.add_argument("--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4")
     sim.add_argument("--noise", type=float, default=4.0, help="sensor noise [gray levels]")
     sim.add_argument("--json", action="store_true", help="print the metrics as JSON")

@@ -136,10 +136,10 @@ def test_cone_policy_under_the_options_of_issue_10():
     seen = []
 
     class Recording(ConePolicy):
-        def _replan(self, obs):
-            super()._replan(obs)
-            if self.plan is not None and obs.info.get("planned"):
-                seen.append((self.plan, obs.predicted_covariance is not None))
+        def adopt(self, plan, obs):
+            super().adopt(plan, obs)
+            if plan is not None:
+                seen.append((plan, obs.predicted_covariance is not None))
 
     policy = Recording(
         8.0, 4.0, 0.1, robustness="cross_section", flight_cost=(1, 3, 0.5), confidence=0.95

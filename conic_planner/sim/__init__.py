@@ -1,12 +1,21 @@
-"""The closed loop (issue #9, in progress): a textured background wall, a black
-spherical threat with seeded motion models, the camera's rendered view, the
-policies (hover, follow, cone, cone-horizon) and :func:`simulate`.
+"""The closed loop: a textured background wall, a black spherical threat with
+seeded motion models (evasive included), the camera's rendered view, the policies
+(hover, follow, cone, cone-horizon, and team for several hosts), injected faults,
+:func:`simulate` (and :class:`Loop`, one step at a time) and sweeps.
 
 ``conic_planner.sim`` is not imported by ``import conic_planner``.
 """
 
-from .loop import LOG_COLUMNS, Metrics, SimConfig, SimResult, simulate
-from .policies import ConePolicy, FollowPolicy, HoverPolicy, Observation, make_policy
+from .faults import Faults
+from .loop import LOG_COLUMNS, Loop, Metrics, SimConfig, SimResult, log_columns, simulate
+from .policies import (
+    ConePolicy,
+    FollowPolicy,
+    HoverPolicy,
+    Observation,
+    TeamPolicy,
+    make_policy,
+)
 from .render import render, sphere_conic, sphere_coverage, wall_homography
 from .sweep import expand, run_one, sweep
 from .world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
@@ -17,14 +26,19 @@ __all__ = [
     "PRESETS",
     "Background",
     "ConePolicy",
+    "Faults",
     "FollowPolicy",
     "HoverPolicy",
+    "Loop",
     "Metrics",
     "Observation",
     "SimConfig",
     "SimResult",
+    "TeamPolicy",
     "ThreatMotion",
+    "TrackingEnv",
     "expand",
+    "log_columns",
     "make_motion",
     "make_policy",
     "preset",
@@ -36,3 +50,12 @@ __all__ = [
     "sweep",
     "wall_homography",
 ]
+
+
+def __getattr__(name: str):
+    # TrackingEnv needs gymnasium (the optional extra "gym"): imported on first use.
+    if name == "TrackingEnv":
+        from .env import TrackingEnv
+
+        return TrackingEnv
+    raise AttributeError(f"module 'conic_planner.sim' has no attribute {name!r}")

@@ -14,23 +14,39 @@ def _columns(log, *names):
     return np.array([[r[n] for n in names] for r in log], dtype=float)
 
 
+def _hosts(result):
+    """Per host: ``(label, positions (n, 3), good (n,))`` from the log."""
+    n = result.config.hosts
+    if n == 1:
+        host = _columns(result.log, "host_x", "host_y", "host_z")
+        return [("host", host, np.array([r["good"] for r in result.log], bool))]
+    return [
+        (
+            f"host {i}",
+            _columns(result.log, f"host{i}_x", f"host{i}_y", f"host{i}_z"),
+            np.array([r[f"good{i}"] for r in result.log], bool),
+        )
+        for i in range(n)
+    ]
+
+
 def trajectory_figure(result, path) -> None:
-    """``trajectory.png``: the host's and the threat's paths in 3-D (world −Y up)."""
+    """``trajectory.png``: the hosts' and the threat's paths in 3-D (world −Y up)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plotting import set_equal_3d
+    from ..plotting import CONE_COLORS, set_equal_3d
 
-    host = _columns(result.log, "host_x", "host_y", "host_z")
     threat = _columns(result.log, "threat_x", "threat_y", "threat_z")
-    good = np.array([r["good"] for r in result.log], bool)
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(*host.T, color="tab:blue", label="host")
-    ax.scatter(*host[good].T, color="tab:green", s=6, label="host, good background")
-    ax.plot(*threat.T, color="k", label="threat")
+    for k, (label, host, good) in enumerate(_hosts(result)):
+        color = CONE_COLORS[k % len(CONE_COLORS)]
+        ax.plot(*host.T, color=color, label=label)
+        ax.scatter(*host[good].T, color=color, s=6, marker="o", alpha=0.5)
+    ax.plot(*threat.T, color="k", label="threat (dots: steps with good background)")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     ax.set_zlabel("Z [m]")
@@ -50,9 +66,15 @@ def timeline_figure(result, path) -> None:
 
     t = _columns(result.log, "t")[:, 0]
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    ax.step(t, [r["good"] for r in result.log], where="post", label="good background")
-    ax.plot(t, [r["contrast"] for r in result.log], label="Weber contrast")
-    planned = [r["t"] for r in result.log if r["planned"]]
+    if result.config.hosts == 1:
+        ax.step(t, [r["good"] for r in result.log], where="post", label="good background")
+        ax.plot(t, [r["contrast"] for r in result.log], label="Weber contrast")
+        planned = [r["t"] for r in result.log if r["planned"]]
+    else:
+        ax.step(t, [r["covered"] for r in result.log], where="post", label="covered")
+        for label, _, good in _hosts(result):
+            ax.step(t, good * 0.9, where="post", alpha=0.6, label=f"{label}: good")
+        planned = [r["t"] for r in result.log if r["planned0"]]
     ax.plot(planned, np.full(len(planned), -0.1), "|", color="gray", label="re-plan")
     ax.set_xlabel("t [s]")
     ax.set_ylim(-0.2, 1.1)

@@ -20,14 +20,29 @@ from .._validation import as_bool, as_in_range, as_int, as_positive, as_vector
 from ..exceptions import InputError
 from .world import MOTIONS, Background, ThreatMotion, preset
 
-__all__ = ["LOG_COLUMNS", "Metrics", "SimConfig", "SimResult", "simulate"]
+__all__ = [
+    "HOST_COLUMNS",
+    "LOG_COLUMNS",
+    "POLICIES",
+    "Loop",
+    "Metrics",
+    "SimConfig",
+    "SimResult",
+    "fill_threat",
+    "log_columns",
+    "separate",
+    "simulate",
+]
 
 #: The simulated camera's focal length in pixels and image size: a 256² frame
 #: with a 65° field of view. The presets are sized to it.
 FOCAL_PX = 200.0
 IMAGE_SIZE = (256, 256)
 
-#: The columns of a run's log (one row per step).
+#: The policies a :class:`SimConfig` names.
+POLICIES = ("hover", "follow", "cone", "cone-horizon", "team")
+
+#: The columns of a one-host run's log (one row per step); see :func:`log_columns`.
 LOG_COLUMNS = (
     "t",
     "host_x",
@@ -52,8 +67,44 @@ LOG_COLUMNS = (
     "filter_ms",
     "plan_ms",
     "step_ms",
+    "faults",
     "reason",
 )
+
+#: The columns each host has in a several-host log, as ``<name><i>`` (``host0_x``,
+#: ``good0``, …), beside the shared ``t``, ``threat_*``, ``covered``, ``separation``
+#: and the pipeline's timings.
+HOST_COLUMNS = (
+    "host{i}_x",
+    "host{i}_y",
+    "host{i}_z",
+    "host{i}_vx",
+    "host{i}_vy",
+    "host{i}_vz",
+    "accel{i}_x",
+    "accel{i}_y",
+    "accel{i}_z",
+    "good{i}",
+    "contrast{i}",
+    "detected{i}",
+    "ellipses{i}",
+    "planned{i}",
+    "region{i}",
+    "plan_ms{i}",
+    "faults{i}",
+    "reason{i}",
+)
+
+
+def log_columns(hosts: int = 1) -> tuple[str, ...]:
+    """The log's columns: :data:`LOG_COLUMNS` for one host; for several, ``t``, each
+    host's :data:`HOST_COLUMNS`, the threat's position, ``covered`` (some host has
+    good background), ``separation`` (the closest pair) and the timings."""
+    if hosts == 1:
+        return LOG_COLUMNS
+    per = [c.format(i=i) for i in range(hosts) for c in HOST_COLUMNS]
+    shared = ["threat_x", "threat_y", "threat_z", "covered", "separation"]
+    return ("t", *per, *shared, "render_ms", "detect_ms", "filter_ms", "step_ms")
 
 
 @dataclass(frozen=True)
@@ -86,6 +137,17 @@ class SimConfig:
             from its surroundings (:func:`fill_threat`), so that the threat does
             not carve a hole in the region behind it. The metrics always use the
             frame as rendered.
+        hosts: How many hosts fly (each with its camera, detection, filter,
+            planner and MPC), 1 to 8. Host i starts at
+            ``host + (i − (N−1)/2)·2·separation`` along world X.
+        separation: The distance [m] the hosts keep from each other (a control
+            barrier filter on their accelerations, :func:`separate`).
+        faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
+            of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
+            None for none.
+
+    ``policy`` may also be ``team`` (:class:`~conic_planner.sim.policies.TeamPolicy`:
+    the hosts share out the bright regions) and ``motion`` ``evasive``.
     """
 
     scenario: str | None = "scene-b"
@@ -111,6 +173,9 @@ class SimConfig:
     robust_cones: bool = False
     confidence: float = 0.95
     mask_threat: bool = True
+    hosts: int = 1
+    separation: float = 10.0
+    faults: object = None
 
     def validated(self) -> SimConfig:
         """The config with every field checked (an :class:`InputError` names the
@@ -121,11 +186,8 @@ class SimConfig:
             raise InputError("config.background must be a conic_planner.sim.Background")
         if self.motion not in MOTIONS:
             raise InputError(f"config.motion must be one of {MOTIONS}, got {self.motion!r}")
-        if self.policy not in ("hover", "follow", "cone", "cone-horizon"):
-            raise InputError(
-                "config.policy must be one of ('hover', 'follow', 'cone', 'cone-horizon'), "
-                f"got {self.policy!r}"
-            )
+        if self.policy not in POLICIES:
+            raise InputError(f"config.policy must be one of {POLICIES}, got {self.policy!r}")
         for name in ("host", "threat", "threat_velocity"):
             as_vector(f"config.{name}", getattr(self, name), 3)
         for name in ("threat_radius", "max_speed", "max_accel", "dt"):
@@ -149,6 +211,13 @@ class SimConfig:
         as_bool("config.robust_cones", self.robust_cones)
         as_bool("config.mask_threat", self.mask_threat)
         as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
+        n = as_int("config.hosts", self.hosts, 1)
+        if n > 8:
+            raise InputError(f"config.hosts must be at most 8, got {n}")
+        as_in_range("config.separation", self.separation, 0.0, 1e4, InputError, " m")
+        from .faults import Faults
+
+        Faults.coerce(self.faults)
         return self
 
     def wall(self) -> Background:
@@ -185,7 +254,19 @@ class Metrics:
         step_ms_median: Time of the pipeline per step, render + detect + filter +
             plan + MPC [ms] (the metrics' own work is not counted).
         no_cone_steps: Steps whose re-plan found no usable cone.
-        failed_steps: Steps logged with a reason (fallbacks).
+        failed_steps: Steps logged with a reason (fallbacks; host 0's).
+        covered_fraction: Share of steps where at least one host has good
+            background behind the threat (``good_fraction`` for one host);
+            ``covered_after`` the same after 1, 3, 5 s.
+        host_good_fractions: Each host's own good fraction.
+        min_separation: The smallest distance between two hosts [m] (inf for one).
+        fault_counts: How many times each fault struck: ``drop``, ``outlier``,
+            ``delay`` (steps that had no frame yet), ``miss`` (regions dropped),
+            and ``rejected`` (measurements the filter's gate refused).
+
+    With several hosts ``good_fraction``, ``good_after``, ``contrast`` and
+    ``detection_rate`` average over the hosts, ``path_length`` sums, and the
+    peaks and ``min_distance`` are over all hosts.
     """
 
     good_fraction: float
@@ -205,6 +286,11 @@ class Metrics:
     step_ms_median: float
     no_cone_steps: int
     failed_steps: int
+    covered_fraction: float = 0.0
+    covered_after: dict = field(default_factory=dict)
+    host_good_fractions: tuple = ()
+    min_separation: float = math.inf
+    fault_counts: dict = field(default_factory=dict)
 
     def good_fraction_after(self, t: float) -> float:
         """The good fraction after the first ``t`` seconds (1, 3 or 5)."""
@@ -212,10 +298,18 @@ class Metrics:
             raise InputError(f"good_fraction_after is measured for {sorted(self.good_after)} s")
         return self.good_after[t]
 
+    def covered_fraction_after(self, t: float) -> float:
+        """The covered fraction after the first ``t`` seconds (1, 3 or 5)."""
+        if t not in self.covered_after:
+            raise InputError(
+                f"covered_fraction_after is measured for {sorted(self.covered_after)} s"
+            )
+        return self.covered_after[t]
+
 
 @dataclass(frozen=True)
 class SimResult:
-    """A run: its config, its log (one dict per step, :data:`LOG_COLUMNS`), its
+    """A run: its config, its log (one dict per step, :func:`log_columns`), its
     metrics, and (with ``keep_frames``) each step's frame and detected ellipses."""
 
     config: SimConfig
@@ -228,7 +322,7 @@ class SimResult:
         import csv
 
         with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=LOG_COLUMNS)
+            w = csv.DictWriter(fh, fieldnames=log_columns(self.config.hosts))
             w.writeheader()
             for row in self.log:
                 w.writerow(row)
@@ -315,141 +409,376 @@ def _contrast(camera, threat, radius, clean: NDArray, centre, radius_px: float) 
     return (bg - float(patch[inside].mean())) / max(bg, 1.0)
 
 
-def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = False) -> SimResult:
-    """Run the closed loop of ``config`` (see the module docstring).
+def separate(positions, velocities, accels, distance: float, max_speed: float, max_accel: float):
+    """The hosts' accelerations, corrected to keep them ``distance`` [m] apart.
+
+    A control barrier on each pair: with ``h = ‖Δp‖ − distance`` and ``ḣ``,
+    ``ḧ + 2k ḣ + k² h ≥ 0`` (a critically damped approach) is linear in the pair's
+    relative acceleration along the line of centres; where the nominal
+    accelerations break it, half the missing relative acceleration is added to
+    each host, along that line. Three passes over the pairs, then the per-axis
+    limits. The rate ``k = a/(√3 v)`` (a, v the per-axis limits) keeps the braking
+    it asks for, at most ``k`` times the closing speed (≤ 2√3 v), within the
+    relative acceleration the limits allow along any line (≥ 2a), so hosts that
+    start at least ``distance`` apart and at rest stay so. Returns the corrected
+    accelerations (N, 3) [m/s²]."""
+    a = np.array(accels, dtype=float)
+    n = len(a)
+    if n < 2 or distance <= 0.0:
+        return a
+    p = np.asarray(positions, dtype=float)
+    v = np.asarray(velocities, dtype=float)
+    k = max_accel / (math.sqrt(3.0) * max_speed)
+    for _ in range(3):
+        for i in range(n):
+            for j in range(i + 1, n):
+                dp, dv = p[i] - p[j], v[i] - v[j]
+                r = float(np.linalg.norm(dp))
+                if r < 1e-9:
+                    dp, r = np.array([1.0, 0.0, 0.0]), 1e-9
+                u = dp / r
+                hd = float(u @ dv)
+                curvature = (float(dv @ dv) - hd * hd) / r
+                need = -2.0 * k * hd - k * k * (r - distance) - curvature
+                have = float(u @ (a[i] - a[j]))
+                if have < need:
+                    a[i] += 0.5 * (need - have) * u
+                    a[j] -= 0.5 * (need - have) * u
+    return np.clip(a, -max_accel, max_accel)
+
+
+class _Host:
+    """One host's state and pipeline: its policy, filter and delayed frames."""
+
+    def __init__(self, index: int, start, policy, faults) -> None:
+        from collections import deque
+
+        from ..estimation import ThreatFilter
+
+        self.index = index
+        self.p = np.array(start, dtype=float)
+        self.v = np.zeros(3)
+        self.policy = policy
+        # σa = 3 m/s² lets the filter follow a turning threat (weave motion peaks
+        # at about 6 m/s²); 1 m/s² lagged so far that the cones pointed the wrong way.
+        self.filter = ThreatFilter(
+            accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999
+        )
+        self.history = deque(maxlen=faults.delay + 1)
+
+
+class Loop:
+    """The closed loop of a :class:`SimConfig`, one step at a time (what
+    :func:`simulate` runs, and what :class:`~conic_planner.sim.env.TrackingEnv`
+    drives).
+
+    Each step, for each host: aim the gimbal at the filter's estimate, render,
+    add noise, measure the threat (pixel and range), apply the faults, fill the
+    threat's disc and detect, update the filter; then every host's policy (or the
+    team's) gives an acceleration, the separation filter and the limits apply,
+    the metrics are taken from the world, the hosts and the threat move.
 
     Args:
         config: The run.
-        policy: Any object with ``act(observation) -> acceleration``; default the
-            config's named policy.
-        progress: Optional callable ``progress(step)`` after each step (the CLI's
-            progress bar).
-        keep_frames: Keep each step's ``(frame, ellipses, selected index)`` in
-            :attr:`SimResult.frames` (for videos).
+        policy: For one host, any object with ``act(observation)``; for several, a
+            list of them (one per host) or an object with ``act_all(observations)``;
+            default the config's named policy.
+        keep_frames: Keep each step's ``(frame, ellipses, selected index)`` of host 0.
     """
-    from ..detection import detect_ellipses
-    from ..estimation import ThreatFilter, measurement_from_pixel
-    from .policies import Observation, make_policy
-    from .render import render
 
-    if not isinstance(config, SimConfig):
-        raise InputError(f"config must be a SimConfig, got {type(config).__name__}")
-    cfg = config.validated()
-    wall = cfg.wall()
-    rng = np.random.default_rng(cfg.seed + 1)
-    motion = ThreatMotion(
-        cfg.motion,
-        cfg.threat,
-        cfg.threat_velocity,
-        seed=cfg.seed,
-        max_speed=max(1.0, float(np.linalg.norm(cfg.threat_velocity))),
-    )
-    if policy is None:
-        options = {}
-        if cfg.policy.startswith("cone"):
-            options = {
-                "weights": cfg.weights,
-                "replan_every": cfg.replan_every,
-                "min_standoff": cfg.min_standoff,
-                "robustness": cfg.robustness,
-                "flight_cost": cfg.flight_cost,
-                "confidence": cfg.confidence if cfg.robust_cones else None,
-            }
-        policy = make_policy(cfg.policy, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
-    if not hasattr(policy, "act"):
-        raise InputError("policy must have an act(observation) method")
-    # σa = 3 m/s² lets the filter follow a turning threat (weave motion peaks at
-    # about 6 m/s²); 1 m/s² lagged so far that the cones pointed the wrong way.
-    flt = ThreatFilter(accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999)
-    detector = blob_detector()
-    p = np.array(cfg.host, dtype=float)
-    v = np.zeros(3)
-    log = []
-    frames = []
-    for k in range(cfg.steps):
+    def __init__(self, config: SimConfig, policy=None, keep_frames: bool = False) -> None:
+        from .faults import Faults
+        from .policies import TeamPolicy, make_policy
+
+        if not isinstance(config, SimConfig):
+            raise InputError(f"config must be a SimConfig, got {type(config).__name__}")
+        cfg = self.config = config.validated()
+        self.faults = Faults.coerce(cfg.faults)
+        self.wall = cfg.wall()
+        self.rng = np.random.default_rng(cfg.seed + 1)
+        self.fault_rng = np.random.default_rng([cfg.seed, 11])
+        self.motion = ThreatMotion(
+            cfg.motion,
+            cfg.threat,
+            cfg.threat_velocity,
+            seed=cfg.seed,
+            max_speed=max(1.0, float(np.linalg.norm(cfg.threat_velocity))),
+        )
+        n = cfg.hosts
+        self.team = None
+        if policy is None:
+            options = {}
+            if cfg.policy.startswith("cone") or cfg.policy == "team":
+                options = {
+                    "weights": cfg.weights,
+                    "replan_every": cfg.replan_every,
+                    "min_standoff": cfg.min_standoff,
+                    "robustness": cfg.robustness,
+                    "flight_cost": cfg.flight_cost,
+                    "confidence": cfg.confidence if cfg.robust_cones else None,
+                }
+            if cfg.policy == "team":
+                self.team = TeamPolicy(n, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
+                policies = list(self.team.members)
+            else:
+                policies = [
+                    make_policy(cfg.policy, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
+                    for _ in range(n)
+                ]
+        elif hasattr(policy, "act_all"):
+            self.team = policy
+            policies = list(getattr(policy, "members", [None] * n))
+        elif isinstance(policy, list | tuple):
+            policies = list(policy)
+        else:
+            policies = [policy]
+        if len(policies) != n:
+            raise InputError(f"{n} host(s) need {n} policies, got {len(policies)}")
+        if self.team is None and not all(hasattr(q, "act") for q in policies):
+            raise InputError("policy must have an act(observation) method")
+        offsets = (np.arange(n) - 0.5 * (n - 1)) * 2.0 * cfg.separation
+        starts = [np.array(cfg.host, float) + np.array([dx, 0.0, 0.0]) for dx in offsets]
+        self.hosts = [_Host(i, starts[i], policies[i], self.faults) for i in range(n)]
+        self.detector = blob_detector()
+        self.keep_frames = keep_frames
+        self.log: list[dict] = []
+        self.frames: list = []
+        self.k = 0
+        self._sensed = None
+        self.counts = {"drop": 0, "outlier": 0, "delay": 0, "miss": 0, "rejected": 0}
+
+    @property
+    def done(self) -> bool:
+        """Whether every step of the config has run."""
+        return self.k >= self.config.steps
+
+    def _sense(self, h: _Host, threat):
+        """Host ``h``'s pipeline up to the filter: ``(observation, frame, clean,
+        camera, ms, tags)``."""
+        from ..detection import detect_ellipses
+        from ..estimation import measurement_from_pixel
+        from .policies import Observation
+        from .render import render
+
+        cfg, faults = self.config, self.faults
         t0 = time.perf_counter()
-        t = k * cfg.dt
-        threat = motion.position
-        aim = flt.position if flt.initialised else threat
+        aim = h.filter.position if h.filter.initialised else threat
         try:
-            camera = _camera_at(p, aim)
+            camera = _camera_at(h.p, aim)
         except ValueError:  # the threat straight above or below: keep the last view
-            camera = _camera_at(p, threat + np.array([1e-3, 0.0, 0.0]))
-        lam = (wall.distance - camera.position[2]) / camera.R[2][2] if camera.R[2][2] > 0 else 0
-        clean = render(camera, wall, threat, cfg.threat_radius, IMAGE_SIZE, 0.0)
+            camera = _camera_at(h.p, threat + np.array([1e-3, 0.0, 0.0]))
+        R2 = camera.R[2][2]
+        lam = (self.wall.distance - camera.position[2]) / R2 if R2 > 0 else 0.0
+        clean = render(camera, self.wall, threat, cfg.threat_radius, IMAGE_SIZE, 0.0)
         frame = clean
         if cfg.noise > 0:
-            noisy = rng.standard_normal(clean.shape, dtype=np.float32)
+            noisy = self.rng.standard_normal(clean.shape, dtype=np.float32)
             noisy *= np.float32(cfg.noise)
             noisy += clean
             frame = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
         t_detect = time.perf_counter()
         # The measurement: the threat's pixel and range, with noise (§II.B).
-        depth = float(camera.depth(threat))
         pixel = rho = None
-        if depth > 0:
-            pixel = camera.project(threat) + rng.normal(0.0, 0.5, 2)
-            rho = float(np.linalg.norm(threat - p)) + float(rng.normal(0.0, 0.5))
-        seen = frame
-        if cfg.mask_threat and pixel is not None:
-            seen = fill_threat(frame, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
-        ellipses = detect_ellipses(seen, cfg.threshold, max_regions=8)
-        t_filter = time.perf_counter()
+        if float(camera.depth(threat)) > 0:
+            pixel = camera.project(threat) + self.rng.normal(0.0, 0.5, 2)
+            rho = float(np.linalg.norm(threat - h.p)) + float(self.rng.normal(0.0, 0.5))
+        tags = []
+        record = (frame, camera, pixel, rho, lam)
+        if faults.delay:
+            h.history.append(record)
+            record = h.history[0] if len(h.history) > faults.delay else None
+            if record is None:
+                tags.append("delay")
+                self.counts["delay"] += 1
+            else:
+                tags.append(f"delay={faults.delay}")
+        if record is not None and faults.drop and self.fault_rng.uniform() < faults.drop:
+            tags.append("drop")
+            self.counts["drop"] += 1
+            record = None
         info: dict = {}
-        if pixel is not None:
-            z, R = measurement_from_pixel(camera, pixel, max(rho, 1e-3), 0.5, 0.5)
-            if flt.initialised:
-                flt.predict(cfg.dt)
-            flt.update(z, R)
+        ellipses: list = []
+        seen_camera, seen_lam = camera, lam
+        if record is None:
+            info["reason"] = "no frame (" + ", ".join(tags) + "): the filter predicts"
         else:
-            info["reason"] = "the threat is behind the camera: no measurement"
+            seen, seen_camera, pixel, rho, seen_lam = record
+            if cfg.mask_threat and pixel is not None:
+                seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
+            ellipses = detect_ellipses(seen, cfg.threshold, max_regions=8)
+            if faults.miss and ellipses:
+                kept = [e for e in ellipses if self.fault_rng.uniform() >= faults.miss]
+                if len(kept) < len(ellipses):
+                    tags.append(f"miss={len(ellipses) - len(kept)}")
+                    self.counts["miss"] += len(ellipses) - len(kept)
+                ellipses = kept
+        t_filter = time.perf_counter()
+        flt = h.filter
+        if record is not None and pixel is not None:
+            z, R = measurement_from_pixel(seen_camera, pixel, max(rho, 1e-3), 0.5, 0.5)
+            if faults.outlier and self.fault_rng.uniform() < faults.outlier:
+                z = z + faults.outlier_jump(self.fault_rng, R)
+                tags.append("outlier")
+                self.counts["outlier"] += 1
             if flt.initialised:
                 flt.predict(cfg.dt)
+            update = flt.update(z, R)
+            if not update.accepted and not update.initialised:
+                self.counts["rejected"] += 1
+                info["reason"] = "measurement rejected by the gate: the filter predicts"
+        else:
+            if record is not None:
+                info["reason"] = "the threat is behind the camera: no measurement"
+            if flt.initialised:
+                flt.predict(cfg.dt)
+        t_end = time.perf_counter()
         obs = Observation(
-            t,
-            p.copy(),
-            v.copy(),
-            camera,
-            frame,
+            self.k * cfg.dt,
+            h.p.copy(),
+            h.v.copy(),
+            seen_camera,
+            frame if record is not None else None,
             ellipses,
             flt.position,
             flt.velocity,
             flt.P[0:3, 0:3].copy(),
-            float(lam) if lam > 0 else wall.distance,
+            float(seen_lam) if seen_lam > 0 else self.wall.distance,
             cfg.dt,
             info,
-            (lambda h: flt.predicted(h)[1]) if flt.initialised else None,
+            (lambda horizon, f=flt: f.predicted(horizon)[1]) if flt.initialised else None,
         )
+        ms = (
+            1e3 * (t_detect - t0),
+            1e3 * (t_filter - t_detect),
+            1e3 * (t_end - t_filter),
+        )
+        return obs, frame, clean, camera, ms, tags
+
+    def observe(self) -> list:
+        """Every host's :class:`~conic_planner.sim.policies.Observation` of this step
+        (its pipeline up to the filter; sensed once per step)."""
+        if self.done:
+            raise InputError("the run is over: every step of the config has run")
+        if self._sensed is None:
+            threat = self.motion.position
+            self._sensed = (threat, [self._sense(h, threat) for h in self.hosts])
+        return [s[0] for s in self._sensed[1]]
+
+    def step(self, actions: dict | None = None) -> dict:
+        """Run one step and return its log row. ``actions`` maps a host index to an
+        acceleration [m/s²] that replaces its policy's (the gymnasium
+        environment's agent)."""
+        cfg = self.config
+        observations = self.observe()
+        threat, sensed = self._sensed
         t_plan = time.perf_counter()
-        render_ms, detect_ms = 1e3 * (t_detect - t0), 1e3 * (t_filter - t_detect)
-        filter_ms = 1e3 * (t_plan - t_filter)
-        try:
-            a = np.asarray(policy.act(obs), dtype=float)
-            if a.shape != (3,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"the policy returned {a!r}")
-        except Exception as exn:  # a failed step is logged, and the loop goes on
-            info["reason"] = f"policy failed ({type(exn).__name__}: {exn}): hovering"
-            a = -v / cfg.dt
-        plan_ms = 1e3 * (time.perf_counter() - t_plan)
-        step_ms = render_ms + detect_ms + filter_ms + plan_ms  # the pipeline, no metrics
-        a = np.clip(a, -cfg.max_accel, cfg.max_accel)
-        # Metrics of this step, from the world.
-        hit = wall.hit(p, threat)[0]
-        behind = float(wall.intensity_at(hit)[0]) if np.all(np.isfinite(hit)) else float("nan")
+        plan_ms = []
+        accels = []
+        team_accels = None
+        if self.team is not None and not actions:
+            try:
+                team_accels = list(self.team.act_all(observations))
+            except Exception as exn:  # a failed step is logged, and the loop goes on
+                for obs in observations:
+                    obs.info["reason"] = f"team failed ({type(exn).__name__}: {exn}): hovering"
+        for i, h in enumerate(self.hosts):
+            t_i = time.perf_counter()
+            obs = observations[i]
+            try:
+                if actions and i in actions:
+                    a = np.asarray(actions[i], dtype=float)
+                elif team_accels is not None:
+                    a = np.asarray(team_accels[i], dtype=float)
+                elif self.team is not None:
+                    a = -h.v / cfg.dt
+                else:
+                    a = np.asarray(h.policy.act(obs), dtype=float)
+                if a.shape != (3,) or not np.all(np.isfinite(a)):
+                    raise ValueError(f"the policy returned {a!r}")
+            except Exception as exn:  # a failed step is logged, and the loop goes on
+                obs.info["reason"] = f"policy failed ({type(exn).__name__}: {exn}): hovering"
+                a = -h.v / cfg.dt
+            accels.append(a)
+            plan_ms.append(1e3 * (time.perf_counter() - t_i))
+        if team_accels is not None:  # the team's planning, shared out evenly
+            share = 1e3 * (time.perf_counter() - t_plan) / len(self.hosts)
+            plan_ms = [share] * len(self.hosts)
+        accels = np.clip(np.array(accels), -cfg.max_accel, cfg.max_accel)
+        if len(self.hosts) > 1:
+            accels = separate(
+                [h.p for h in self.hosts],
+                [h.v for h in self.hosts],
+                accels,
+                cfg.separation,
+                cfg.max_speed,
+                cfg.max_accel,
+            )
+        rows = []
+        for i, h in enumerate(self.hosts):
+            obs, frame, clean, camera, ms, tags = sensed[i]
+            rows.append(self._measure(h, obs, frame, clean, camera, threat, accels[i], tags))
+            rows[-1].update(render_ms=ms[0], detect_ms=ms[1], filter_ms=ms[2], plan_ms=plan_ms[i])
+        row = self._row(threat, rows)
+        self.log.append(row)
+        if self.keep_frames:
+            plan = getattr(self.hosts[0].policy, "plan", None)
+            obs0 = observations[0]
+            frame0 = sensed[0][1]
+            self.frames.append((frame0, obs0.ellipses, getattr(plan, "index", None)))
+        # The hosts (double integrators, their speed held within the limit), the threat.
+        for i, h in enumerate(self.hosts):
+            a = accels[i]
+            h.p = h.p + cfg.dt * h.v + 0.5 * cfg.dt**2 * a
+            h.v = np.clip(h.v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
+        self.motion.step(cfg.dt, hosts=[h.p for h in self.hosts], wall=self.wall)
+        self.k += 1
+        self._sensed = None
+        return row
+
+    def _measure(self, h, obs, frame, clean, camera, threat, a, tags) -> dict:
+        """Host ``h``'s metrics of this step, from the world."""
+        cfg = self.config
+        hit = self.wall.hit(h.p, threat)[0]
+        behind = float(self.wall.intensity_at(hit)[0]) if np.all(np.isfinite(hit)) else float("nan")
         good = bool(np.isfinite(behind) and behind >= cfg.threshold)
-        contrast = 0.0
-        detected = False
+        contrast, detected = 0.0, False
+        depth = float(camera.depth(threat))
         if depth > 0:
             centre = camera.project(threat)
             radius_px = FOCAL_PX * cfg.threat_radius / max(depth, 1e-9)
             contrast = _contrast(camera, threat, cfg.threat_radius, clean, centre, radius_px)
-            for kp in detector.detect(frame):
+            for kp in self.detector.detect(frame):
                 if math.hypot(kp.pt[0] - centre[0], kp.pt[1] - centre[1]) <= 2.0:
                     detected = True
                     break
-        log.append(
-            {
-                "t": round(t, 9),
+        info = obs.info
+        return {
+            "p": h.p.copy(),
+            "v": h.v.copy(),
+            "a": np.array(a),
+            "good": int(good),
+            "contrast": contrast,
+            "detected": int(detected),
+            "ellipses": len(obs.ellipses),
+            "planned": int(bool(info.get("planned"))),
+            "region": info.get("region", -1),
+            "faults": ";".join(tags),
+            "reason": info.get("reason", ""),
+            "no_cone": info.get("plan_status") == "no_usable_cone",
+        }
+
+    def _row(self, threat, rows) -> dict:
+        t = round(self.k * self.config.dt, 9)
+        ms = {
+            key: float(sum(r[key] for r in rows))
+            for key in ("render_ms", "detect_ms", "filter_ms", "plan_ms")
+        }
+        step_ms = sum(ms.values())  # the pipeline, not the metrics
+        if len(rows) == 1:
+            r = rows[0]
+            p, v, a = r["p"], r["v"], r["a"]
+            return {
+                "t": t,
                 "host_x": p[0],
                 "host_y": p[1],
                 "host_z": p[2],
@@ -462,66 +791,154 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
                 "threat_x": threat[0],
                 "threat_y": threat[1],
                 "threat_z": threat[2],
-                "good": int(good),
-                "contrast": contrast,
-                "detected": int(detected),
-                "ellipses": len(ellipses),
-                "planned": int(bool(info.get("planned"))),
-                "render_ms": render_ms,
-                "detect_ms": detect_ms,
-                "filter_ms": filter_ms,
-                "plan_ms": plan_ms,
+                "good": r["good"],
+                "contrast": r["contrast"],
+                "detected": r["detected"],
+                "ellipses": r["ellipses"],
+                "planned": r["planned"],
+                **ms,
                 "step_ms": step_ms,
-                "reason": info.get("reason", ""),
-                "_no_cone": info.get("plan_status") == "no_usable_cone",
+                "faults": r["faults"],
+                "reason": r["reason"],
+                "_no_cone": int(r["no_cone"]),
             }
-        )
-        # The host (a double integrator, its speed held within the limit) and the threat.
-        p = p + cfg.dt * v + 0.5 * cfg.dt**2 * a
-        v = np.clip(v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
-        motion.step(cfg.dt)
-        if keep_frames:
-            plan = getattr(policy, "plan", None)
-            frames.append((frame, ellipses, getattr(plan, "index", None)))
-        if progress is not None:
-            progress(k)
-    metrics = _metrics(cfg, log)
-    for row in log:
-        row.pop("_no_cone")
-    return SimResult(cfg, log, metrics, frames)
+        row: dict = {"t": t}
+        for i, r in enumerate(rows):
+            p, v, a = r["p"], r["v"], r["a"]
+            row |= {
+                f"host{i}_x": p[0],
+                f"host{i}_y": p[1],
+                f"host{i}_z": p[2],
+                f"host{i}_vx": v[0],
+                f"host{i}_vy": v[1],
+                f"host{i}_vz": v[2],
+                f"accel{i}_x": a[0],
+                f"accel{i}_y": a[1],
+                f"accel{i}_z": a[2],
+                f"good{i}": r["good"],
+                f"contrast{i}": r["contrast"],
+                f"detected{i}": r["detected"],
+                f"ellipses{i}": r["ellipses"],
+                f"planned{i}": r["planned"],
+                f"region{i}": r["region"],
+                f"plan_ms{i}": r["plan_ms"],
+                f"faults{i}": r["faults"],
+                f"reason{i}": r["reason"],
+            }
+        positions = np.array([r["p"] for r in rows])
+        gaps = [
+            float(np.linalg.norm(positions[i] - positions[j]))
+            for i in range(len(rows))
+            for j in range(i + 1, len(rows))
+        ]
+        row |= {
+            "threat_x": threat[0],
+            "threat_y": threat[1],
+            "threat_z": threat[2],
+            "covered": int(any(r["good"] for r in rows)),
+            "separation": min(gaps),
+            "render_ms": ms["render_ms"],
+            "detect_ms": ms["detect_ms"],
+            "filter_ms": ms["filter_ms"],
+            "step_ms": step_ms,
+            "_no_cone": int(sum(r["no_cone"] for r in rows)),
+        }
+        return row
+
+    def run(self, progress=None) -> SimResult:
+        """Run the remaining steps; ``progress(step)`` after each."""
+        while not self.done:
+            self.step()
+            if progress is not None:
+                progress(self.k - 1)
+        return self.result()
+
+    def result(self) -> SimResult:
+        """The run so far: its log (the internal ``_no_cone`` column dropped) and
+        metrics."""
+        metrics = _metrics(self.config, self.log, self.counts)
+        log = [{k: v for k, v in row.items() if k != "_no_cone"} for row in self.log]
+        return SimResult(self.config, log, metrics, self.frames)
 
 
-def _metrics(cfg: SimConfig, log: list[dict]) -> Metrics:
+def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = False) -> SimResult:
+    """Run the closed loop of ``config`` (see the module docstring and :class:`Loop`).
+
+    Args:
+        config: The run.
+        policy: Any object with ``act(observation) -> acceleration`` (one per host,
+            as a list, for several hosts, or one with ``act_all``); default the
+            config's named policy.
+        progress: Optional callable ``progress(step)`` after each step (the CLI's
+            progress bar).
+        keep_frames: Keep each step's ``(frame, ellipses, selected index)`` of host 0
+            in :attr:`SimResult.frames` (for videos).
+    """
+    return Loop(config, policy, keep_frames).run(progress)
+
+
+def _metrics(cfg: SimConfig, log: list[dict], counts: dict) -> Metrics:
+    n = cfg.hosts
     t = np.array([r["t"] for r in log])
-    good = np.array([r["good"] for r in log], bool)
-    host = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
-    vel = np.array([[r["host_vx"], r["host_vy"], r["host_vz"]] for r in log])
-    acc = np.array([[r["accel_x"], r["accel_y"], r["accel_z"]] for r in log])
     threat = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
-    plan_ms = np.array([r["plan_ms"] for r in log])
-    after = {s: float(good[t >= s].mean()) if np.any(t >= s) else None for s in (1, 3, 5)}
-    first = np.flatnonzero(good)
+
+    def col(name, i):
+        return np.array([r[name if n == 1 else f"{name}{i}"] for r in log])
+
+    goods, paths, speeds, accs, dists = [], [], [], [], []
+    for i in range(n):
+        if n == 1:
+            host = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
+            vel = np.array([[r["host_vx"], r["host_vy"], r["host_vz"]] for r in log])
+            acc = np.array([[r["accel_x"], r["accel_y"], r["accel_z"]] for r in log])
+        else:
+            host = np.array([[r[f"host{i}_{c}"] for c in "xyz"] for r in log])
+            vel = np.array([[r[f"host{i}_v{c}"] for c in "xyz"] for r in log])
+            acc = np.array([[r[f"accel{i}_{c}"] for c in "xyz"] for r in log])
+        goods.append(col("good", i).astype(bool))
+        paths.append(float(np.sum(np.linalg.norm(np.diff(host, axis=0), axis=1))))
+        speeds.append(float(np.abs(vel).max()))
+        accs.append(float(np.abs(acc).max()))
+        dists.append(float(np.linalg.norm(host - threat, axis=1).min()))
+    good = np.mean(goods, axis=0)  # per step: the share of hosts with good background
+    covered = np.any(goods, axis=0)
+
+    def after(x):
+        return {s: float(x[t >= s].mean()) if np.any(t >= s) else None for s in (1, 3, 5)}
+
+    first = np.flatnonzero(covered)
+    plan_ms = np.array([r["plan_ms"] if n == 1 else r["plan_ms0"] for r in log])
+    reasons = [r["reason"] if n == 1 else r["reason0"] for r in log]
     return Metrics(
         good_fraction=float(good.mean()),
-        good_after=after,
-        contrast=float(np.mean([r["contrast"] for r in log])),
-        detection_rate=float(np.mean([r["detected"] for r in log])),
+        good_after=after(good),
+        contrast=float(np.mean([col("contrast", i).mean() for i in range(n)])),
+        detection_rate=float(np.mean([col("detected", i).mean() for i in range(n)])),
         time_to_good=float(t[first[0]]) if len(first) else None,
-        path_length=float(np.sum(np.linalg.norm(np.diff(host, axis=0), axis=1))),
-        peak_speed=float(np.abs(vel).max()),
-        peak_accel=float(np.abs(acc).max()),
-        min_distance=float(np.linalg.norm(host - threat, axis=1).min()),
+        path_length=float(sum(paths)),
+        peak_speed=max(speeds),
+        peak_accel=max(accs),
+        min_distance=min(dists),
         plan_ms_median=float(np.median(plan_ms)),
         plan_ms_p99=float(np.percentile(plan_ms, 99)),
         render_ms_median=float(np.median([r["render_ms"] for r in log])),
         detect_ms_median=float(np.median([r["detect_ms"] for r in log])),
         filter_ms_median=float(np.median([r["filter_ms"] for r in log])),
         step_ms_median=float(np.median([r["step_ms"] for r in log])),
-        no_cone_steps=int(sum(r["_no_cone"] for r in log)),
-        failed_steps=int(sum(bool(r["reason"]) for r in log)),
+        no_cone_steps=int(sum(r["_no_cone"] > 0 for r in log)),
+        failed_steps=int(sum(bool(x) for x in reasons)),
+        covered_fraction=float(covered.mean()),
+        covered_after=after(covered.astype(float)),
+        host_good_fractions=tuple(float(g.mean()) for g in goods),
+        min_separation=(float(min(r["separation"] for r in log)) if n > 1 else math.inf),
+        fault_counts=dict(counts),
     )
 
 
 def metrics_dict(metrics: Metrics) -> dict:
-    """The metrics as a JSON-ready dict."""
-    return asdict(metrics)
+    """The metrics as a JSON-ready dict (an infinite separation, one host's, is
+    None)."""
+    out = asdict(metrics)
+    if not math.isfinite(out["min_separation"]):
+        out["min_separation"] = None
+    return out

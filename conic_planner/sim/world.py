@@ -226,10 +226,17 @@ class ThreatMotion:
             changed at Poisson times of rate ``change_rate`` [1/s] to a random
             direction at a random speed up to ``max_speed``), or ``"weave"``
             (sinusoidal motion of ``amplitude`` [m] and ``period`` [s] across the
-            initial velocity and the up direction).
+            initial velocity and the up direction), or ``"evasive"`` (antagonistic,
+            §V's "intentional camouflage": see :meth:`step`).
         position: Initial position [m].
         velocity: Initial velocity [m/s].
         seed: Seed of the random motion.
+        evade_every: For ``"evasive"``: the time between heading decisions [s]
+            (default 0.5 s).
+        turn_rate: For ``"evasive"``: the largest turn [deg/s] (default 60°/s, so
+            at most 30° per decision).
+        look_ahead: For ``"evasive"``: how far ahead [s] it scores a heading
+            (default 1 s).
     """
 
     def __init__(
@@ -243,6 +250,9 @@ class ThreatMotion:
         amplitude: float = 10.0,
         period: float = 8.0,
         up: ArrayLike = (0.0, -1.0, 0.0),
+        evade_every: float = 0.5,
+        turn_rate: float = 60.0,
+        look_ahead: float = 1.0,
     ) -> None:
         if not isinstance(kind, str) or kind not in MOTIONS:
             raise InputError(f"motion must be one of {MOTIONS}, got {kind!r}")
@@ -265,6 +275,11 @@ class ThreatMotion:
             side / np.linalg.norm(side) if np.linalg.norm(side) > 0 else np.array([1.0, 0.0, 0.0])
         )
         self._next_change = self._draw_change()
+        self.evade_every = as_positive("evade_every", evade_every)
+        self.turn_rate = as_in_range("turn_rate", turn_rate, 0.0, 3600.0, InputError, " deg/s")
+        self.look_ahead = as_in_range("look_ahead", look_ahead, 0.0, 1e3, InputError, " s")
+        self._next_decision = 0.0
+        self.decisions = 0
 
     def _draw_change(self) -> float:
         return self.t + float(self.rng.exponential(1.0 / self.change_rate))
@@ -282,9 +297,55 @@ class ThreatMotion:
             return self._v0 + self.amplitude * w * math.cos(w * self.t) * self._side
         return self._v.copy()
 
-    def step(self, dt: float) -> None:
-        """Move on by ``dt`` [s] (≥ 0)."""
+    def headings(self) -> NDArray[np.float64]:
+        """For ``"evasive"``: the 17 candidate velocities of the next decision: the
+        current one, and 8 directions around it at each of half and all the turn
+        allowed in one decision (``turn_rate · evade_every``), at the same speed."""
+        speed = float(np.linalg.norm(self._v))
+        if speed == 0.0:
+            return self._v[None, :].copy()
+        h = self._v / speed
+        e1 = np.cross(h, [0.0, 0.0, 1.0] if abs(h[2]) < 0.9 else [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(h, e1)
+        turn = math.radians(self.turn_rate * self.evade_every)
+        out = [h]
+        for angle in (0.5 * turn, turn):
+            for k in range(8):
+                phi = 2.0 * math.pi * k / 8
+                side = math.cos(phi) * e1 + math.sin(phi) * e2
+                out.append(math.cos(angle) * h + math.sin(angle) * side)
+        return speed * np.array(out)
+
+    def evade(self, hosts: ArrayLike, wall: Background) -> None:
+        """For ``"evasive"``: turn to the candidate heading (:meth:`headings`) whose
+        position ``look_ahead`` seconds ahead has the darkest wall behind it as seen
+        from the hosts' current positions (the brightest of the hosts' views, so
+        that every host sees it against dark). The threat knows the wall's texture;
+        it does not know the hosts' plans. Ties keep the current heading."""
+        hosts = np.atleast_2d(np.asarray(hosts, dtype=float))
+        best, best_score = self._v, math.inf
+        for v in self.headings():
+            ahead = self._p + self.look_ahead * v
+            seen = wall.intensity_at(wall.hit(hosts, np.broadcast_to(ahead, hosts.shape)))
+            score = float(np.max(np.where(np.isnan(seen), -1.0, seen)))
+            if score < best_score - 1e-9:
+                best, best_score = v, score
+        self._v = np.array(best)
+        self.decisions += 1
+
+    def step(self, dt: float, hosts: ArrayLike | None = None, wall=None) -> None:
+        """Move on by ``dt`` [s] (≥ 0). An ``"evasive"`` threat takes its heading
+        decisions (:meth:`evade`) every ``evade_every`` seconds from the ``hosts``
+        positions and the ``wall`` given; without them it flies straight."""
         dt = as_in_range("dt", dt, 0.0, 1e4, InputError, " s")
+        if self.kind == "evasive":
+            if hosts is not None and wall is not None and self.t >= self._next_decision - 1e-12:
+                self.evade(hosts, wall)
+                self._next_decision = self.t + self.evade_every
+            self._p = self._p + dt * self._v
+            self.t += dt
+            return
         if self.kind == "weave":
             w = 2 * math.pi / self.period
             t1 = self.t + dt
@@ -308,7 +369,7 @@ class ThreatMotion:
 
 
 #: The threat motion models.
-MOTIONS = ("constant", "random", "weave")
+MOTIONS = ("constant", "random", "weave", "evasive")
 
 
 def make_motion(kind: str, position, velocity, seed: int = 0, **options) -> ThreatMotion:
