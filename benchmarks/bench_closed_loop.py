@@ -17,6 +17,15 @@ Issue #10's options in the loop: the ``cone`` policy again with
 ``robustness="cross_section"``, with cones robust to the filter's predicted
 covariance (``robust_cones``, 95 %), and with both, on every preset and motion and
 on the random scenarios, so that the tables show whether each helps (no target).
+
+Issue #11 (``--sections teams,faults``): per preset, ``cone`` ×1, ``cone`` ×2 and
+``team`` ×2 under ``constant`` and ``evasive`` motion, ``covered_fraction`` after
+3 s (mean and worst over ``--seeds`` seeded threat starts, ≥ 20); and the
+``cone`` policy's ``good_fraction`` after 3 s under each fault at 5, 20 and 50 %
+(delay: 1, 2, 5 frames) over the same seeds. Targets: ``team`` ×2 ≥ 0.9 covered
+under constant motion on every preset with two distinct bright regions in reach;
+under evasive motion ``team`` ×2 ≥ ``cone`` ×2 + 0.1 on average; with 20 % dropped
+frames or 5 % outliers ``cone`` keeps ≥ 0.9 of its fault-free good fraction.
 """
 
 from __future__ import annotations
@@ -54,112 +63,230 @@ def check_limits(result) -> bool:
     )
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--random", type=int, default=20, help="random scenarios (issue: ≥ 50)")
-    parser.add_argument("--steps", type=int, default=150)
-    args = parser.parse_args()
-    presets = [p for p in PRESETS if p != "random"]
-    policies = ("hover", "follow", "cone", "cone-horizon")
-    step_ms, limits_ok = [], True
-    print(f"Presets, {args.steps} steps of 0.1 s; good background after 3 s per policy:")
-    print(
-        f"  {'preset':<10}{'motion':<10}"
-        + "".join(f"{p:>14}" for p in policies)
-        + "   detection cone / follow"
-    )
-    for preset in presets:
-        for motion in ("constant", "random", "weave"):
-            cells, det = [], {}
-            for policy in policies:
-                r = simulate(
-                    SimConfig(
-                        scenario=preset, motion=motion, policy=policy, steps=args.steps, seed=1
-                    )
-                )
-                limits_ok &= check_limits(r)
-                m = r.metrics
-                cells.append(m.good_fraction_after(3))
-                det[policy] = (m.detection_rate, r.log[0]["good"])
-                if policy == "cone":
-                    step_ms.append(m.step_ms_median)
-                    target = 0.95 if motion == "constant" else 0.85
-                    if m.good_fraction_after(3) < target:
-                        MISSED.append(
-                            f"cone on {preset}/{motion}: {m.good_fraction_after(3):.2f} < {target}"
-                        )
-            mark = ""
-            if not det["follow"][1] and det["cone"][0] <= det["follow"][0]:
-                mark = "  MISSED: detection"
-                MISSED.append(f"detection cone ≤ follow on {preset}/{motion}")
-            print(
-                f"  {preset:<10}{motion:<10}"
-                + "".join(f"{c:14.2f}" for c in cells)
-                + f"   {det['cone'][0]:.2f} / {det['follow'][0]:.2f}{mark}"
-            )
-    print("\nIssue #10's options, policy cone, good background after 3 s:")
-    print(f"  {'preset':<10}{'motion':<10}" + "".join(f"{v:>14}" for v in VARIANTS))
-    for preset in presets:
-        for motion in ("constant", "random", "weave"):
-            cells = []
-            for options in VARIANTS.values():
-                config = SimConfig(scenario=preset, motion=motion, steps=args.steps, seed=1)
-                r = simulate(replace(config, **options))
-                limits_ok &= check_limits(r)
-                cells.append(r.metrics.good_fraction_after(3))
-            print(f"  {preset:<10}{motion:<10}" + "".join(f"{c:14.2f}" for c in cells))
-    rng = np.random.default_rng(7)
-    table = {p: [] for p in ("hover", "follow", "cone", *list(VARIANTS)[1:])}
-    for k in range(args.random):
-        speed = rng.normal(0, 2.0, 3)
+#: Presets with two distinct bright regions within reach (the team target's).
+TWO_REGIONS = ("scene-a", "scene-b", "scene-c", "skyline")
+
+
+def seeded_starts(count: int):
+    """``count`` seeded threat starts and velocities (the same for every policy)."""
+    rng = np.random.default_rng(11)
+    for k in range(count):
         threat = (
             float(rng.uniform(-10, 10)),
             float(rng.uniform(-10, 10)),
             float(rng.uniform(40, 80)),
         )
-        for policy in table:
-            config = SimConfig(
-                scenario="random",
-                seed=100 + k,
-                policy=policy.split("/")[0],
-                threat=threat,
-                threat_velocity=tuple(speed),
-                steps=args.steps,
-            )
-            r = simulate(replace(config, **VARIANTS.get(policy, {})))
-            limits_ok &= check_limits(r)
-            table[policy].append(r.metrics)
-    print(f"\n{args.random} seeded random scenarios:")
-    print(
-        f"  {'policy':<12}{'good@3s mean':>14}{'worst':>8}{'contrast':>10}{'detect':>8}"
-        f"{'path m':>9}{'plan p99 ms':>13}"
+        yield k, threat, tuple(float(x) for x in rng.normal(0, 2.0, 3))
+
+
+def teams(steps: int, seeds: int) -> None:
+    print(f"\nTeams (issue #11): covered after 3 s over {seeds} seeded threat starts")
+    runs = (("cone", 1), ("cone", 2), ("team", 2))
+    head = "".join(f"{p} x{n}".rjust(16) for p, n in runs)
+    print(f"  {'preset':<10}{'motion':<10}{head}   (mean / worst)")
+    evasive_gain = []
+    presets = [p for p in PRESETS if p != "random"]
+    for preset in presets:
+        for motion in ("constant", "evasive"):
+            cells = {}
+            for policy, n in runs:
+                covered = []
+                for k, threat, velocity in seeded_starts(seeds):
+                    config = SimConfig(
+                        scenario=preset,
+                        motion=motion,
+                        policy=policy,
+                        hosts=n,
+                        seed=k,
+                        steps=steps,
+                        threat=threat,
+                        threat_velocity=velocity,
+                    )
+                    covered.append(simulate(config).metrics.covered_fraction_after(3))
+                cells[policy, n] = (float(np.mean(covered)), float(np.min(covered)))
+            line = "".join(f"{m:9.2f} /{w:5.2f}" for m, w in cells.values())
+            mark = ""
+            if motion == "constant" and preset in TWO_REGIONS and cells["team", 2][0] < 0.9:
+                mark = "  MISSED: team x2 < 0.9"
+                MISSED.append(f"team x2 on {preset}/constant: {cells['team', 2][0]:.2f} < 0.9")
+            if motion == "evasive":
+                evasive_gain.append(cells["team", 2][0] - cells["cone", 2][0])
+            print(f"  {preset:<10}{motion:<10}{line}{mark}")
+    gain = float(np.mean(evasive_gain))
+    if gain < 0.1:
+        MISSED.append(f"team x2 − cone x2 under evasive motion: {gain:+.2f} < +0.1")
+    print(f"  evasive motion, team x2 − cone x2, mean over presets: {gain:+.2f} (target ≥ +0.1)")
+
+
+def faults(steps: int, seeds: int) -> None:
+    print(f"\nFaults (issue #11): cone policy, good after 3 s, mean over {seeds} starts x presets")
+    rates = {
+        "drop": (0.05, 0.2, 0.5),
+        "outlier": (0.05, 0.2, 0.5),
+        "delay": (1, 2, 5),
+        "miss": (0.05, 0.2, 0.5),
+    }
+    presets = [p for p in PRESETS if p != "random"]
+    starts = list(seeded_starts(max(4, seeds // len(presets))))
+
+    def good(fault: str | None) -> float:
+        out = []
+        for preset in presets:
+            for k, threat, velocity in starts:
+                config = SimConfig(
+                    scenario=preset,
+                    seed=k,
+                    steps=steps,
+                    threat=threat,
+                    threat_velocity=velocity,
+                    faults=fault,
+                )
+                out.append(simulate(config).metrics.good_fraction_after(3))
+        return float(np.mean(out))
+
+    clean = good(None)
+    print(f"  fault-free: {clean:.2f}")
+    print(f"  {'fault':<10}" + "".join(f"{'rate ' + str(i + 1):>16}" for i in range(3)))
+    for name, values in rates.items():
+        cells = []
+        for value in values:
+            g = good(f"{name}={value}")
+            cells.append(f"{value:>6} {g:5.2f} ({g / clean:4.2f}x)")
+            if (name, value) in (("drop", 0.2), ("outlier", 0.05)) and g < 0.9 * clean:
+                MISSED.append(f"cone under {name}={value}: {g / clean:.2f} of fault-free < 0.9")
+        print(f"  {name:<10}" + "".join(f"{c:>16}" for c in cells))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--random", type=int, default=20, help="random scenarios (issue: ≥ 50)")
+    parser.add_argument("--steps", type=int, default=150)
+    parser.add_argument("--seeds", type=int, default=20, help="issue #11's tables (≥ 20)")
+    parser.add_argument(
+        "--sections",
+        default="presets,options,random,teams,faults",
+        help="comma-separated: presets, options, random, teams, faults",
     )
-    for policy, ms in table.items():
-        g = [m.good_fraction_after(3) for m in ms]
-        contrast = np.mean([m.contrast for m in ms])
-        detect = np.mean([m.detection_rate for m in ms])
-        path = np.mean([m.path_length for m in ms])
-        p99 = np.max([m.plan_ms_p99 for m in ms])
+    args = parser.parse_args()
+    sections = set(args.sections.split(","))
+    if "teams" in sections:
+        teams(args.steps, args.seeds)
+    if "faults" in sections:
+        faults(args.steps, args.seeds)
+    presets = [p for p in PRESETS if p != "random"]
+    policies = ("hover", "follow", "cone", "cone-horizon")
+    step_ms, limits_ok = [], True
+    if "presets" in sections:
+        print(f"Presets, {args.steps} steps of 0.1 s; good background after 3 s per policy:")
         print(
-            f"  {policy:<12}{np.mean(g):14.2f}{np.min(g):8.2f}"
-            f"{contrast:10.2f}{detect:8.2f}{path:9.1f}{p99:13.1f}"
+            f"  {'preset':<10}{'motion':<10}"
+            + "".join(f"{p:>14}" for p in policies)
+            + "   detection cone / follow"
         )
-    gain = np.mean([m.good_fraction_after(3) for m in table["cone"]]) - np.mean(
-        [m.good_fraction_after(3) for m in table["follow"]]
-    )
-    if gain < 0.5:
-        MISSED.append(f"cone − follow on random scenarios: {gain:.2f} < 0.5")
-    print(f"  cone − follow, good after 3 s, mean: {gain:+.2f} (target ≥ +0.5)")
+        for preset in presets:
+            for motion in ("constant", "random", "weave"):
+                cells, det = [], {}
+                for policy in policies:
+                    r = simulate(
+                        SimConfig(
+                            scenario=preset, motion=motion, policy=policy, steps=args.steps, seed=1
+                        )
+                    )
+                    limits_ok &= check_limits(r)
+                    m = r.metrics
+                    cells.append(m.good_fraction_after(3))
+                    det[policy] = (m.detection_rate, r.log[0]["good"])
+                    if policy == "cone":
+                        step_ms.append(
+                            (
+                                m.render_ms_median,
+                                m.detect_ms_median,
+                                m.filter_ms_median,
+                                m.plan_ms_median,
+                                m.step_ms_median,
+                            )
+                        )
+                        target = 0.95 if motion == "constant" else 0.85
+                        if m.good_fraction_after(3) < target:
+                            got = m.good_fraction_after(3)
+                            MISSED.append(f"cone on {preset}/{motion}: {got:.2f} < {target}")
+                mark = ""
+                if not det["follow"][1] and det["cone"][0] <= det["follow"][0]:
+                    mark = "  MISSED: detection"
+                    MISSED.append(f"detection cone ≤ follow on {preset}/{motion}")
+                print(
+                    f"  {preset:<10}{motion:<10}"
+                    + "".join(f"{c:14.2f}" for c in cells)
+                    + f"   {det['cone'][0]:.2f} / {det['follow'][0]:.2f}{mark}"
+                )
+    if "options" in sections:
+        print("\nIssue #10's options, policy cone, good background after 3 s:")
+        print(f"  {'preset':<10}{'motion':<10}" + "".join(f"{v:>14}" for v in VARIANTS))
+        for preset in presets:
+            for motion in ("constant", "random", "weave"):
+                cells = []
+                for options in VARIANTS.values():
+                    config = SimConfig(scenario=preset, motion=motion, steps=args.steps, seed=1)
+                    r = simulate(replace(config, **options))
+                    limits_ok &= check_limits(r)
+                    cells.append(r.metrics.good_fraction_after(3))
+                print(f"  {preset:<10}{motion:<10}" + "".join(f"{c:14.2f}" for c in cells))
+    if "random" in sections:
+        rng = np.random.default_rng(7)
+        table = {p: [] for p in ("hover", "follow", "cone", *list(VARIANTS)[1:])}
+        for k in range(args.random):
+            speed = rng.normal(0, 2.0, 3)
+            threat = (
+                float(rng.uniform(-10, 10)),
+                float(rng.uniform(-10, 10)),
+                float(rng.uniform(40, 80)),
+            )
+            for policy in table:
+                config = SimConfig(
+                    scenario="random",
+                    seed=100 + k,
+                    policy=policy.split("/")[0],
+                    threat=threat,
+                    threat_velocity=tuple(speed),
+                    steps=args.steps,
+                )
+                r = simulate(replace(config, **VARIANTS.get(policy, {})))
+                limits_ok &= check_limits(r)
+                table[policy].append(r.metrics)
+        print(f"\n{args.random} seeded random scenarios:")
+        print(
+            f"  {'policy':<12}{'good@3s mean':>14}{'worst':>8}{'contrast':>10}{'detect':>8}"
+            f"{'path m':>9}{'plan p99 ms':>13}"
+        )
+        for policy, ms in table.items():
+            g = [m.good_fraction_after(3) for m in ms]
+            contrast = np.mean([m.contrast for m in ms])
+            detect = np.mean([m.detection_rate for m in ms])
+            path = np.mean([m.path_length for m in ms])
+            p99 = np.max([m.plan_ms_p99 for m in ms])
+            print(
+                f"  {policy:<12}{np.mean(g):14.2f}{np.min(g):8.2f}"
+                f"{contrast:10.2f}{detect:8.2f}{path:9.1f}{p99:13.1f}"
+            )
+        gain = np.mean([m.good_fraction_after(3) for m in table["cone"]]) - np.mean(
+            [m.good_fraction_after(3) for m in table["follow"]]
+        )
+        if gain < 0.5:
+            MISSED.append(f"cone − follow on random scenarios: {gain:.2f} < 0.5")
+        print(f"  cone − follow, good after 3 s, mean: {gain:+.2f} (target ≥ +0.5)")
     if not limits_ok:
         MISSED.append("limits or stand-off violated")
     print(f"  limits and stand-off held at every step of every run: {limits_ok}")
-    step = float(np.median(step_ms))
-    if step > 3.0:
-        MISSED.append(f"one step {step:.1f} ms > 3 ms")
-    print(
-        f"\none loop step (render + detect + filter + plan + MPC + metrics), median: "
-        f"{step:.1f} ms (target ≤ 3 ms)"
-    )
+    if step_ms:
+        parts = np.median(np.array(step_ms), axis=0)
+        step = float(parts[-1])
+        if step > 3.0:
+            MISSED.append(f"one step {step:.1f} ms > 3 ms")
+        print(
+            f"\none step of the pipeline at 256², cone policy, median over the preset runs: "
+            f"render {parts[0]:.2f} + detect {parts[1]:.2f} + filter {parts[2]:.2f} + "
+            f"plan and MPC {parts[3]:.2f} = {step:.2f} ms (target ≤ 3 ms)"
+        )
     return report(MISSED)
 
 
