@@ -55,7 +55,7 @@ from .cone import EllipticCone
 from .costs import CostTerms, References, Weights
 from .exceptions import InputError
 from .flight import FlightCost
-from .solver import CLARABEL_STATUS, SolveOutcome
+from .solver import SolveOutcome, outcome_of
 
 __all__ = [
     "ROBUSTNESS",
@@ -459,35 +459,15 @@ def solve_extended(
             f"Clarabel raised {type(exn).__name__}: {exn}",
             clarabel_time=time.perf_counter() - t0,
         )
-    elapsed = time.perf_counter() - t0
-    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
-    if status != "optimal":
-        message = f"Clarabel status {sol.status}"
-        if status == "infeasible" and unc is not None:
-            message = (
-                f"no position in this cone keeps every apex of the threat's confidence "
-                f"ellipsoid (κ = {unc.kappa:.3g}) in front of the region: seen on the "
-                f"background plane the uncertainty is R = {R:.3g} of the region's size"
-                + (" (≥ 1: the robust set is empty)" if R >= 1.0 else "")
-            )
-        return SolveOutcome.failure(
-            status, message, iterations=int(sol.iterations), clarabel_time=elapsed
+    infeasible = ""
+    if unc is not None:
+        infeasible = (
+            f"no position in this cone keeps every apex of the threat's confidence "
+            f"ellipsoid (κ = {unc.kappa:.3g}) in front of the region: seen on the "
+            f"background plane the uncertainty is R = {R:.3g} of the region's size"
+            + (" (≥ 1: the robust set is empty)" if R >= 1.0 else "")
         )
-    X = a + L * np.asarray(sol.x[:3])
-    if not np.all(np.isfinite(X)):
-        return SolveOutcome.failure(
-            "numerical_error", "Clarabel returned a non-finite point", clarabel_time=elapsed
-        )
-    return SolveOutcome(
-        status=status,
-        X=X,
-        objective=sol.obj_val * scale + offset,
-        dual_objective=sol.obj_val_dual * scale + offset,
-        primal_residual=sol.r_prim,
-        dual_residual=sol.r_dual,
-        iterations=sol.iterations,
-        clarabel_time=elapsed,
-    )
+    return outcome_of(sol, time.perf_counter() - t0, a, L, scale, offset, infeasible)
 
 
 def extended_problem(

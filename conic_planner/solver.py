@@ -48,6 +48,7 @@ __all__ = [
     "ConeSolver",
     "SolveOutcome",
     "clarabel_settings",
+    "outcome_of",
 ]
 
 #: Clarabel's status names mapped onto conic_planner's statuses.
@@ -228,28 +229,37 @@ class ConeSolver:
                 f"Clarabel raised {type(exn).__name__}: {exn}",
                 clarabel_time=time.perf_counter() - t0,
             )
-        elapsed = time.perf_counter() - t0
-        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
-        if status != "optimal":
-            return SolveOutcome.failure(
-                status,
-                f"Clarabel status {sol.status}",
-                iterations=int(sol.iterations),
-                clarabel_time=elapsed,
-            )
-        y0, y1, y2 = sol.x[:3]
-        X = (apex[0] + length * y0, apex[1] + length * y1, apex[2] + length * y2)
-        if not all(math.isfinite(c) for c in X):
-            return SolveOutcome.failure(
-                "numerical_error", "Clarabel returned a non-finite point", clarabel_time=elapsed
-            )
-        return SolveOutcome(
-            status=status,
-            X=np.array(X),
-            objective=sol.obj_val * scale + offset,
-            dual_objective=sol.obj_val_dual * scale + offset,
-            primal_residual=sol.r_prim,
-            dual_residual=sol.r_dual,
-            iterations=sol.iterations,
+        return outcome_of(sol, time.perf_counter() - t0, apex, length, scale, offset)
+
+
+def outcome_of(
+    sol, elapsed: float, apex, length: float, scale: float, offset: float, infeasible: str = ""
+) -> SolveOutcome:
+    """The :class:`SolveOutcome` of a Clarabel solution whose first three variables
+    are ``Y`` with ``X = apex + length·Y`` and whose objective is ``(J − offset)/scale``;
+    ``infeasible`` replaces the message of an infeasible status."""
+    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    if status != "optimal":
+        message = infeasible if status == "infeasible" and infeasible else ""
+        return SolveOutcome.failure(
+            status,
+            message or f"Clarabel status {sol.status}",
+            iterations=int(sol.iterations),
             clarabel_time=elapsed,
         )
+    y0, y1, y2 = sol.x[:3]
+    X = (apex[0] + length * y0, apex[1] + length * y1, apex[2] + length * y2)
+    if not all(math.isfinite(c) for c in X):
+        return SolveOutcome.failure(
+            "numerical_error", "Clarabel returned a non-finite point", clarabel_time=elapsed
+        )
+    return SolveOutcome(
+        status=status,
+        X=np.array(X),
+        objective=sol.obj_val * scale + offset,
+        dual_objective=sol.obj_val_dual * scale + offset,
+        primal_residual=sol.r_prim,
+        dual_residual=sol.r_dual,
+        iterations=sol.iterations,
+        clarabel_time=elapsed,
+    )
