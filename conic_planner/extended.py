@@ -106,12 +106,18 @@ class ApexUncertainty:
             raise InputError(
                 f"threat_covariance must be positive semi-definite, got an eigenvalue {lowest:g}"
             )
-        conf = as_in_range("confidence", self.confidence, 0.0, 1.0)
-        if not 0.0 < conf < 1.0:
-            raise InputError(f"confidence must lie strictly between 0 and 1, got {conf:g}")
+        conf = self.check_confidence(self.confidence)
         S.setflags(write=False)
         object.__setattr__(self, "covariance", S)
         object.__setattr__(self, "confidence", conf)
+
+    @staticmethod
+    def check_confidence(confidence) -> float:
+        """``confidence`` as a float strictly between 0 and 1, or InputError."""
+        conf = as_in_range("confidence", confidence, 0.0, 1.0)
+        if not 0.0 < conf < 1.0:
+            raise InputError(f"confidence must lie strictly between 0 and 1, got {conf:g}")
+        return conf
 
     @property
     def kappa(self) -> float:

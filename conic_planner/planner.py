@@ -125,6 +125,7 @@ class Planner:
         self.camera = _check_camera(camera)
         self.robustness = as_choice("robustness", robustness, ROBUSTNESS)
         self.flight_cost = FlightCost.coerce(flight_cost)
+        self._base_options = ExtendedOptions(self.robustness, self.flight_cost, None)
         self.background_range = _check_range(background_range)
         self.weights = Weights.coerce(weights)
         if refs is None:
@@ -524,12 +525,13 @@ class Planner:
     # -- internals ------------------------------------------------------------------
 
     def _options(self, threat_covariance, confidence) -> ExtendedOptions:
-        uncertainty = None
+        """This call's options: the planner's, and the uncertain apex if given."""
         if threat_covariance is not None:
             uncertainty = ApexUncertainty(threat_covariance, confidence)
-        else:
-            as_in_range("confidence", confidence, 0.0, 1.0)
-        return ExtendedOptions(self.robustness, self.flight_cost, uncertainty)
+            return ExtendedOptions(self.robustness, self.flight_cost, uncertainty)
+        if confidence != 0.95:  # the default needs no check (the hot path)
+            ApexUncertainty.check_confidence(confidence)
+        return self._base_options
 
     def _plan_regions(self, cam, ellipses, ranges, host, threat, velocity, apex, options):
         """One cone per ellipse, each on its own background plane λ_i."""
