@@ -289,3 +289,24 @@ def test_environment_refuses_several_hosts_and_steps_before_reset():
         TrackingEnv(SimConfig(hosts=2))
     with pytest.raises(InputError):
         TrackingEnv().step([0.0, 0.0, 0.0])
+
+
+def test_simulate_cli_flies_a_team_with_faults(tmp_path, capsys):
+    import json
+
+    from conic_planner.cli import main
+
+    log = tmp_path / "log.csv"
+    args = ["simulate", "--hosts", "2", "--policy", "team", "--motion", "evasive", "--steps", "40"]
+    args += ["--faults", "drop=0.2,outlier=0.1", "--quiet", "--json", "--log", str(log)]
+    assert main(args) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert 0.0 <= metrics["covered_fraction"] <= 1.0
+    assert len(metrics["host_good_fractions"]) == 2
+    assert metrics["min_separation"] >= 10.0
+    assert metrics["fault_counts"]["drop"] > 0
+    header = log.read_text().splitlines()[0].split(",")
+    assert tuple(header) == log_columns(2)
+    for bad in (["--hosts", "0"], ["--faults", "lag=2"], ["--policy", "swarm"]):
+        assert main(["simulate", "--steps", "5", "--quiet", *bad]) == 2
+        assert capsys.readouterr().err.startswith("error: ")
