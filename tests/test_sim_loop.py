@@ -181,3 +181,25 @@ def test_fill_threat_closes_the_hole_the_threat_carves():
     dark[30:34, 30:34] = 0
     assert detect_ellipses(fill_threat(dark, (31.5, 31.5), 2.0)) == []
     assert np.array_equal(dark, np.where(dark == 0, 0, 20))  # the input is unchanged
+
+
+def test_region_ranges_give_each_cone_its_own_depth():
+    """With region_ranges the cone policy plans each region on its own plane: the
+    adopted plans' λ are the median depths of the wall inside their ellipses."""
+    from conic_planner.sim.policies import ConePolicy
+    from conic_planner.sim.render import wall_depth
+
+    ranges = []
+
+    class Recording(ConePolicy):
+        def plan_all(self, obs):
+            result = super().plan_all(obs)
+            if result is not None:
+                depth = wall_depth(obs.camera, preset("scene-b", focal_px=FOCAL_PX), (256, 256))
+                assert np.allclose(depth, obs.depth, equal_nan=True)
+                ranges.append([c.cone.background_range for c in result.cones if c.cone])
+            return result
+
+    policy = Recording(8.0, 4.0, 0.1, region_ranges=True)
+    simulate(SimConfig(scenario="scene-b", steps=30, region_ranges=True), policy=policy)
+    assert ranges and any(len(set(r)) > 1 for r in ranges)  # the regions' planes differ

@@ -141,3 +141,27 @@ def test_motions_are_seeded_and_bounded():
         ThreatMotion("zigzag", [0, 0, 50], [0, 0, 1])
     with pytest.raises(InputError, match="scenario must be one of"):
         preset("moon")
+
+
+def test_wall_depth_against_ray_casting():
+    """wall_depth: each sampled pixel's ray, cast independently (backproject to unit
+    depth, intersect Z = distance), hits the wall at that depth along the axis."""
+    from conic_planner.sim import preset
+    from conic_planner.sim.loop import _camera_at
+    from conic_planner.sim.render import wall_depth
+
+    rng = np.random.default_rng(12)
+    wall = preset("scene-b", focal_px=200.0)
+    for _ in range(20):
+        cam = _camera_at(rng.normal(0, 20, 3), np.array([0.0, 0.0, 60.0]) + rng.normal(0, 15, 3))
+        depth = wall_depth(cam, wall, (256, 256))
+        for _ in range(20):
+            i, j = rng.integers(0, 256, 2)
+            X1 = cam.backproject([float(i), float(j)], 1.0)  # the point at unit depth
+            d = X1 - cam.position
+            if d[2] * (wall.distance - cam.position[2]) <= 0:
+                assert np.isnan(depth[j, i])
+                continue
+            s = (wall.distance - cam.position[2]) / d[2]
+            hit = cam.position + s * d
+            assert depth[j, i] == pytest.approx(float(cam.depth(hit)), rel=1e-9)

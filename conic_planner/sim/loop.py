@@ -142,6 +142,9 @@ class SimConfig:
             ``host + (i − (N−1)/2)·2·separation`` along world X.
         separation: The distance [m] the hosts keep from each other (a control
             barrier filter on their accelerations, :func:`separate`).
+        region_ranges: Whether the cone policies give each region its own λ_i: the
+            median, inside its ellipse, of the depth image the loop renders beside
+            the frame (``background_ranges`` of :meth:`Planner.plan`).
         faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
             of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
             None for none.
@@ -176,6 +179,7 @@ class SimConfig:
     hosts: int = 1
     separation: float = 10.0
     faults: object = None
+    region_ranges: bool = False
 
     def validated(self) -> SimConfig:
         """The config with every field checked (an :class:`InputError` names the
@@ -210,6 +214,7 @@ class SimConfig:
         FlightCost.coerce(self.flight_cost)
         as_bool("config.robust_cones", self.robust_cones)
         as_bool("config.mask_threat", self.mask_threat)
+        as_bool("config.region_ranges", self.region_ranges)
         as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
         n = as_int("config.hosts", self.hosts, 1)
         if n > 8:
@@ -516,6 +521,7 @@ class Loop:
                     "robustness": cfg.robustness,
                     "flight_cost": cfg.flight_cost,
                     "confidence": cfg.confidence if cfg.robust_cones else None,
+                    "region_ranges": cfg.region_ranges,
                 }
             if cfg.policy == "team":
                 self.team = TeamPolicy(n, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
@@ -583,7 +589,12 @@ class Loop:
             pixel = camera.project(threat) + self.rng.normal(0.0, 0.5, 2)
             rho = float(np.linalg.norm(threat - h.p)) + float(self.rng.normal(0.0, 0.5))
         tags = []
-        record = (frame, camera, pixel, rho, lam)
+        depth = None
+        if cfg.region_ranges:
+            from .render import wall_depth
+
+            depth = wall_depth(camera, self.wall, IMAGE_SIZE)
+        record = (frame, camera, pixel, rho, lam, depth)
         if faults.delay:
             h.history.append(record)
             record = h.history[0] if len(h.history) > faults.delay else None
@@ -598,11 +609,11 @@ class Loop:
             record = None
         info: dict = {}
         ellipses: list = []
-        seen_camera, seen_lam = camera, lam
+        seen_camera, seen_lam, seen_depth = camera, lam, None
         if record is None:
             info["reason"] = "no frame (" + ", ".join(tags) + "): the filter predicts"
         else:
-            seen, seen_camera, pixel, rho, seen_lam = record
+            seen, seen_camera, pixel, rho, seen_lam, seen_depth = record
             if cfg.mask_threat and pixel is not None:
                 seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
             ellipses = detect_ellipses(seen, cfg.threshold, max_regions=8)
@@ -646,6 +657,7 @@ class Loop:
             cfg.dt,
             info,
             (lambda horizon, f=flt: f.predicted(horizon)[1]) if flt.initialised else None,
+            seen_depth,
         )
         ms = (
             1e3 * (t_detect - t0),

@@ -36,6 +36,8 @@ class Observation:
         predicted_covariance: ``h ↦`` the 3 × 3 covariance [m²] of the threat's
             position ``h`` seconds ahead (the filter's ``predicted(h)[1]``), or None
             before the filter has a state.
+        depth: The frame's depth image [m along the optical axis] (the loop's
+            depth camera, :func:`~conic_planner.sim.render.wall_depth`), or None.
     """
 
     t: float
@@ -51,6 +53,7 @@ class Observation:
     dt: float
     info: dict = field(default_factory=dict)
     predicted_covariance: Callable[[float], NDArray[np.float64]] | None = None
+    depth: NDArray[np.float64] | None = None
 
 
 class Policy(Protocol):
@@ -134,7 +137,10 @@ class ConePolicy(_Tracker):
     ``robustness`` and ``flight_cost`` are the planner's options
     (:class:`~conic_planner.Planner`); with ``confidence`` set (e.g. 0.95) every
     plan is robust to the filter's predicted covariance of X̂t at that confidence
-    (``threat_covariance`` of :meth:`Planner.plan`).
+    (``threat_covariance`` of :meth:`Planner.plan`); with ``region_ranges`` each
+    region's λ_i is its median depth in the observation's depth image
+    (``background_ranges``), where the camera, tilted to the threat, sees the wall
+    nearer on one side than on the other.
     """
 
     name = "cone"
@@ -153,9 +159,11 @@ class ConePolicy(_Tracker):
         robustness: str = "axial",
         flight_cost=None,
         confidence: float | None = None,
+        region_ranges: bool = False,
     ):
         super().__init__(max_speed, max_accel, dt)
         self.confidence = confidence
+        self.region_ranges = bool(region_ranges)
         self.weights = weights
         self.replan_every = int(replan_every)
         self.prediction = float(prediction)
@@ -188,7 +196,9 @@ class ConePolicy(_Tracker):
         if not obs.ellipses:  # (a dropped frame's reason, if any, is kept)
             obs.info.setdefault("reason", "no bright region: holding the last plan")
             return None
-        robust = {}
+        robust = {"background_range": obs.background_range}
+        if self.region_ranges and obs.depth is not None and self.horizon_steps is None:
+            robust = {"background_ranges": obs.depth}
         if self.confidence is not None and obs.predicted_covariance is not None:
             # ΔT ahead: the apex of plan(), and the first step of plan_horizon
             # (applied to every step of the horizon).
@@ -205,7 +215,6 @@ class ConePolicy(_Tracker):
                     obs.threat_velocity,
                     self.prediction,
                     camera=obs.camera,
-                    background_range=obs.background_range,
                     **robust,
                 )
             else:
@@ -218,7 +227,6 @@ class ConePolicy(_Tracker):
                     self.max_speed,
                     host=obs.host_position,
                     camera=obs.camera,
-                    background_range=obs.background_range,
                     **robust,
                 )
         except ValueError as exn:  # the package's InputError: bad geometry this frame

@@ -27,7 +27,14 @@ from ..camera import Camera
 from ..exceptions import InputError
 from .world import Background
 
-__all__ = ["render", "sphere_box", "sphere_conic", "sphere_coverage", "wall_homography"]
+__all__ = [
+    "render",
+    "sphere_box",
+    "sphere_conic",
+    "sphere_coverage",
+    "wall_depth",
+    "wall_homography",
+]
 
 
 def wall_homography(camera: Camera, background: Background) -> NDArray[np.float64]:
@@ -183,6 +190,20 @@ def render(
 #: below 2 (1.4 texture pixels across) bilinear sampling already averages the
 #: texels a pixel covers, and the 2× render costs four times the warp.
 MINIFY_AREA = 2.0
+
+
+def wall_depth(camera: Camera, background: Background, size) -> NDArray[np.float64]:
+    """The depth image of the wall [m along the optical axis], (H, W): for pixel x
+    with ray ``d = Rᵀ K⁻¹ [x, 1]`` (unit depth), ``(Z_wall − c_z)/d_z``; NaN where
+    the ray does not meet the wall ahead (what a depth camera reports as no depth)."""
+    W, H = (int(v) for v in size)
+    ii, jj = _pixel_grid((W, H))
+    r = (camera.R.T @ camera.K_inv)[2]  # the world Z component of each pixel's ray
+    dz = r[0] * ii + r[1] * jj + r[2]
+    ahead = background.distance - camera.position[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = ahead / dz
+    return np.where((dz * ahead > 0) & (np.abs(dz) > 1e-12), depth, np.nan)
 
 
 def _minifies(G: NDArray[np.float64], W: int, H: int) -> bool:
