@@ -637,6 +637,8 @@ def _solve_extended_horizon(
         entry_weight,
         options,
     )
+    if not problem.is_dcp():
+        raise ModelError("internal error: the horizon model is not DCP; please report this bug")
     t0 = time.perf_counter()
     try:
         problem.solve(solver=cp.CLARABEL)
