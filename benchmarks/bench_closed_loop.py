@@ -119,7 +119,6 @@ def teams(steps: int, seeds: int) -> None:
 
 
 def faults(steps: int, seeds: int) -> None:
-    print(f"\nFaults (issue #11): cone policy, good after 3 s, mean over {seeds} starts x presets")
     rates = {
         "drop": (0.05, 0.2, 0.5),
         "outlier": (0.05, 0.2, 0.5),
@@ -128,6 +127,11 @@ def faults(steps: int, seeds: int) -> None:
     }
     presets = [p for p in PRESETS if p != "random"]
     starts = list(seeded_starts(max(4, seeds // len(presets))))
+    runs = len(starts) * len(presets)
+    print(
+        f"\nFaults (issue #11): cone policy, good after 3 s, mean over {runs} runs "
+        f"({len(starts)} seeded starts x {len(presets)} presets)"
+    )
 
     def good(fault: str | None) -> float:
         out = []
