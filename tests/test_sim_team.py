@@ -310,3 +310,17 @@ def test_simulate_cli_flies_a_team_with_faults(tmp_path, capsys):
     for bad in (["--hosts", "0"], ["--faults", "lag=2"], ["--policy", "swarm"]):
         assert main(["simulate", "--steps", "5", "--quiet", *bad]) == 2
         assert capsys.readouterr().err.startswith("error: ")
+
+
+def test_a_filter_pulled_off_the_threat_reacquires_it():
+    """At 20 % outliers the gate also refuses good measurements once the estimate
+    has been pulled off; after REACQUIRE refusals in a row the filter restarts,
+    and the policy keeps ≥ 0.9 of its fault-free good fraction (scene B, seed 1:
+    without the restart it fell to 0.59 of it)."""
+    from conic_planner.sim.loop import REACQUIRE
+
+    clean = simulate(SimConfig(scenario="scene-b", steps=100, seed=1)).metrics
+    r = simulate(SimConfig(scenario="scene-b", steps=100, seed=1, faults="outlier=0.2"))
+    assert r.metrics.fault_counts["reacquired"] >= 1
+    assert any(f"re-acquired: {REACQUIRE}" in row["reason"] for row in r.log)
+    assert r.metrics.good_fraction_after(3) >= 0.9 * clean.good_fraction_after(3)

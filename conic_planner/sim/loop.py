@@ -39,6 +39,13 @@ __all__ = [
 FOCAL_PX = 200.0
 IMAGE_SIZE = (256, 256)
 
+#: After this many measurements in a row refused by its gate, a host's filter
+#: starts again from the latest one: the estimate has drifted off the threat (a
+#: run of 10σ outliers, or a turn the filter missed), and the gate would refuse
+#: good measurements from then on. Three outliers in a row at a 20 % rate happen
+#: once in 125 steps; a false restart then heals at the next three good ones.
+REACQUIRE = 3
+
 #: The policies a :class:`SimConfig` names.
 POLICIES = ("hover", "follow", "cone", "cone-horizon", "team")
 
@@ -267,7 +274,8 @@ class Metrics:
         min_separation: The smallest distance between two hosts [m] (inf for one).
         fault_counts: How many times each fault struck: ``drop``, ``outlier``,
             ``delay`` (steps that had no frame yet), ``miss`` (regions dropped),
-            and ``rejected`` (measurements the filter's gate refused).
+            ``rejected`` (measurements the filter's gate refused) and
+            ``reacquired`` (filter restarts after :data:`REACQUIRE` refusals in a row).
 
     With several hosts ``good_fraction``, ``good_after``, ``contrast`` and
     ``detection_rate`` average over the hosts, ``path_length`` sums, and the
@@ -470,6 +478,7 @@ class _Host:
             accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999
         )
         self.history = deque(maxlen=faults.delay + 1)
+        self.refused = 0  # measurements refused in a row by the filter's gate
 
 
 class Loop:
@@ -551,7 +560,14 @@ class Loop:
         self.frames: list = []
         self.k = 0
         self._sensed = None
-        self.counts = {"drop": 0, "outlier": 0, "delay": 0, "miss": 0, "rejected": 0}
+        self.counts = {
+            "drop": 0,
+            "outlier": 0,
+            "delay": 0,
+            "miss": 0,
+            "rejected": 0,
+            "reacquired": 0,
+        }
 
     @property
     def done(self) -> bool:
@@ -634,9 +650,22 @@ class Loop:
             if flt.initialised:
                 flt.predict(cfg.dt)
             update = flt.update(z, R)
-            if not update.accepted and not update.initialised:
+            if update.accepted:
+                h.refused = 0
+            else:
                 self.counts["rejected"] += 1
+                h.refused += 1
                 info["reason"] = "measurement rejected by the gate: the filter predicts"
+                if h.refused >= REACQUIRE:
+                    # The estimate has drifted off the threat (the gate now refuses
+                    # good measurements too): start again from this measurement.
+                    flt.initialised = False
+                    flt.update(z, R)
+                    h.refused = 0
+                    self.counts["reacquired"] += 1
+                    info["reason"] = (
+                        f"re-acquired: {REACQUIRE} measurements in a row refused by the gate"
+                    )
         else:
             if record is not None:
                 info["reason"] = "the threat is behind the camera: no measurement"
