@@ -493,7 +493,7 @@ def solve_horizon(
     """Every region's horizon SOCP (see the module docstring); inputs validated by
     :meth:`Planner.plan_horizon`. ``regions[i]`` holds region i's cones of steps
     1 … N, or ``(status, message)`` for a region without a plan."""
-    from ._kernels import cross_speed, soc_margin
+    from ._kernels import cross_speed
     from .costs import rate_term_present
     from .results import select_best_of
 
@@ -516,6 +516,8 @@ def solve_horizon(
             plans.append(plan)
             continue
         apexes = [c.apex for c in cones]
+        apexes_arr = np.array(apexes)
+        soc_stack = np.array([c.soc_matrix for c in cones])  # (N, 2, 3)
         L = max(float(np.linalg.norm(host - apexes[0])), sigma, 1.0)
         q, A, b, _ = _assemble(
             steps,
@@ -553,12 +555,10 @@ def solve_horizon(
         nb = _layout(steps, with_rate)[0]
         Y = x.reshape(steps, nb)
         positions = host + L * Y[:, 0:3]
-        Ys = positions - np.array([c.apex for c in cones])
-        margins = np.array(
-            [
-                soc_margin(c.soc_matrix.ravel().tolist(), c.normal.tolist(), Y.tolist())
-                for c, Y in zip(cones, Ys, strict=True)
-            ]
+        Ys = positions - apexes_arr
+        # EllipticCone.margin of every step at once: −nᵀY − ‖H Y‖.
+        margins = -(Ys @ cones[0].normal) - np.linalg.norm(
+            np.einsum("kij,kj->ki", soc_stack, Ys), axis=1
         )
         slacks = np.maximum(-margins, 0.0)
         inside = margins >= -1e-7 * (1.0 + np.linalg.norm(Ys, axis=1))  # margin_tolerance
