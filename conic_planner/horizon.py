@@ -203,16 +203,19 @@ def _assemble(
     min_standoff,
     entry_weight,
     L,
+    H=None,
 ):
     """Dense ``(q, A, b, constant)`` of the standard form (inputs trusted); the
-    objective is ``qᵀx + constant``. Every step's block is filled at once."""
+    objective is ``qᵀx + constant``. Every step's block is filled at once. ``H``:
+    the cones' SOC matrices stacked (N, 2, 3), if the caller has them."""
     nb, nonneg, _, per_soc = _layout(steps, with_rate)
     N = steps
     n_vec = cones[0].normal
     lam = cones[0].background_range
     radius = cones[0].equivalent_radius
     vis = (refs.I_ref - cones[0].intensity) / refs.I_ref
-    H = np.array([c.soc_matrix for c in cones])  # (N, 2, 3)
+    if H is None:
+        H = np.array([c.soc_matrix for c in cones])  # (N, 2, 3)
     D = np.array([c.plane_distance for c in cones])  # (N,)
     Ak = (np.asarray(apexes) - host) / L  # the apexes, scaled (N, 3)
     nA = Ak @ n_vec
@@ -535,6 +538,7 @@ def solve_horizon(
             sigma,
             entry_weight,
             L,
+            soc_stack,
         )
         scale = float(np.max(np.abs(q))) or 1.0
         solver = planner._horizon_solver(steps, with_rate)
