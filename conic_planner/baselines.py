@@ -36,10 +36,11 @@ from numpy.typing import ArrayLike
 from ._validation import as_int, as_vector
 from .cone import EllipticCone, check_ellipses
 from .ellipse import Ellipse
-from .exceptions import GeometryError, InputError
+from .exceptions import InputError
 from .extended import (
     ApexUncertainty,
     ConeGeometry,
+    region_batches,
     region_ranges,
     robust_bound,
     robust_margin,
@@ -277,15 +278,11 @@ def plan_nlp(
         ellipses = check_ellipses(ellipses)
         ranges = region_ranges(ellipses, background_ranges)
         lam_max = max((lam for lam in ranges if lam is not None), default=None)
-        cones = []
-        for e, lam in zip(ellipses, ranges, strict=True):
-            if lam is None:
-                cones.append(("no_background_range", "no valid depth inside this region"))
-                continue
-            try:
-                cones.append(planner.cones([e], threat, velocity, dt, None, lam)[0])
-            except GeometryError as exn:
-                cones.append(("infeasible", f"the region's plane is not beyond the threat: {exn}"))
+        apex = planner.predict_threat(threat, velocity, dt, background_range=lam_max)
+        cones = [
+            r if isinstance(r, tuple) else r[0].cones[0]
+            for r in region_batches(planner.camera, ellipses, ranges, [apex], ["predicted threat"])
+        ]
     plans = []
     for i, cone in enumerate(cones):
         if isinstance(cone, tuple):

@@ -584,3 +584,28 @@ def region_ranges(ellipses, background_ranges) -> list[float | None]:
         lam = float(np.median(good))
         out.append(lam if MIN_RANGE <= lam <= MAX_RANGE else None)
     return out
+
+
+def region_batches(camera, ellipses, ranges, apexes, apex_names) -> list:
+    """Per region, its one-cone batches on its own background plane λ_i (one per
+    apex, :meth:`ConeBatch.build_many <conic_planner.ConeBatch.build_many>`), or
+    ``(status, message)`` when it has none: ``"no_background_range"`` for a region
+    without a valid depth (``ranges[i]`` None), ``"infeasible"`` for one whose plane
+    is not beyond an apex."""
+    from .cone import ConeBatch
+    from .exceptions import GeometryError
+
+    out: list = []
+    for i, (e, lam) in enumerate(zip(ellipses, ranges, strict=True)):
+        if lam is None:
+            message = f"region {i} has no finite positive depth inside its ellipse"
+            out.append(("no_background_range", message))
+            continue
+        try:
+            batches = ConeBatch.build_many(camera, [e], lam, apexes, apex_names)
+        except GeometryError as exn:
+            message = f"region {i}'s background (λ = {lam:g} m) is not beyond the threat: {exn}"
+            out.append(("infeasible", message))
+            continue
+        out.append(batches)
+    return out

@@ -57,7 +57,13 @@ from .costs import (
 )
 from .ellipse import Ellipse
 from .exceptions import CameraError, GeometryError, InputError, WeightsError
-from .extended import ROBUSTNESS, ApexUncertainty, ExtendedOptions, region_ranges
+from .extended import (
+    ROBUSTNESS,
+    ApexUncertainty,
+    ExtendedOptions,
+    region_batches,
+    region_ranges,
+)
 from .flight import FlightCost
 from .results import ConePlan, PlanResult, select_best
 from .solver import ConeSolver, SolveOutcome
@@ -414,19 +420,10 @@ class Planner:
             batches = ConeBatch.build_many(cam, ellipses, lam, apexes, names)
             regions = [tuple(b.cones[i] for b in batches) for i in range(len(ellipses))]
         else:
-            regions = []
-            for i, (e, lam_i) in enumerate(zip(ellipses, ranges, strict=True)):
-                if lam_i is None:
-                    message = f"region {i} has no finite positive depth inside its ellipse"
-                    regions.append(("no_background_range", message))
-                    continue
-                try:
-                    batches = ConeBatch.build_many(cam, [e], lam_i, apexes, names)
-                except GeometryError as exn:
-                    message = f"region {i}'s background (λ = {lam_i:g} m) is not beyond the "
-                    regions.append(("infeasible", message + f"threat over the horizon: {exn}"))
-                    continue
-                regions.append(tuple(b.cones[0] for b in batches))
+            regions = [
+                r if isinstance(r, tuple) else tuple(b.cones[0] for b in r)
+                for r in region_batches(cam, ellipses, ranges, apexes, names)
+            ]
         return solve_horizon(
             self, regions, host, threat, velocity, dt, steps, max_speed, w_e, t_start, options
         )
@@ -536,21 +533,13 @@ class Planner:
     def _plan_regions(self, cam, ellipses, ranges, host, threat, velocity, apex, options):
         """One cone per ellipse, each on its own background plane λ_i."""
         plans = []
-        for i, (e, lam_i) in enumerate(zip(ellipses, ranges, strict=True)):
-            t0 = time.perf_counter()
-            if lam_i is None:
-                message = f"region {i} has no finite positive depth inside its ellipse"
-                plans.append(ConePlan(i, "no_background_range", None, message=message))
+        for i, region in enumerate(region_batches(cam, ellipses, ranges, [apex], [PREDICTED])):
+            if isinstance(region, tuple):  # (status, message): no cone
+                plans.append(ConePlan(i, region[0], None, message=region[1]))
                 continue
-            try:
-                batch = ConeBatch.build(cam, [e], lam_i, apex, PREDICTED)
-            except GeometryError as exn:
-                message = f"region {i}'s background (λ = {lam_i:g} m) is not beyond the threat"
-                message += f": {exn}"
-                plans.append(ConePlan(i, "infeasible", None, message=message))
-                continue
+            (batch,) = region
             if options.default:
-                (plan,) = self._plan_batch(batch, host, threat, velocity, t0)
+                (plan,) = self._plan_batch(batch, host, threat, velocity, time.perf_counter())
             else:
                 (plan,) = self._plan_extended(batch.cones, host, threat, velocity, options)
             plans.append(replace(plan, index=i))
