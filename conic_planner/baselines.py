@@ -271,9 +271,9 @@ def plan_nlp(
     uncertainty = None
     if threat_covariance is not None:
         uncertainty = ApexUncertainty(threat_covariance, confidence)
-    lam_max = None
     if background_ranges is None:
         cones = planner.cones(ellipses, threat, velocity, dt)
+        apex = planner.predict_threat(threat, velocity, dt)
     else:
         ellipses = check_ellipses(ellipses)
         ranges = region_ranges(ellipses, background_ranges)
@@ -315,7 +315,5 @@ def plan_nlp(
         status=status,
         message=message,
         wall_time=time.perf_counter() - t0,
-        predicted_threat=planner.predict_threat(
-            threat, threat_velocity, dt, background_range=lam_max
-        ),
+        predicted_threat=apex,
     )
