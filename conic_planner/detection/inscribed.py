@@ -20,7 +20,8 @@ offsets from c along the axes), and the area is ``π t²``. Its cost is bounded:
 2. a fixed grid of candidates (2 centres × 8 orientations × 4 aspects, from the
    region's own moments) is scored at once;
 3. a pattern search refines the best, at most :data:`MAX_ITERATIONS` rounds of 8
-   moves, each round one vectorised evaluation over the window's edge points;
+   moves, each round one matrix product of the candidates' quadratic forms
+   with the features of the window's edge points;
 4. a bisection on a common shrink of both semi-axes (at most 12 steps, each a
    pass over the ellipse's bounding box) makes sure that ``fraction`` of the
    pixel centres inside pass.
@@ -143,25 +144,21 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
     wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
     edge = _edge_points(region[wj0:wj1, wi0:wi1])
-    ox, oy = edge[:, 0] + wi0, edge[:, 1] + wj0
+    # Coordinates about the first centre, so that the expanded quadratic form loses
+    # no precision to large pixel coordinates.
+    x0, y0 = xs[0], ys[0]
+    feats = _features(edge[:, 0] + (wi0 - x0), edge[:, 1] + (wj0 - y0))
 
-    def t2(params: NDArray[np.float64], px, py) -> NDArray[np.float64]:
-        th, rho = params[:, 3:4], params[:, 2:3]
-        c, s = np.cos(th), np.sin(th)
-        dx, dy = px - params[:, 0:1], py - params[:, 1:2]
-        u = c * dx - s * dy
-        v = s * dx + c * dy
-        u *= u
-        u *= np.exp(-2.0 * rho)
-        v *= v
-        v *= np.exp(2.0 * rho)
-        u += v
-        out = u.min(axis=1)
-        # The centre must lie on a region pixel (else the ellipse may sit in a hole).
-        ci = np.minimum(np.maximum(np.rint(params[:, 0]).astype(np.intp), 0), W - 1)
-        cj = np.minimum(np.maximum(np.rint(params[:, 1]).astype(np.intp), 0), H - 1)
-        inside = region[cj, ci] & (np.abs(params[:, 2]) <= _RHO_MAX)
-        return np.where(inside, out, 0.0)
+    def t2(params, phi) -> list[float]:
+        """t² of each candidate ``(cx, cy, ρ, θ)``; 0 for a centre off the region's
+        pixels (the ellipse may sit in a hole) or an aspect past ASPECT_MAX."""
+        rows = np.array([_weight_row(p, x0, y0) for p in params])
+        out = (rows @ phi).min(axis=1).tolist()
+        for k, (cx, cy, rho, _) in enumerate(params):
+            ci, cj = min(max(round(cx), 0), W - 1), min(max(round(cy), 0), H - 1)
+            ok = region[cj, ci] and abs(rho) <= _RHO_MAX
+            out[k] = max(out[k], 0.0) if ok else 0.0  # ≥ 0 up to rounding
+        return out
 
     grid = [
         (cx, cy, rho, theta_m + k * math.pi / 8)
@@ -169,29 +166,30 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
         for rho in sorted({0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)})
         for k in range(1 if rho == 0.0 else 8)
     ]
-    params = np.array(grid, dtype=float)
-    scores = t2(params, ox, oy)
-    best, best_t2 = params[int(np.argmax(scores))].copy(), float(np.max(scores))
+    scores = t2(grid, feats)
+    k = max(range(len(scores)), key=scores.__getitem__)
+    best, best_t2 = list(grid[k]), scores[k]
     # The pattern search moves the ellipse by a fraction of its size: only the edge
     # points within twice its scale can bound it. The final value is over all.
-    th, rho = best[3], best[2]
-    u = math.cos(th) * (ox - best[0]) - math.sin(th) * (oy - best[1])
-    v = math.sin(th) * (ox - best[0]) + math.cos(th) * (oy - best[1])
-    near = u * u * math.exp(-2 * rho) + v * v * math.exp(2 * rho) <= 4.0 * max(best_t2, r0 * r0)
-    px, py = ox[near], oy[near]
-    steps = np.array([0.5 * r0, 0.5 * r0, 0.25, 0.2])
-    moves = np.vstack([np.diag(np.ones(4)), -np.diag(np.ones(4))])
+    keep = (np.array(_weight_row(best, x0, y0)) @ feats) <= 4.0 * max(best_t2, r0 * r0)
+    phi = np.ascontiguousarray(feats[:, keep])
+    steps = [0.5 * r0, 0.5 * r0, 0.25, 0.2]
     for _ in range(MAX_ITERATIONS):
-        trial = best + moves * steps
-        scores = t2(trial, px, py)
-        k = int(np.argmax(scores))
+        trial = []
+        for sign in (1.0, -1.0):
+            for axis in range(4):
+                p = best.copy()
+                p[axis] += sign * steps[axis]
+                trial.append(p)
+        scores = t2(trial, phi)
+        k = max(range(8), key=scores.__getitem__)
         if scores[k] > best_t2 * (1.0 + 1e-9):
-            best, best_t2 = trial[k], float(scores[k])
+            best, best_t2 = trial[k], scores[k]
         else:
-            steps *= 0.5
+            steps = [0.5 * v for v in steps]
             if steps[0] < STEP_TOLERANCE:
                 break
-    best_t2 = float(t2(best[None, :], ox, oy)[0])
+    best_t2 = t2([best], feats)[0]
     cx, cy = best[0], best[1]
     cuts = [
         cx - wi0 if wi0 > 0 else math.inf,
@@ -200,6 +198,29 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
         wj1 - 1 - cy if wj1 < H else math.inf,
     ]
     return best, best_t2, min(cuts)
+
+
+def _features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The columns ``(x², 2xy, y², −2x, −2y, 1)`` of the points ``(dx, dy)`` (6 × N):
+    the quadratic form of any ellipse at every point is then one matrix product
+    (:func:`_weight_row`)."""
+    return np.vstack([dx * dx, 2.0 * dx * dy, dy * dy, -2.0 * dx, -2.0 * dy, np.ones_like(dx)])
+
+
+def _weight_row(params, x0: float, y0: float) -> tuple[float, ...]:
+    """The row that gives ``u² e^{−2ρ} + v² e^{2ρ}`` for the ellipse ``(cx, cy, ρ, θ)``
+    from :func:`_features` of points taken about ``(x0, y0)``: the form
+    ``P dx² + 2Q dx dy + R dy²`` of the rotated axes, expanded about the ellipse's
+    centre."""
+    cx, cy, rho, theta = params
+    c, s = math.cos(theta), math.sin(theta)
+    alpha, beta = math.exp(-2.0 * rho), math.exp(2.0 * rho)
+    P = alpha * c * c + beta * s * s
+    Q = (beta - alpha) * c * s
+    R = alpha * s * s + beta * c * c
+    dx, dy = cx - x0, cy - y0
+    gx, gy = P * dx + Q * dy, Q * dx + R * dy
+    return (P, Q, R, gx, gy, gx * dx + gy * dy)
 
 
 def shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> tuple[Ellipse, float]:
