@@ -15,6 +15,7 @@ where λ is the point's depth along the optical axis ``Rᵀ e3``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -180,10 +181,15 @@ class Camera:
             self.position if position is None else position,
         )
 
-    def looking_at(self, target: ArrayLike, up: ArrayLike = (0.0, -1.0, 0.0)) -> Camera:
-        """The camera at the same position, with the same intrinsics, turned so that
-        its optical axis passes through ``target`` and it stays level (§II.A's
-        5-DOF gimballed camera: pitch and yaw only, no roll).
+    def looking_at(
+        self,
+        target: ArrayLike,
+        up: ArrayLike = (0.0, -1.0, 0.0),
+        position: ArrayLike | None = None,
+    ) -> Camera:
+        """The camera at the same position (or at ``position``), with the same
+        intrinsics, turned so that its optical axis passes through ``target`` and it
+        stays level (§II.A's 5-DOF gimballed camera: pitch and yaw only, no roll).
 
         The rows of the new ``R`` are the camera's axes in world coordinates:
         ``z = (target − position)/‖·‖`` (the optical axis), ``x = (−up × z)/‖·‖``
@@ -195,6 +201,9 @@ class Camera:
             up: The world direction that is image-up, default world −Y (the
                 image-up direction of ``R = I``). For ENU coordinates pass
                 ``(0, 0, 1)``; for NED, ``(0, 0, -1)``.
+            position: The optical centre to look from [m] (a host that moved);
+                default the camera's own. One call then gives the gimbal's camera
+                of a frame, with no second validation of the intrinsics.
 
         Raises:
             GeometryError: if ``target`` is at the camera's position, or straight
@@ -204,26 +213,49 @@ class Camera:
 
         target = as_vector("target", target, 3, GeometryError, MAX_COORDINATE)
         up = as_vector("up", up, 3, GeometryError)
-        norm_up = float(np.linalg.norm(up))
+        if position is None:
+            position = self.position
+        else:
+            position = as_vector("position", position, 3, CameraError, MAX_COORDINATE)
+            position.setflags(write=False)
+        norm_up = math.sqrt(float(up @ up))
         if norm_up == 0.0:
             raise GeometryError("up must be a non-zero direction")
-        z = target - self.position
-        dist = float(np.linalg.norm(z))
-        if dist <= 1e-9 * max(1.0, float(np.abs(self.position).max())):
+        z = target - position
+        dist = math.sqrt(float(z @ z))
+        if dist <= 1e-9 * max(1.0, float(np.abs(position).max())):
             raise GeometryError(
                 f"the target {target.tolist()} is at the camera's position: no direction to look"
             )
-        z = z / dist
-        x = np.cross(-up / norm_up, z)
-        sin_angle = float(np.linalg.norm(x))
+        zx, zy, zz = (float(v) / dist for v in z)
+        ux, uy, uz = (-float(v) / norm_up for v in up)
+        x = (uy * zz - uz * zy, uz * zx - ux * zz, ux * zy - uy * zx)  # −up × z
+        sin_angle = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
         if sin_angle < 1e-9:
             raise GeometryError(
                 "the target lies straight along up (or down) from the camera: a level "
                 "camera cannot look there (the roll is undefined)"
             )
-        x /= sin_angle
-        y = np.cross(z, x)
-        return self.with_pose(R=np.vstack([x, y, z]))
+        xx, xy, xz = (v / sin_angle for v in x)
+        y = (zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx)  # z × x
+        # Orthonormal rows with det +1 by construction: no rotation check needed.
+        R = np.array([[xx, xy, xz], y, [zx, zy, zz]])
+        return self._posed(R, position)
+
+    def _posed(self, R: NDArray[np.float64], position: NDArray[np.float64]) -> Camera:
+        """This camera's (validated) intrinsics with the pose ``R``, ``position``, which
+        the caller guarantees valid; the cached ``K`` and ``K⁻¹`` carry over."""
+        cam = object.__new__(Camera)
+        set_ = object.__setattr__
+        for name in ("f", "sx", "sy", "ox", "oy", "skew"):
+            set_(cam, name, getattr(self, name))
+        R.setflags(write=False)
+        set_(cam, "R", R)
+        set_(cam, "position", position)
+        for name in ("K", "K_inv"):
+            if name in self.__dict__:
+                cam.__dict__[name] = self.__dict__[name]
+        return cam
 
     def to_camera(self, X: ArrayLike) -> NDArray[np.float64]:
         """Camera coordinates ``R (X − position)`` of world points ``X`` [m].

@@ -33,6 +33,7 @@ from conic_planner.detection import prepare_image, score_map
 from conic_planner.extended import robust_margin
 from conic_planner.model import ConeModel, solve_with_cvxpy
 from conic_planner.plotting import cone_surface, overlay_ellipses
+from conic_planner.sim import gaussian_noise, sensor_noise
 from conic_planner.solver import ConeSolver, clarabel_settings
 from conic_planner.synthetic import ellipse_coverage, render_ellipses
 
@@ -235,8 +236,20 @@ CASES = {
     "Camera.looking_at": (
         CAM.looking_at,
         ([1.0, 2.0, 50.0],),
-        {"up": [0, -1, 0]},
-        {"up": [[0, 0, 0]], 0: [[0, 0, 0], [1e9, 0, 0]]},
+        {"up": [0, -1, 0], "position": [0.0, 0.0, 0.0]},
+        {"up": [[0, 0, 0]], 0: [[0, 0, 0], [1e9, 0, 0]], "position": [[1e9, 0, 0], [1, 2]]},
+    ),
+    "gaussian_noise": (
+        gaussian_noise,
+        ((4, 5), 2.0),
+        {"rng": np.random.default_rng(0)},
+        {0: [(4, -1), (2.5,), 7], 1: [-1.0], "rng": [np.random.RandomState(0), 3]},
+    ),
+    "sensor_noise": (
+        sensor_noise,
+        (IMG, 2.0),
+        {"rng": np.random.default_rng(0)},
+        {0: [IMG.astype(float), [[1, 2]]], 1: [-1.0], "rng": [np.random.RandomState(0)]},
     ),
     "ThreatFilter": (
         cp.ThreatFilter,
@@ -322,6 +335,9 @@ CASES = {
 #: Generic values that an argument legitimately takes (None for a default, a 5 x 4
 #: list for an image).
 ACCEPTS = {
+    ("Camera.looking_at", "position"): [None],
+    ("gaussian_noise", "rng"): [None],
+    ("sensor_noise", "rng"): [None],
     ("Camera.with_pose", "R"): [None],
     ("Camera.with_pose", "position"): [None],
     ("Planner.plan", 1): [None],

@@ -66,6 +66,25 @@ def test_looking_at_points_the_axis_and_stays_level(seed):
     assert -turned.R[1] @ up > 0
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_looking_at_from_a_position_is_the_moved_camera_turned(seed):
+    # The one-call gimbal pose equals moving the camera (validated) and turning it,
+    # and its pose passes the constructor's own rotation check.
+    rng = np.random.default_rng(90 + seed)
+    cam = random_camera(rng)
+    position = rng.normal(0, 100, 3)
+    target = position + rng.normal(0, 50, 3)
+    turned = cam.looking_at(target, position=position)
+    reference = cam.with_pose(position=position).looking_at(target)
+    np.testing.assert_array_equal(turned.position, position)
+    np.testing.assert_allclose(turned.R, reference.R, atol=1e-14)
+    np.testing.assert_array_equal(turned.K, cam.K)
+    rebuilt = Camera(cam.f, cam.sx, cam.sy, cam.ox, cam.oy, cam.skew, turned.R, turned.position)
+    np.testing.assert_array_equal(rebuilt.R, turned.R)
+    np.testing.assert_allclose(turned.project(target), [cam.ox, cam.oy], atol=1e-9)
+    assert not turned.R.flags.writeable and not turned.position.flags.writeable
+
+
 def test_looking_at_default_up_is_image_up_of_the_identity_pose():
     cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
     np.testing.assert_allclose(cam.looking_at([0, 0, 10]).R, np.eye(3), atol=1e-15)

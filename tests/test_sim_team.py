@@ -75,8 +75,18 @@ def test_evasive_motion_is_seeded_and_beats_a_single_host():
     a = simulate(replace(base, motion="evasive"))
     b = simulate(replace(base, motion="evasive"))
     assert [r["threat_x"] for r in a.log] == [r["threat_x"] for r in b.log]
-    constant = simulate(base)
-    assert a.metrics.good_fraction <= constant.metrics.good_fraction
+    # Against a host that does not react, the evasive threat finds dark background
+    # that the constant one does not (the hovering host's runs are noise-free).
+    hover = replace(base, policy="hover")
+    evaded = simulate(replace(hover, motion="evasive")).metrics.good_fraction
+    assert evaded < simulate(hover).metrics.good_fraction
+    # Against the cone policy, on average over seeds (one run's good fraction moves
+    # with the sensor noise's draw by up to ±0.2 here).
+    evasive, constant = [], []
+    for seed in range(4):
+        evasive.append(simulate(replace(base, motion="evasive", seed=seed)).metrics.good_fraction)
+        constant.append(simulate(replace(base, seed=seed)).metrics.good_fraction)
+    assert np.mean(evasive) < np.mean(constant)
 
 
 # -- several hosts ----------------------------------------------------------------------

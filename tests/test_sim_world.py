@@ -9,7 +9,12 @@ import pytest
 
 from conic_planner import Camera, InputError, paper
 from conic_planner.sim import Background, ThreatMotion, preset, render, sphere_conic
-from conic_planner.sim.render import sphere_coverage, wall_homography
+from conic_planner.sim.render import (
+    gaussian_noise,
+    sensor_noise,
+    sphere_coverage,
+    wall_homography,
+)
 
 
 def random_camera_facing_the_wall(rng):
@@ -165,3 +170,52 @@ def test_wall_depth_against_ray_casting():
             s = (wall.distance - cam.position[2]) / d[2]
             hit = cam.position + s * d
             assert depth[j, i] == pytest.approx(float(cam.depth(hit)), rel=1e-9)
+
+
+def test_gaussian_noise_is_seeded_gaussian_in_every_channel():
+    from scipy import stats
+
+    a = gaussian_noise((200, 300, 3), 4.0, np.random.default_rng(5))
+    b = gaussian_noise((200, 300, 3), 4.0, np.random.default_rng(5))
+    np.testing.assert_array_equal(a, b)  # the same generator state, the same noise
+    assert not np.array_equal(a, gaussian_noise((200, 300, 3), 4.0, np.random.default_rng(6)))
+    for c in range(3):  # OpenCV would leave channels 1 and 2 at 0 for a 3-channel array
+        x = a[..., c].ravel().astype(float)
+        n = x.size
+        # Mean within 4 standard errors; the standard deviation within 4 of its own
+        # (σ/√(2n)) of 4.0.
+        assert abs(x.mean()) <= 4 * 4.0 / np.sqrt(n)
+        assert abs(x.std() - 4.0) <= 4 * 4.0 / np.sqrt(2 * n)
+        # Gaussian: a Kolmogorov–Smirnov test on a subsample does not reject it.
+        assert stats.kstest(x[::37] / 4.0, "norm").pvalue > 1e-3
+    # Consecutive draws from one generator differ (one seed per call).
+    rng = np.random.default_rng(1)
+    assert not np.array_equal(gaussian_noise((8, 8), 1.0, rng), gaussian_noise((8, 8), 1.0, rng))
+
+
+def test_sensor_noise_rounds_and_saturates_like_numpy():
+    frame = np.random.default_rng(2).integers(0, 256, (64, 80)).astype(np.uint8)
+    frame[:4] = 0
+    frame[-4:] = 255
+    noisy = sensor_noise(frame, 30.0, np.random.default_rng(9))
+    noise = gaussian_noise(frame.shape, 30.0, np.random.default_rng(9)).astype(float)
+    expected = np.clip(np.rint(frame + noise), 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(noisy, expected)
+    assert noisy.dtype == np.uint8 and (noisy[:4] == 0).mean() > 0.4  # saturated, not wrapped
+    assert sensor_noise(frame, 0.0) is frame
+
+
+def test_random_walls_are_not_brightest_where_the_threat_starts():
+    # The threat starts near the wall's middle: there it must be no more often on
+    # bright background than the walls' bright share says (an earlier generator's
+    # polygons, hulls of points drawn over the whole wall, covered the middle in
+    # 83 % of seeds against a bright share of 34 %). Binomial bound: 3 σ.
+    n = 60
+    share, middle = [], []
+    for seed in range(n):
+        t = preset("random", seed=seed).texture
+        share.append(np.mean(t[32:-32, 32:-32] >= 128))
+        middle.append(t[127, 127] >= 128)
+    p = float(np.mean(share))
+    assert 0.15 <= p <= 0.5  # a dark wall with bright shapes
+    assert abs(np.mean(middle) - p) <= 3 * np.sqrt(p * (1 - p) / n)

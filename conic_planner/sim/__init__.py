@@ -16,7 +16,14 @@ from .policies import (
     TeamPolicy,
     make_policy,
 )
-from .render import render, sphere_conic, sphere_coverage, wall_homography
+from .render import (
+    gaussian_noise,
+    render,
+    sensor_noise,
+    sphere_conic,
+    sphere_coverage,
+    wall_homography,
+)
 from .sweep import expand, run_one, sweep
 from .world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
 
@@ -38,12 +45,14 @@ __all__ = [
     "ThreatMotion",
     "TrackingEnv",
     "expand",
+    "gaussian_noise",
     "log_columns",
     "make_motion",
     "make_policy",
     "preset",
     "render",
     "run_one",
+    "sensor_noise",
     "simulate",
     "sphere_conic",
     "sphere_coverage",

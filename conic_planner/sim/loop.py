@@ -9,6 +9,7 @@ no usable cone, an MPC failure) is logged with its reason and the run goes on.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -388,13 +389,16 @@ def fill_threat(frame: NDArray[np.uint8], pixel, radius_px: float, margin: float
     return out
 
 
-def _camera_at(position, target):
+@functools.cache
+def _gimbal():
+    """The loop's camera (intrinsics; its pose is set per frame)."""
     from ..camera import Camera
 
-    cam = Camera(
-        1.0, FOCAL_PX, FOCAL_PX, (IMAGE_SIZE[0] - 1) / 2, (IMAGE_SIZE[1] - 1) / 2, position=position
-    )
-    return cam.looking_at(target)
+    return Camera(1.0, FOCAL_PX, FOCAL_PX, (IMAGE_SIZE[0] - 1) / 2, (IMAGE_SIZE[1] - 1) / 2)
+
+
+def _camera_at(position, target):
+    return _gimbal().looking_at(target, position=position)
 
 
 def _contrast(camera, threat, radius, clean: NDArray, centre, radius_px: float) -> float:
@@ -580,7 +584,7 @@ class Loop:
         from ..detection import detect_ellipses
         from ..estimation import measurement_from_pixel
         from .policies import Observation
-        from .render import render
+        from .render import render, sensor_noise
 
         cfg, faults = self.config, self.faults
         t0 = time.perf_counter()
@@ -594,10 +598,7 @@ class Loop:
         clean = render(camera, self.wall, threat, cfg.threat_radius, IMAGE_SIZE, 0.0)
         frame = clean
         if cfg.noise > 0:
-            noisy = self.rng.standard_normal(clean.shape, dtype=np.float32)
-            noisy *= np.float32(cfg.noise)
-            noisy += clean
-            frame = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+            frame = sensor_noise(clean, cfg.noise, self.rng)
         t_detect = time.perf_counter()
         # The measurement: the threat's pixel and range, with noise (§II.B).
         pixel = rho = None

@@ -9,6 +9,7 @@ A world point on the wall is ``X = M [i, j, 1]ᵀ`` (texture pixel (i, j), see
 an image pixel covers more than :data:`MINIFY_AREA` texture pixels; bilinear
 sampling alone elsewhere). Pixels
 whose ray meets the wall behind the camera, or never, get the wall's ``fill``.
+Sensor noise is :func:`gaussian_noise`.
 
 The sphere of centre P and radius r, at camera coordinates ``Pc``, covers the
 pixels whose ray ``d = K⁻¹ [x, y, 1]ᵀ`` is within the angle ``α₀ = asin(r/‖Pc‖)``
@@ -23,12 +24,15 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import as_in_range, as_int
 from ..camera import Camera
 from ..exceptions import InputError
 from .world import Background
 
 __all__ = [
+    "gaussian_noise",
     "render",
+    "sensor_noise",
     "sphere_box",
     "sphere_conic",
     "sphere_coverage",
@@ -152,7 +156,7 @@ def render(
 ) -> NDArray[np.uint8]:
     """The camera frame (uint8 gray, ``size = (W, H)``): the wall, the black sphere
     of ``radius`` [m] at ``threat`` [m] in front of it, and Gaussian noise of
-    ``noise_std`` levels (with ``rng``)."""
+    ``noise_std`` levels (with ``rng``, see :func:`gaussian_noise`)."""
     import cv2
 
     W, H = (int(v) for v in size)
@@ -181,9 +185,63 @@ def render(
         cover = _coverage_in(camera, threat, radius, box)
         image[box] = image[box] * (1.0 - cover) + threat_level * cover
     if noise_std > 0:
-        gen = rng if rng is not None else np.random.default_rng()
-        image = image + gen.normal(0.0, noise_std, image.shape)
+        # Noise on the exact image, then one rounding: as a sensor quantises.
+        image += gaussian_noise(image.shape, noise_std, rng)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+def gaussian_noise(
+    shape, std: float, rng: np.random.Generator | None = None
+) -> NDArray[np.float32]:
+    """I.i.d. Gaussian samples of mean 0 and standard deviation ``std`` (float32,
+    ``shape``), drawn by OpenCV's ``cv2.randn`` with its generator seeded from
+    ``rng`` (one draw of ``rng`` per call): the same ``rng`` state gives the same
+    noise. A 256² frame's noise costs a quarter of NumPy's ``standard_normal``.
+
+    OpenCV's generator is per thread, so threads do not share a stream; its seed
+    is set on every call (code of the caller's thread that relies on
+    ``cv2.theRNG`` sees it changed).
+    """
+    import cv2
+
+    if not isinstance(shape, (tuple, list)):
+        raise InputError(f"shape must be a tuple of sizes, got {shape!r}")
+    shape = tuple(as_int("each size of shape", v) for v in shape)
+    std = as_in_range("the noise's std", std, 0.0, math.inf, InputError, " levels")
+    gen = _generator(rng)
+    # One flat channel: OpenCV reads a trailing axis of ≤ 4 as channels and a scalar
+    # std as (std, 0, 0, 0), which would leave all but the first channel clean.
+    out = np.empty(math.prod(shape), np.float32)
+    cv2.setRNGSeed(int(gen.integers(0, 2**31 - 1)))
+    if out.size:
+        cv2.randn(out, 0.0, std)
+    return out.reshape(shape)
+
+
+def sensor_noise(
+    frame: NDArray[np.uint8], std: float, rng: np.random.Generator | None = None
+) -> NDArray[np.uint8]:
+    """``frame`` (uint8) plus :func:`gaussian_noise` of ``std`` levels, rounded to
+    the nearest level and saturated to 0–255 (uint8, a new array); ``frame``
+    itself when ``std`` is 0."""
+    import cv2
+
+    if not (isinstance(frame, np.ndarray) and frame.dtype == np.uint8):
+        kind = frame.dtype if isinstance(frame, np.ndarray) else type(frame).__name__
+        raise InputError(f"the frame must be a uint8 array, got {kind}")
+    std = as_in_range("the noise's std", std, 0.0, math.inf, InputError, " levels")
+    _generator(rng)
+    if std == 0.0 or frame.size == 0:
+        return frame
+    return cv2.add(frame, gaussian_noise(frame.shape, std, rng), dtype=cv2.CV_8U)
+
+
+def _generator(rng) -> np.random.Generator:
+    if rng is None:
+        return np.random.default_rng()
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(f"rng must be a numpy.random.Generator or None, got {type(rng).__name__}")
+    return rng
 
 
 #: Texture area (in texture pixels) above which one image pixel is supersampled:

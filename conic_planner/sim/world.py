@@ -168,20 +168,30 @@ def _skyline(distance: float, focal_px: float, rng) -> Background:
 
 
 def _random(distance: float, focal_px: float, rng) -> Background:
-    """Seeded bright ellipses and polygons on a dark wall."""
+    """Seeded bright ellipses (8–15) and convex polygons (3–7) on a dark wall (level
+    25), each shape 8–40 texels in radius about a uniformly drawn centre: about a
+    third of the wall is bright, and any point of it (the threat's start among
+    them) is bright with about that probability."""
     import cv2
 
     H = W = 256
     texture = np.full((H, W), 25, np.uint8)
-    for _ in range(int(rng.integers(3, 7))):
+    for _ in range(int(rng.integers(8, 16))):
         center = (int(rng.integers(20, W - 20)), int(rng.integers(20, H - 20)))
         axes = (int(rng.integers(8, 40)), int(rng.integers(8, 40)))
         level = int(rng.integers(170, 256))
         cv2.ellipse(
             texture, center, axes, float(rng.uniform(0, 180)), 0, 360, level, -1, cv2.LINE_AA
         )
-    for _ in range(int(rng.integers(1, 4))):
-        pts = rng.integers(10, W - 10, (int(rng.integers(3, 7)), 2)).astype(np.int32)
+    for _ in range(int(rng.integers(3, 8))):
+        # The hull of 3–7 points at radii 8–40 texels about the centre (points drawn
+        # over the whole wall made hulls that nearly always covered its middle).
+        center = rng.integers(20, W - 20, 2)
+        n = int(rng.integers(3, 7))
+        angle = rng.uniform(0.0, 2.0 * np.pi, n)
+        radius = rng.uniform(8.0, 40.0, n)
+        pts = center + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        pts = np.clip(np.rint(pts), 0, W - 1).astype(np.int32)
         cv2.fillPoly(texture, [cv2.convexHull(pts)], int(rng.integers(170, 256)), cv2.LINE_AA)
     return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
 
