@@ -331,3 +331,63 @@ def test_bad_options():
         detect_ellipses(img, color_order="hsv")
     with pytest.raises(InputError, match="window must be an odd whole number"):
         clutter_penalized_intensity(img.astype(np.float32), window=4)
+
+
+def _edge_midpoints(region):
+    """Independently, by loops: the midpoints between each pixel outside the region
+    (or outside the array) and each of its 8 neighbours inside it."""
+    H, W = region.shape
+    pts = set()
+    for j in range(-1, H + 1):
+        for i in range(-1, W + 1):
+            if 0 <= j < H and 0 <= i < W and region[j, i]:
+                continue
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    jj, ii = j + dj, i + di
+                    if (dj or di) and 0 <= jj < H and 0 <= ii < W and region[jj, ii]:
+                        pts.add((i + 0.5 * di, j + 0.5 * dj))
+    return np.array(sorted(pts))
+
+
+def test_inscribed_search_against_an_exhaustive_one():
+    # The inscribed search (distance transform, 50 candidates, pattern search) on
+    # random convex and notched polygons, against an exhaustive search of the same
+    # criterion (the largest ellipse whose interior holds no edge midpoint, centred
+    # on a region pixel) over a coarse grid: ~400 centres × 12 orientations × 6
+    # aspects. Its edge points are the independent loops' set, each point once.
+    from conic_planner.detection.inscribed import _edge_points, inscribed_ellipse
+
+    rng = np.random.default_rng(3)
+    ratios = []
+    for k in range(8):
+        img = np.zeros((64, 64), np.uint8)
+        c = rng.integers(20, 44, 2)
+        n = int(rng.integers(3, 8))
+        angle, radius = rng.uniform(0, 2 * np.pi, n), rng.uniform(10, 30, n)
+        pts = c + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        cv2.fillPoly(img, [cv2.convexHull(np.clip(np.rint(pts), 0, 63).astype(np.int32))], 1)
+        if k % 3 == 0:
+            img[c[1] - 2 : c[1] + 2, : c[0]] = 0  # a notch to the centre: not convex
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
+        region = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        edge = _edge_midpoints(region)
+        got = _edge_points(region)
+        assert len(got) == len(edge)  # each midpoint once
+        np.testing.assert_array_equal(got[np.lexsort((got[:, 1], got[:, 0]))], edge)
+        js, is_ = np.nonzero(region)
+        sel = np.arange(len(js))[:: max(1, len(js) // 400)]
+        dx, dy = edge[None, :, 0] - is_[sel, None], edge[None, :, 1] - js[sel, None]
+        best = 0.0
+        for th in np.linspace(0, np.pi, 12, endpoint=False):
+            u, v = np.cos(th) * dx - np.sin(th) * dy, np.sin(th) * dx + np.cos(th) * dy
+            for rho in np.linspace(0, 0.5 * np.log(16), 6):
+                t2 = (u * u * np.exp(-2 * rho) + v * v * np.exp(2 * rho)).min(axis=1)
+                best = max(best, float(t2.max()))  # a·b = t² at the best centre
+        e, passed = inscribed_ellipse(region, 0.99, 1.0)
+        assert passed >= 0.99
+        ratios.append(e.area / (np.pi * best))
+    # A local search: as good as the grid or better on most shapes (it is not
+    # confined to the grid), and never far below it on any (0.87 the worst seen).
+    assert np.median(ratios) >= 0.98
+    assert min(ratios) >= 0.8

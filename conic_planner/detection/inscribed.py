@@ -72,8 +72,16 @@ def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
         oj, oi = np.nonzero(pair)
         xs.append(oi + (xs0 - 1.0 + 0.5 * di))
         ys.append(oj + (ys0 - 1.0 + 0.5 * dj))
-    # Duplicates are harmless: only the minimum counts.
-    return np.column_stack([np.concatenate(xs), np.concatenate(ys)])
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    # A diagonal neighbour's midpoint is often another pixel's too (a straight edge
+    # makes a third of them twice): keep each once, so that every evaluation of the
+    # search is over fewer points (the minimum over them is the same). The points
+    # lie on the half-pixel grid, so 2x and 2y are exact integers.
+    key = np.rint(2.0 * x).astype(np.int64) + 2
+    key *= 2 * h + 4
+    key += np.rint(2.0 * y).astype(np.int64) + 2
+    _, first = np.unique(key, return_index=True)
+    return np.column_stack([x[first], y[first]])
 
 
 def inscribed_ellipse(
