@@ -79,7 +79,10 @@ def _covariance(name: str, value: ArrayLike, dim: int) -> NDArray[np.float64]:
     arr = as_points(name, value, dim)
     if arr.shape != (dim, dim):
         raise InputError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
-    if not np.allclose(arr, arr.T, rtol=1e-9, atol=1e-12 * float(np.abs(arr).max() or 1.0)):
+    # np.allclose(arr, arr.T, rtol=1e-9, atol=1e-12 max|arr|), in fewer calls.
+    mag = np.abs(arr)
+    atol = 1e-12 * (float(mag.max()) or 1.0)
+    if not bool(np.all(np.abs(arr - arr.T) <= atol + 1e-9 * mag.T)):
         raise InputError(f"{name} must be symmetric")
     try:
         np.linalg.cholesky(arr)
@@ -170,8 +173,13 @@ class ThreatFilter:
 
     def process_noise(self, dt: float) -> NDArray[np.float64]:
         """``Q`` of the white-noise acceleration model for a step of ``dt`` [s]."""
-        q = self.accel_std**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-        return np.kron(q, np.eye(3))
+        a2 = self.accel_std**2
+        Q = np.zeros((6, 6))  # kron([[dt⁴/4, dt³/2], [dt³/2, dt²]] σa², I₃)
+        i = np.arange(3)
+        Q[i, i] = a2 * (dt**4 / 4)
+        Q[i, i + 3] = Q[i + 3, i] = a2 * (dt**3 / 2)
+        Q[i + 3, i + 3] = a2 * dt**2
+        return Q
 
     def predict(self, dt: float) -> None:
         """Propagate the state by ``dt`` [s] (≥ 0, irregular steps and 0 allowed):
