@@ -7,8 +7,11 @@ scenarios (random walls, threat starts and velocities). Per policy it prints
 ``good_fraction_after(3 s)`` (mean and worst), contrast, detection rate, path
 length and the policy's planning time (p99); and the time of one loop step.
 
-Targets (issue #9): ``cone`` ≥ 0.95 after 3 s on every preset under constant
-motion and ≥ 0.85 under random and weave; on the random scenarios on average
+Each preset, motion and policy runs with ``--preset-seeds`` seeds (sensor noise and
+the random motions' draws), and the tables give the mean and the worst.
+
+Targets (issue #9): ``cone`` ≥ 0.95 after 3 s (the mean over the seeds) on every
+preset under constant motion and ≥ 0.85 under random and weave; on the random scenarios on average
 ≥ 0.5 above ``follow``; the limits and the stand-off held at every step of every
 run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
 starts on dark background; one step ≤ 3 ms median. Misses are named.
@@ -167,6 +170,9 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=150)
     parser.add_argument("--seeds", type=int, default=20, help="issue #11's tables (≥ 20)")
     parser.add_argument(
+        "--preset-seeds", type=int, default=5, help="seeds of each preset run (1, 2, …)"
+    )
+    parser.add_argument(
         "--sections",
         default="presets,options,random,teams,faults",
         help="comma-separated: presets, options, random, teams, faults",
@@ -180,8 +186,12 @@ def main() -> int:
     presets = [p for p in PRESETS if p != "random"]
     policies = ("hover", "follow", "cone", "cone-horizon")
     step_ms, limits_ok = [], True
+    seeds = range(1, args.preset_seeds + 1)
     if "presets" in sections:
-        print(f"Presets, {args.steps} steps of 0.1 s; good background after 3 s per policy:")
+        print(
+            f"Presets, {args.steps} steps of 0.1 s, seeds 1–{args.preset_seeds}; good background "
+            "after 3 s per policy, mean (worst) over the seeds:"
+        )
         print(
             f"  {'preset':<10}{'motion':<10}"
             + "".join(f"{p:>14}" for p in policies)
@@ -191,50 +201,70 @@ def main() -> int:
             for motion in ("constant", "random", "weave"):
                 cells, det = [], {}
                 for policy in policies:
-                    r = simulate(
-                        SimConfig(
-                            scenario=preset, motion=motion, policy=policy, steps=args.steps, seed=1
-                        )
-                    )
-                    limits_ok &= check_limits(r)
-                    m = r.metrics
-                    cells.append(m.good_fraction_after(3))
-                    det[policy] = (m.detection_rate, r.log[0]["good"])
-                    if policy == "cone":
-                        step_ms.append(
-                            (
-                                m.render_ms_median,
-                                m.detect_ms_median,
-                                m.filter_ms_median,
-                                m.plan_ms_median,
-                                m.step_ms_median,
+                    good, rates, start_good = [], [], False
+                    for seed in seeds:
+                        r = simulate(
+                            SimConfig(
+                                scenario=preset,
+                                motion=motion,
+                                policy=policy,
+                                steps=args.steps,
+                                seed=seed,
                             )
                         )
-                        target = 0.95 if motion == "constant" else 0.85
-                        if m.good_fraction_after(3) < target:
-                            got = m.good_fraction_after(3)
-                            MISSED.append(f"cone on {preset}/{motion}: {got:.2f} < {target}")
+                        limits_ok &= check_limits(r)
+                        m = r.metrics
+                        good.append(m.good_fraction_after(3))
+                        rates.append(m.detection_rate)
+                        start_good |= bool(r.log[0]["good"])
+                        if policy == "cone":
+                            step_ms.append(
+                                (
+                                    m.render_ms_median,
+                                    m.detect_ms_median,
+                                    m.filter_ms_median,
+                                    m.plan_ms_median,
+                                    m.step_ms_median,
+                                )
+                            )
+                    cells.append((float(np.mean(good)), float(np.min(good))))
+                    det[policy] = (float(np.mean(rates)), start_good)
                 mark = ""
+                got = cells[policies.index("cone")][0]
+                target = 0.95 if motion == "constant" else 0.85
+                if got < target:
+                    mark += "  MISSED: cone"
+                    MISSED.append(f"cone on {preset}/{motion}: {got:.2f} < {target}")
                 if not det["follow"][1] and det["cone"][0] <= det["follow"][0]:
-                    mark = "  MISSED: detection"
+                    mark += "  MISSED: detection"
                     MISSED.append(f"detection cone ≤ follow on {preset}/{motion}")
                 print(
                     f"  {preset:<10}{motion:<10}"
-                    + "".join(f"{c:14.2f}" for c in cells)
+                    + "".join(f"{m:8.2f} ({w:.2f})" for m, w in cells)
                     + f"   {det['cone'][0]:.2f} / {det['follow'][0]:.2f}{mark}"
                 )
     if "options" in sections:
-        print("\nIssue #10's options, policy cone, good background after 3 s:")
+        print(
+            "\nIssue #10's options, policy cone, good background after 3 s, mean (worst) over "
+            f"seeds 1–{args.preset_seeds}:"
+        )
         print(f"  {'preset':<10}{'motion':<10}" + "".join(f"{v:>14}" for v in VARIANTS))
         for preset in presets:
             for motion in ("constant", "random", "weave"):
                 cells = []
                 for options in VARIANTS.values():
-                    config = SimConfig(scenario=preset, motion=motion, steps=args.steps, seed=1)
-                    r = simulate(replace(config, **options))
-                    limits_ok &= check_limits(r)
-                    cells.append(r.metrics.good_fraction_after(3))
-                print(f"  {preset:<10}{motion:<10}" + "".join(f"{c:14.2f}" for c in cells))
+                    good = []
+                    for seed in seeds:
+                        config = SimConfig(
+                            scenario=preset, motion=motion, steps=args.steps, seed=seed
+                        )
+                        r = simulate(replace(config, **options))
+                        limits_ok &= check_limits(r)
+                        good.append(r.metrics.good_fraction_after(3))
+                    cells.append((float(np.mean(good)), float(np.min(good))))
+                print(
+                    f"  {preset:<10}{motion:<10}" + "".join(f"{m:8.2f} ({w:.2f})" for m, w in cells)
+                )
     if "random" in sections:
         rng = np.random.default_rng(7)
         table = {p: [] for p in ("hover", "follow", "cone", *list(VARIANTS)[1:])}
