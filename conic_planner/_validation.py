@@ -180,3 +180,17 @@ def as_choice(name: str, value: Any, choices: tuple, error: type[InputError] = I
     if not isinstance(value, str) or value not in choices:
         raise error(f"{name} must be one of {choices}, got {value!r}")
     return value
+
+
+def as_generator(name: str, value: Any, allow_none: bool = False):
+    """Return ``value`` if it is a :class:`numpy.random.Generator` (or None, when
+    allowed: then a fresh unseeded one), or raise."""
+    if value is None and allow_none:
+        return np.random.default_rng()
+    if not isinstance(value, np.random.Generator):
+        raise InputError(
+            f"{name} must be a numpy.random.Generator (np.random.default_rng(seed))"
+            + (" or None" if allow_none else "")
+            + f", got {type(value).__name__}"
+        )
+    return value

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import as_in_range, as_int, as_vector
+from ._validation import as_generator, as_in_range, as_int, as_vector
 from .camera import Camera
 from .ellipse import Ellipse
 from .exceptions import InputError
@@ -72,12 +72,7 @@ class Scenario:
 
 
 def _rng(rng) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise InputError(
-            "rng must be a numpy.random.Generator (np.random.default_rng(seed)), got "
-            f"{type(rng).__name__}"
-        )
-    return rng
+    return as_generator("rng", rng)
 
 
 def random_rotation(rng: np.random.Generator) -> NDArray[np.float64]:

@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import as_in_range, as_int
+from .._validation import as_generator, as_in_range, as_int
 from ..camera import Camera
 from ..exceptions import InputError
 from .world import Background
@@ -208,7 +208,7 @@ def gaussian_noise(
         raise InputError(f"shape must be a tuple of sizes, got {shape!r}")
     shape = tuple(as_int("each size of shape", v) for v in shape)
     std = as_in_range("the noise's std", std, 0.0, math.inf, InputError, " levels")
-    gen = _generator(rng)
+    gen = as_generator("rng", rng, allow_none=True)
     # One flat channel: OpenCV reads a trailing axis of ≤ 4 as channels and a scalar
     # std as (std, 0, 0, 0), which would leave all but the first channel clean.
     out = np.empty(math.prod(shape), np.float32)
@@ -230,18 +230,11 @@ def sensor_noise(
         kind = frame.dtype if isinstance(frame, np.ndarray) else type(frame).__name__
         raise InputError(f"the frame must be a uint8 array, got {kind}")
     std = as_in_range("the noise's std", std, 0.0, math.inf, InputError, " levels")
-    _generator(rng)
+    if rng is not None:
+        as_generator("rng", rng)
     if std == 0.0 or frame.size == 0:
         return frame
     return cv2.add(frame, gaussian_noise(frame.shape, std, rng), dtype=cv2.CV_8U)
-
-
-def _generator(rng) -> np.random.Generator:
-    if rng is None:
-        return np.random.default_rng()
-    if not isinstance(rng, np.random.Generator):
-        raise InputError(f"rng must be a numpy.random.Generator or None, got {type(rng).__name__}")
-    return rng
 
 
 #: Texture area (in texture pixels) above which one image pixel is supersampled:
