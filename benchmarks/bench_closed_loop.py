@@ -16,10 +16,12 @@ preset under constant motion and ≥ 0.85 under random and weave; on the random 
 run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
 starts on dark background; one step ≤ 3 ms median. Misses are named.
 
-Issue #10's options in the loop: the ``cone`` policy again with
-``robustness="cross_section"``, with cones robust to the filter's predicted
-covariance (``robust_cones``, 95 %), and with both, on every preset and motion and
-on the random scenarios, so that the tables show whether each helps (no target).
+``cone`` is the loop's default: cones robust to the filter's predicted covariance
+(``robust_cones``, 95 %). Issue #10's options in the loop: the ``cone`` policy
+again with the paper's nominal cones (``cone/nominal``), with
+``robustness="cross_section"`` on nominal cones (``cone/cross``), and with both
+(``cone/both``), on every preset and motion and on the random scenarios, so that
+the tables show what each does (no target).
 
 Issue #11 (``--sections teams,faults``): per preset, ``cone`` ×1, ``cone`` ×2 and
 ``team`` ×2 under ``constant`` and ``evasive`` motion, ``covered_fraction`` after
@@ -47,9 +49,9 @@ MISSED: list[str] = []
 #: The cone policy under issue #10's options (SimConfig fields).
 VARIANTS = {
     "cone": {},
-    "cone/cross": {"robustness": "cross_section"},
-    "cone/robust": {"robust_cones": True},
-    "cone/both": {"robustness": "cross_section", "robust_cones": True},
+    "cone/nominal": {"robust_cones": False},
+    "cone/cross": {"robustness": "cross_section", "robust_cones": False},
+    "cone/both": {"robustness": "cross_section"},
 }
 
 

@@ -625,7 +625,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--robustness", choices=("axial", "cross_section"), default="axial", help="cone policies"
     )
     sim.add_argument(
-        "--robust-cones", action="store_true", help="cones robust to the filter's covariance"
+        "--robust-cones",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="cones robust to the filter's covariance (default); --no-robust-cones: nominal",
     )
     sim.add_argument("--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4")
     sim.add_argument("--noise", type=float, default=4.0, help="sensor noise [gray levels]")

@@ -203,3 +203,28 @@ def test_region_ranges_give_each_cone_its_own_depth():
     policy = Recording(8.0, 4.0, 0.1, region_ranges=True)
     simulate(SimConfig(scenario="scene-b", steps=30, region_ranges=True), policy=policy)
     assert ranges and any(len(set(r)) > 1 for r in ranges)  # the regions' planes differ
+
+
+def test_robust_cones_keep_the_frames_background_range():
+    """Robust cones (the loop's default) are planned on the frame's own λ: the range
+    to the wall along the optical axis, not the planner's construction-time one (a
+    robust plan once dropped the frame's λ with its covariance)."""
+    from conic_planner.sim.policies import ConePolicy
+
+    seen = []
+
+    class Recording(ConePolicy):
+        def plan_all(self, obs):
+            result = super().plan_all(obs)
+            if result is not None:
+                seen.append((obs.background_range, [c.cone.background_range for c in result.cones]))
+                assert all(c.robust_margin is not None for c in result.cones if c.found)
+            return result
+
+    policy = Recording(8.0, 4.0, 0.1)
+    assert policy.confidence == 0.95
+    simulate(SimConfig(scenario="scene-b", steps=30), policy=policy)
+    # The wall is at Z = 1000 m: λ is 1000 m only while the camera looks along +Z.
+    assert any(lam != pytest.approx(1000.0) for lam, _ in seen)
+    for lam, ranges in seen:
+        assert ranges == pytest.approx([lam] * len(ranges))

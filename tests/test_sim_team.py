@@ -80,12 +80,16 @@ def test_evasive_motion_is_seeded_and_beats_a_single_host():
     hover = replace(base, policy="hover")
     evaded = simulate(replace(hover, motion="evasive")).metrics.good_fraction
     assert evaded < simulate(hover).metrics.good_fraction
-    # Against the cone policy, on average over seeds (one run's good fraction moves
-    # with the sensor noise's draw by up to ±0.2 here).
+    # Against the nominal cones' host, whose plans sit at their region's rim, on
+    # average over seeds (one run's good fraction moves with the sensor noise's draw
+    # by up to ±0.2 here). (Against robust cones, the default, it finds no darker
+    # heading within its turn rate and look-ahead: both motions give 0.86-0.88.)
+    nominal = replace(base, robust_cones=False)
     evasive, constant = [], []
     for seed in range(4):
-        evasive.append(simulate(replace(base, motion="evasive", seed=seed)).metrics.good_fraction)
-        constant.append(simulate(replace(base, seed=seed)).metrics.good_fraction)
+        run = replace(nominal, seed=seed)
+        evasive.append(simulate(replace(run, motion="evasive")).metrics.good_fraction)
+        constant.append(simulate(run).metrics.good_fraction)
     assert np.mean(evasive) < np.mean(constant)
 
 

@@ -140,7 +140,12 @@ class SimConfig:
         flight_cost: ``(lateral, climb, descend)`` of the cone policies' proximity
             term (world −Y up), or None for eq. (9).
         robust_cones: Whether the cone policies plan cones robust to the filter's
-            predicted covariance of X̂t (``threat_covariance``), at ``confidence``.
+            predicted covariance of X̂t (``threat_covariance`` of
+            :meth:`~conic_planner.Planner.plan`), at ``confidence``; default True.
+            False flies the paper's nominal cones, whose optimum lies on the
+            cone's surface (proximity pulls to the nearest point), where the
+            filter's lag, λ and the wall's tilt leave the threat just off its
+            region (README, "Closed loop").
         mask_threat: Whether detection sees the frame with the threat's disc filled
             from its surroundings (:func:`fill_threat`), so that the threat does
             not carve a hole in the region behind it. The metrics always use the
@@ -181,7 +186,7 @@ class SimConfig:
     min_standoff: float = 5.0
     robustness: str = "axial"
     flight_cost: tuple[float, float, float] | None = None
-    robust_cones: bool = False
+    robust_cones: bool = True
     confidence: float = 0.95
     mask_threat: bool = True
     hosts: int = 1

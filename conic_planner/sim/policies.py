@@ -135,9 +135,12 @@ class ConePolicy(_Tracker):
     ``min_standoff`` away.
 
     ``robustness`` and ``flight_cost`` are the planner's options
-    (:class:`~conic_planner.Planner`); with ``confidence`` set (e.g. 0.95) every
-    plan is robust to the filter's predicted covariance of X̂t at that confidence
-    (``threat_covariance`` of :meth:`Planner.plan`); with ``region_ranges`` each
+    (:class:`~conic_planner.Planner`); with ``confidence`` set (0.95 by default)
+    every plan is robust to the filter's predicted covariance of X̂t at that
+    confidence (``threat_covariance`` of :meth:`Planner.plan`); None plans the
+    paper's nominal cones, whose optimum lies on the cone's surface, where a small
+    error of the model (the filter's lag, λ, the wall's tilt) leaves the threat
+    just off its region. With ``region_ranges`` each
     region's λ_i is its median depth in the observation's depth image
     (``background_ranges``), where the camera, tilted to the threat, sees the wall
     nearer on one side than on the other.
@@ -158,7 +161,7 @@ class ConePolicy(_Tracker):
         standoff_margin: float = 2.0,
         robustness: str = "axial",
         flight_cost=None,
-        confidence: float | None = None,
+        confidence: float | None = 0.95,
         region_ranges: bool = False,
     ):
         super().__init__(max_speed, max_accel, dt)
@@ -201,11 +204,10 @@ class ConePolicy(_Tracker):
             robust = {"background_ranges": obs.depth}
         if self.confidence is not None and obs.predicted_covariance is not None:
             # ΔT ahead: the apex of plan(), and the first step of plan_horizon
-            # (applied to every step of the horizon).
-            robust = {
-                "threat_covariance": obs.predicted_covariance(self.prediction),
-                "confidence": self.confidence,
-            }
+            # (applied to every step of the horizon). The frame's λ (or the
+            # regions' own) still applies.
+            robust["threat_covariance"] = obs.predicted_covariance(self.prediction)
+            robust["confidence"] = self.confidence
         try:
             if self.horizon_steps is None:
                 result = self.planner.plan(
