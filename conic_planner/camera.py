@@ -208,6 +208,8 @@ class Camera:
         Raises:
             GeometryError: if ``target`` is at the camera's position, or straight
                 along ``up`` (the roll is then undefined).
+            CameraError: for a ``position`` that is not three finite numbers of
+                magnitude ≤ 10⁷ m.
         """
         from .exceptions import GeometryError
 

@@ -196,7 +196,7 @@ def gaussian_noise(
     """I.i.d. Gaussian samples of mean 0 and standard deviation ``std`` (float32,
     ``shape``), drawn by OpenCV's ``cv2.randn`` with its generator seeded from
     ``rng`` (one draw of ``rng`` per call): the same ``rng`` state gives the same
-    noise. A 256² frame's noise costs a quarter of NumPy's ``standard_normal``.
+    noise, at a fraction of the cost of NumPy's ``standard_normal`` for a frame.
 
     OpenCV's generator is per thread, so threads do not share a stream; its seed
     is set on every call (code of the caller's thread that relies on
