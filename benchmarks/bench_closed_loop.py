@@ -17,8 +17,10 @@ run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow
 starts on dark background; one step ≤ 3 ms median. Misses are named.
 
 ``cone`` is the loop's default: cones robust to the filter's predicted covariance
-(``robust_cones``, 95 %). Issue #10's options in the loop: the ``cone`` policy
-again with the paper's nominal cones (``cone/nominal``), with
+(``robust_cones``, 95 %), each plan's background point held behind the filter's
+latest estimate every step (``anchor="estimate"``). The ``cone`` policy again
+following each plan's reference as planned (``cone/plan``); issue #10's options
+in the loop: with the paper's nominal cones (``cone/nominal``), with
 ``robustness="cross_section"`` on nominal cones (``cone/cross``), and with both
 (``cone/both``), on every preset and motion and on the random scenarios, so that
 the tables show what each does (no target).
@@ -49,6 +51,7 @@ MISSED: list[str] = []
 #: The cone policy under issue #10's options (SimConfig fields).
 VARIANTS = {
     "cone": {},
+    "cone/plan": {"anchor": "plan"},
     "cone/nominal": {"robust_cones": False},
     "cone/cross": {"robustness": "cross_section", "robust_cones": False},
     "cone/both": {"robustness": "cross_section"},

@@ -373,6 +373,7 @@ def _simulate(args: argparse.Namespace) -> int:
             faults=args.faults,
             robustness=args.robustness,
             robust_cones=args.robust_cones,
+            anchor=args.anchor,
         ).validated()
         if args.out is not None:
             out = Path(args.out)
@@ -629,6 +630,13 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="cones robust to the filter's covariance (default); --no-robust-cones: nominal",
+    )
+    sim.add_argument(
+        "--anchor",
+        default="estimate",
+        metavar="{estimate,plan}",
+        help="between re-plans hold the plan's background point behind the latest threat "
+        "estimate (default), or follow the plan as planned",
     )
     sim.add_argument("--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4")
     sim.add_argument("--noise", type=float, default=4.0, help="sensor noise [gray levels]")

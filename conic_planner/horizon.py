@@ -163,14 +163,18 @@ def _times(times) -> NDArray[np.float64]:
 
 def _cone_reference(cone, position, threat, velocity, t):
     """Eq. (7)'s coordinates (u*, v*) of ``position`` in ``cone`` kept while the apex
-    moves as ``Xt + t vt``: ``r(t) = X̂t(t) + v*(X_ell(u*) − X̂t(t))``,
-    ``ṙ = (1 − v*) vt``."""
+    moves as ``Xt + t vt`` (:func:`_held_reference`)."""
     u, v = cone.coordinates(position)
-    x_ell = cone.center + cone.directrix @ u
-    apex = threat[None, :] + t[:, None] * velocity[None, :]
-    pos = apex + v * (x_ell[None, :] - apex)
-    vel = np.broadcast_to((1.0 - v) * velocity, pos.shape).copy()
-    return pos, vel
+    return _held_reference(cone.center + cone.directrix @ u, float(v), threat, velocity, t)
+
+
+def _held_reference(x_ell, v, threat, velocity, t):
+    """``r(t) = X̂t(t) + v (x_ell − X̂t(t))`` with ``X̂t(t) = threat + t velocity``, and
+    ``ṙ = (1 − v) velocity`` (n, 3 each): the background point ``x_ell`` held
+    behind a threat moving at constant velocity (trusted arrays)."""
+    pos = threat[None, :] + t[:, None] * velocity[None, :]
+    pos += v * (x_ell[None, :] - pos)
+    return pos, np.broadcast_to((1.0 - v) * velocity, pos.shape).copy()
 
 
 # -- the standard form ------------------------------------------------------------------

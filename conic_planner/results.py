@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,24 +111,60 @@ class ConePlan:
             text += "; §III.E axis point, no solver involved"
         return text
 
-    def reference(self, times) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def reference(
+        self, times, threat=None, threat_velocity=None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(positions, velocities)`` (n, 3): the plan as a moving reference at
-        ``times`` [s from the moment of planning].
+        ``times`` [s].
 
         The plan's cone coordinates (u*, v*) of eq. (7) are kept while the apex
-        moves with the threat: ``r(t) = X̂t(t) + v*(X_ell(u*) − X̂t(t))`` with
-        ``X̂t(t) = Xt + t vt``, and ``ṙ = (1 − v*) vt`` (the background point
-        ``X_ell`` does not move). At ``t = ΔT`` it is the planned position; the
-        threat then stays in front of the same background point.
+        moves with the threat: ``r(t) = X̂t(t) + v*(X_ell(u*) − X̂t(t))``, and
+        ``ṙ = (1 − v*) vt``; the background point ``X_ell(u*)``
+        (:attr:`background_point`) does not move, so the threat stays in front of
+        it.
+
+        Without ``threat``, ``times`` count from the moment of planning and
+        ``X̂t(t) = Xt + t vt`` with the plan's own Xt and vt: at ``t = ΔT`` it is
+        the planned position.
+
+        With ``threat`` and ``threat_velocity`` (a newer estimate of the threat's
+        position [m] and velocity [m/s], e.g. the filter's at this step), the apex
+        is re-anchored on it: ``X̂t(t) = threat + t · threat_velocity``, ``times``
+        counting from that estimate. This is the control law that holds the plan's
+        perspective between re-plans: the host answers a turn of the threat at
+        once, not at the next plan.
         """
-        from .exceptions import InputError
-        from .horizon import _cone_reference, _times
+        from ._validation import MAX_COORDINATE, as_vector
+        from .horizon import _held_reference, _times
 
         if not self.found or self.threat is None:
             raise InputError(f"this cone has no plan to follow (status {self.status!r})")
-        return _cone_reference(
-            self.cone, self.position, self.threat, self.threat_velocity, _times(times)
-        )
+        t = _times(times)
+        if threat is None and threat_velocity is None:
+            apex, velocity = self.threat, self.threat_velocity
+        elif threat is None or threat_velocity is None:
+            raise InputError(
+                "give both threat and threat_velocity (a newer estimate of the threat), "
+                "or neither (the plan's own)"
+            )
+        else:
+            apex = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
+            velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, 1e4)
+        return _held_reference(*self._coordinates, apex, velocity, t)
+
+    @property
+    def background_point(self) -> NDArray[np.float64]:
+        """``X_ell(u*)`` [m]: the point of the background plane (eq. (6)) in front of
+        which the plan puts the predicted threat, seen from :attr:`position`."""
+        if not self.found:
+            raise InputError(f"this cone has no plan (status {self.status!r})")
+        return self._coordinates[0].copy()
+
+    @cached_property
+    def _coordinates(self) -> tuple[NDArray[np.float64], float]:
+        """``(X_ell(u*), v*)`` of :attr:`position` in its cone, eq. (7)."""
+        u, v = self.cone.coordinates(self.position)
+        return self.cone.center + self.cone.directrix @ u, float(v)
 
     @property
     def verified(self) -> bool:

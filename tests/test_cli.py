@@ -244,10 +244,26 @@ def test_simulate_writes_its_outputs_and_refuses_bad_input(tmp_path, capsys):
         ["--dt", "0"],
         ["--host", "1,2"],
         ["--background", str(tmp_path / "missing.png")],
+        ["--anchor", "threat"],
     ):
         assert main(["simulate", "--steps", "3", "--quiet", *bad]) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("anchor", ["estimate", "plan"])
+def test_simulate_anchor_reaches_the_policy(anchor, capsys):
+    """--anchor flies the same run as SimConfig(anchor=...) in the API."""
+    import json
+
+    from conic_planner.sim import SimConfig, simulate
+
+    args = ["simulate", "--scenario", "scene-c", "--motion", "weave", "--steps", "30"]
+    assert main([*args, "--anchor", anchor, "--quiet", "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    api = simulate(SimConfig(scenario="scene-c", motion="weave", steps=30, anchor=anchor))
+    assert metrics["path_length"] == pytest.approx(api.metrics.path_length, rel=1e-12)
+    assert metrics["good_fraction"] == api.metrics.good_fraction
 
 
 def test_sweep_writes_a_csv_of_metrics(tmp_path, capsys):

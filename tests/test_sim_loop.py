@@ -119,6 +119,7 @@ def test_a_dark_wall_is_reported_not_raised():
         ("flight_cost", (1, -1, 1), r"FlightCost.climb must lie in"),
         ("robust_cones", "yes", r"config.robust_cones must be True or False"),
         ("confidence", 1.0, r"config.confidence must lie in"),
+        ("anchor", "threat", r"config.anchor must be one of \('estimate', 'plan'\)"),
     ],
 )
 def test_bad_configs_name_the_field(field, value, match):
@@ -228,3 +229,60 @@ def test_robust_cones_keep_the_frames_background_range():
     assert any(lam != pytest.approx(1000.0) for lam, _ in seen)
     for lam, ranges in seen:
         assert ranges == pytest.approx([lam] * len(ranges))
+
+
+@pytest.mark.parametrize("anchor", ["estimate", "plan"])
+def test_cone_policy_tracks_its_plan_as_anchored(anchor):
+    """What the MPC is given between re-plans. ``anchor="estimate"``: the line of
+    sight from every reference point through the filter's latest estimate of the
+    threat (moved on at its velocity) meets the plan's background plane at the
+    plan's background point, itself where the line from the planned position
+    through the plan's X̂t meets it (ray casting). ``anchor="plan"``: the plan's
+    own reference, its times counted from the plan."""
+    from conic_planner.sim.policies import ConePolicy
+
+    checked = []
+
+    class Recording(ConePolicy):
+        def track(self, obs, reference):
+            plan = self.plan
+            times = obs.dt * np.arange(1, self.horizon + 1)
+            r, _ = reference(times)
+            n = plan.cone.normal
+            predicted = plan.threat + self.prediction * plan.threat_velocity
+            d = predicted - plan.position
+            bp = plan.position + (n @ (plan.background_point - plan.position)) / (n @ d) * d
+            np.testing.assert_allclose(bp, plan.background_point, rtol=1e-9, atol=1e-6)
+            if self.anchor == "plan":
+                since = obs.t - self.planned_at
+                np.testing.assert_allclose(r, plan.reference(times + since)[0], atol=1e-9)
+            else:
+                for p, t in zip(r, times, strict=True):
+                    d = obs.threat_position + t * obs.threat_velocity - p
+                    hit = p + (n @ (bp - p)) / (n @ d) * d
+                    np.testing.assert_allclose(hit, bp, rtol=1e-9, atol=1e-6)
+            checked.append(obs.t - self.planned_at)
+            return super().track(obs, reference)
+
+    policy = Recording(8.0, 4.0, 0.1, anchor=anchor)
+    simulate(SimConfig(scenario="scene-c", motion="weave", steps=25, anchor=anchor), policy=policy)
+    assert any(since > 0 for since in checked)  # steps between re-plans were checked
+
+
+def test_holding_the_background_point_behind_the_estimate_beats_following_the_plan():
+    """Under weave on Scene C the threat's acceleration (6.2 m/s² across the line of
+    sight) exceeds the host's 4 m/s², and a reference extrapolated from the velocity
+    at planning time sweeps the background point across the region: re-anchored on
+    the filter's estimate every step, the host keeps it. Seeds 1–4 gave 1.00 against
+    0.24–0.29 (100 steps); the margin asked, 0.3, is under half of that gap."""
+    good = {}
+    for anchor in ("estimate", "plan"):
+        runs = [
+            simulate(
+                SimConfig(scenario="scene-c", motion="weave", steps=100, seed=s, anchor=anchor)
+            )
+            for s in (1, 2)
+        ]
+        good[anchor] = np.mean([r.metrics.good_fraction_after(3) for r in runs])
+    assert good["estimate"] >= 0.9
+    assert good["estimate"] >= good["plan"] + 0.3

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import as_bool, as_in_range, as_int, as_positive, as_vector
+from .._validation import as_bool, as_choice, as_in_range, as_int, as_positive, as_vector
 from ..exceptions import InputError
 from .world import MOTIONS, Background, ThreatMotion, preset
 
@@ -158,6 +158,10 @@ class SimConfig:
         region_ranges: Whether the cone policies give each region its own λ_i: the
             median, inside its ellipse, of the depth image the loop renders beside
             the frame (``background_ranges`` of :meth:`Planner.plan`).
+        anchor: What the cone policies' MPC tracks between re-plans:
+            ``"estimate"`` (default) holds each plan's background point behind the
+            filter's latest estimate of the threat, every step; ``"plan"`` follows
+            the plan's reference as planned (:class:`~conic_planner.sim.ConePolicy`).
         faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
             of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
             None for none.
@@ -193,6 +197,7 @@ class SimConfig:
     separation: float = 10.0
     faults: object = None
     region_ranges: bool = False
+    anchor: str = "estimate"
 
     def validated(self) -> SimConfig:
         """The config with every field checked (an :class:`InputError` names the
@@ -228,6 +233,9 @@ class SimConfig:
         as_bool("config.robust_cones", self.robust_cones)
         as_bool("config.mask_threat", self.mask_threat)
         as_bool("config.region_ranges", self.region_ranges)
+        from .policies import ANCHORS
+
+        as_choice("config.anchor", self.anchor, ANCHORS)
         as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
         n = as_int("config.hosts", self.hosts, 1)
         if n > 8:
@@ -540,6 +548,7 @@ class Loop:
                     "flight_cost": cfg.flight_cost,
                     "confidence": cfg.confidence if cfg.robust_cones else None,
                     "region_ranges": cfg.region_ranges,
+                    "anchor": cfg.anchor,
                 }
             if cfg.policy == "team":
                 self.team = TeamPolicy(n, cfg.max_speed, cfg.max_accel, cfg.dt, **options)

@@ -15,7 +15,20 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ConePolicy", "FollowPolicy", "HoverPolicy", "Observation", "Policy", "make_policy"]
+from ..results import ConePlan
+
+__all__ = [
+    "ANCHORS",
+    "ConePolicy",
+    "FollowPolicy",
+    "HoverPolicy",
+    "Observation",
+    "Policy",
+    "make_policy",
+]
+
+#: What a cone policy's MPC tracks between re-plans (:class:`ConePolicy`).
+ANCHORS = ("estimate", "plan")
 
 
 @dataclass
@@ -144,6 +157,14 @@ class ConePolicy(_Tracker):
     region's λ_i is its median depth in the observation's depth image
     (``background_ranges``), where the camera, tilted to the threat, sees the wall
     nearer on one side than on the other.
+
+    ``anchor`` says what the MPC tracks between re-plans (:meth:`ConePlan.reference
+    <conic_planner.ConePlan.reference>`): ``"estimate"`` (default) holds the plan's
+    background point X_ell(u*) and v* of eq. (7) behind the filter's *latest*
+    estimate of the threat, every step, so the host answers a turn of the threat at
+    once (the control law that enforces the perspective); ``"plan"`` follows the
+    plan's own reference, its apex moving on at the velocity estimated when it was
+    planned. A ``cone-horizon`` plan is followed as planned either way.
     """
 
     name = "cone"
@@ -163,8 +184,12 @@ class ConePolicy(_Tracker):
         flight_cost=None,
         confidence: float | None = 0.95,
         region_ranges: bool = False,
+        anchor: str = "estimate",
     ):
+        from .._validation import as_choice
+
         super().__init__(max_speed, max_accel, dt)
+        self.anchor = as_choice("anchor", anchor, ANCHORS)
         self.confidence = confidence
         self.region_ranges = bool(region_ranges)
         self.weights = weights
@@ -252,8 +277,12 @@ class ConePolicy(_Tracker):
         if self.plan is None:
             obs.info.setdefault("reason", "no plan yet: hovering")
             return brake(obs)
+        plan = self.plan
+        if self.anchor == "estimate" and isinstance(plan, ConePlan):
+            p, v = obs.threat_position, obs.threat_velocity
+            return self.track(obs, lambda times: plan.reference(times, p, v))
         since = obs.t - self.planned_at
-        return self.track(obs, lambda times: self.plan.reference(times + since))
+        return self.track(obs, lambda times: plan.reference(times + since))
 
     def act(self, obs: Observation) -> NDArray[np.float64]:
         if self.steps % self.replan_every == 0:
