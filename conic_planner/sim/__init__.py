@@ -9,6 +9,7 @@ seeded motion models (evasive included), the camera's rendered view, the policie
 from .faults import Faults
 from .loop import LOG_COLUMNS, Loop, Metrics, SimConfig, SimResult, log_columns, simulate
 from .policies import (
+    ANCHORS,
     ConePolicy,
     FollowPolicy,
     HoverPolicy,
@@ -28,6 +29,7 @@ from .sweep import expand, run_one, sweep
 from .world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
 
 __all__ = [
+    "ANCHORS",
     "LOG_COLUMNS",
     "MOTIONS",
     "PRESETS",
