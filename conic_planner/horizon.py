@@ -164,8 +164,14 @@ def _times(times) -> NDArray[np.float64]:
 def _cone_reference(cone, position, threat, velocity, t):
     """Eq. (7)'s coordinates (u*, v*) of ``position`` in ``cone`` kept while the apex
     moves as ``Xt + t vt`` (:func:`_held_reference`)."""
+    return _held_reference(*_background_point(cone, position), threat, velocity, t)
+
+
+def _background_point(cone, position) -> tuple[NDArray[np.float64], float]:
+    """``(X_ell(u*), v*)``: eq. (7)'s coordinates of ``position`` in ``cone``, with
+    u* as the point of the background plane it puts behind the apex."""
     u, v = cone.coordinates(position)
-    return _held_reference(cone.center + cone.directrix @ u, float(v), threat, velocity, t)
+    return cone.center + cone.directrix @ u, float(v)
 
 
 def _held_reference(x_ell, v, threat, velocity, t):

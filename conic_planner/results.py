@@ -163,8 +163,9 @@ class ConePlan:
     @cached_property
     def _coordinates(self) -> tuple[NDArray[np.float64], float]:
         """``(X_ell(u*), v*)`` of :attr:`position` in its cone, eq. (7)."""
-        u, v = self.cone.coordinates(self.position)
-        return self.cone.center + self.cone.directrix @ u, float(v)
+        from .horizon import _background_point
+
+        return _background_point(self.cone, self.position)
 
     @property
     def verified(self) -> bool:
