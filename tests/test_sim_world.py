@@ -4,6 +4,7 @@ projection, and the seeded threat motions."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -116,6 +117,38 @@ def test_sphere_silhouette_matches_its_analytic_projection(seed):
     assert cover[inside].min() >= 0.45
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_pixels_whose_ray_misses_the_wall_get_the_fill(seed):
+    # A camera near the wall looking almost along it: part of the view looks away
+    # from the wall, where the homography alone would map those pixels onto the
+    # wall behind the camera, inside the (4 km) texture. By ray casting, each pixel
+    # is the texture's level (200) where its ray meets the wall ahead inside the
+    # texture and the fill (50) elsewhere; the pixels within 2 px of a change of
+    # class are anti-aliased and left out.
+    rng = np.random.default_rng(300 + seed)
+    bg = Background.from_image(np.full((400, 400), 200, np.uint8), 4000.0, (0, 0), 1000.0, 50.0)
+    position = np.array([rng.uniform(-100, 100), rng.uniform(-100, 100), 1000 - rng.uniform(5, 40)])
+    tilt = rng.uniform(-0.3, 0.3)  # the optical axis within ~17° of parallel to the wall
+    heading = rng.uniform(0, 2 * np.pi)
+    target = position + np.array([np.cos(heading), np.sin(heading), tilt])
+    cam = Camera(1.0, 200.0, 200.0, 127.5, 127.5, position=position).looking_at(target)
+    img = render(cam, bg, np.array([0.0, 0.0, -1e6]), 1.0)
+    jj, ii = np.mgrid[0:256, 0:256]
+    pixels = np.column_stack([ii.ravel(), jj.ravel()]).astype(float)
+    rays = np.linalg.solve(cam.K, np.column_stack([pixels, np.ones(len(pixels))]).T).T @ cam.R
+    with np.errstate(divide="ignore"):
+        t = (bg.distance - position[2]) / rays[:, 2]
+    hit = position + t[:, None] * rays
+    on_texture = (t > 0) & (np.abs(hit[:, 0]) < 2000) & (np.abs(hit[:, 1]) < 2000)
+    expected = np.where(on_texture, 200, 50).reshape(256, 256)
+    assert 0 < np.count_nonzero(t <= 0) < len(t)  # the view holds both
+    settled = (cv2.erode(expected.astype(np.uint8), np.ones((5, 5))) == expected) & (
+        cv2.dilate(expected.astype(np.uint8), np.ones((5, 5))) == expected
+    )
+    assert np.count_nonzero(settled) > 0.8 * settled.size
+    np.testing.assert_array_equal(img[settled], expected[settled])
+
+
 def test_the_paper_scenes_render_as_fig_5():
     for name in "ABC":
         bg = preset(f"scene-{name.lower()}")
@@ -203,6 +236,37 @@ def test_sensor_noise_rounds_and_saturates_like_numpy():
     np.testing.assert_array_equal(noisy, expected)
     assert noisy.dtype == np.uint8 and (noisy[:4] == 0).mean() > 0.4  # saturated, not wrapped
     assert sensor_noise(frame, 0.0) is frame
+
+
+def test_a_clean_frame_rounds_like_numpy_and_blends_the_sphere_over_the_wall():
+    # Without noise, render rounds the wall's float32 samples by OpenCV and blends
+    # the sphere (in double precision) in its box only. OpenCV's rounding must be
+    # NumPy's (halves to even, saturated), exact halves and levels outside 0–255
+    # included; away from the sphere the frame is the bare wall's; where the
+    # sphere covers a pixel whole it is the threat's level; and at its rim it is
+    # the coverage blend of the two to within a level (the bare frame's rounding,
+    # ≤ ½, plus the frame's own, ≤ ½).
+    from conic_planner.sim.render import _to_uint8
+
+    halves = np.arange(-8, 520, dtype=np.float32).reshape(8, 66) * np.float32(0.5)
+    np.testing.assert_array_equal(
+        _to_uint8(halves), np.clip(np.rint(halves.astype(float)), 0, 255).astype(np.uint8)
+    )
+    rng = np.random.default_rng(14)
+    wall = preset("random", seed=3, focal_px=200.0)
+    for _ in range(5):
+        threat = np.array([rng.uniform(-200, 200), rng.uniform(-200, 200), 700.0])
+        position = threat + np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), -60.0])
+        cam = Camera(1.0, 200.0, 200.0, 127.5, 127.5, position=position).looking_at(threat)
+        level = float(rng.uniform(0, 90))
+        frame = render(cam, wall, threat, 2.0, threat_level=level).astype(float)
+        bare = render(cam, wall, np.array([0.0, 0.0, -1e6]), 1.0).astype(float)
+        cover = sphere_coverage(cam, threat, 2.0, (256, 256))
+        assert cover.max() == 1.0 and np.count_nonzero(cover == 0) > 0
+        np.testing.assert_array_equal(frame[cover == 0], bare[cover == 0])
+        np.testing.assert_array_equal(frame[cover == 1], np.rint(level))
+        blend = bare * (1.0 - cover) + level * cover
+        assert np.abs(frame - blend).max() <= 1.0
 
 
 def test_random_walls_are_not_brightest_where_the_threat_starts():

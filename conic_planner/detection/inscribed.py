@@ -58,30 +58,24 @@ _RHO_MAX = 0.5 * math.log(ASPECT_MAX)
 
 def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
     """Edge points (x, y) of ``region``: halfway between each pixel outside the
-    region (or outside the array) and each of its 8 neighbours inside it."""
+    region (or outside the array) and each of its 8 neighbours inside it, each
+    point once.
+
+    Each is the midpoint of a pair of neighbours one in and one out: of a row pair
+    (x + ½, y), of a column pair (x, y + ½), or of either diagonal of a 2 × 2 block
+    (its centre, which both diagonals share). So three comparisons of the framed
+    array find them all, each once: index k of a comparison is the pair of framed
+    pixels k and k + 1, at x (or y) = k − ½.
+    """
     framed = np.pad(region, 1)
-    outside = ~framed
-    h, w = framed.shape
-    xs, ys = [], []
-    for dj, di in ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)):
-        # Pixel (y, x) outside with its neighbour (y + dj, x + di) inside; the frame
-        # row and column are outside, so the slices lose no pair.
-        ys0, ys1 = max(0, -dj), h - max(0, dj)
-        xs0, xs1 = max(0, -di), w - max(0, di)
-        pair = outside[ys0:ys1, xs0:xs1] & framed[ys0 + dj : ys1 + dj, xs0 + di : xs1 + di]
-        oj, oi = np.nonzero(pair)
-        xs.append(oi + (xs0 - 1.0 + 0.5 * di))
-        ys.append(oj + (ys0 - 1.0 + 0.5 * dj))
-    x, y = np.concatenate(xs), np.concatenate(ys)
-    # A diagonal neighbour's midpoint is often another pixel's too (a straight edge
-    # makes a third of them twice): keep each once, so that every evaluation of the
-    # search is over fewer points (the minimum over them is the same). The points
-    # lie on the half-pixel grid, so 2x and 2y are exact integers.
-    key = np.rint(2.0 * x).astype(np.int64) + 2
-    key *= 2 * h + 4
-    key += np.rint(2.0 * y).astype(np.int64) + 2
-    _, first = np.unique(key, return_index=True)
-    return np.column_stack([x[first], y[first]])
+    rows = np.not_equal(framed[1:-1, :-1], framed[1:-1, 1:])
+    cols = np.not_equal(framed[:-1, 1:-1], framed[1:, 1:-1])
+    blocks = np.not_equal(framed[:-1, :-1], framed[1:, 1:])
+    blocks |= np.not_equal(framed[:-1, 1:], framed[1:, :-1])
+    (rj, ri), (cj, ci), (bj, bi) = np.nonzero(rows), np.nonzero(cols), np.nonzero(blocks)
+    x = np.concatenate([ri - 0.5, ci.astype(np.float64), bi - 0.5])
+    y = np.concatenate([rj.astype(np.float64), cj - 0.5, bj - 0.5])
+    return np.column_stack([x, y])
 
 
 def inscribed_ellipse(
@@ -158,15 +152,10 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     feats = _features(edge[:, 0] + (wi0 - x0), edge[:, 1] + (wj0 - y0))
 
     def t2(params, phi) -> list[float]:
-        """t² of each candidate ``(cx, cy, ρ, θ)``; 0 for a centre off the region's
-        pixels (the ellipse may sit in a hole) or an aspect past ASPECT_MAX."""
-        rows = np.array([_weight_row(p, x0, y0) for p in params])
-        out = (rows @ phi).min(axis=1).tolist()
-        for k, (cx, cy, rho, _) in enumerate(params):
-            ci, cj = min(max(round(cx), 0), W - 1), min(max(round(cy), 0), H - 1)
-            ok = region[cj, ci] and abs(rho) <= _RHO_MAX
-            out[k] = max(out[k], 0.0) if ok else 0.0  # ≥ 0 up to rounding
-        return out
+        """t² of each candidate ``(cx, cy, ρ, θ)`` (:func:`_scores`)."""
+        rows = [_weight_row(p, x0, y0) for p in params]
+        ok = [_on_region(region, p[0], p[1]) and abs(p[2]) <= _RHO_MAX for p in params]
+        return _scores(rows, phi, ok)
 
     grid = [
         (cx, cy, rho, theta_m + k * math.pi / 8)
@@ -183,13 +172,7 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     phi = np.ascontiguousarray(feats[:, keep])
     steps = [0.5 * r0, 0.5 * r0, 0.25, 0.2]
     for _ in range(MAX_ITERATIONS):
-        trial = []
-        for sign in (1.0, -1.0):
-            for axis in range(4):
-                p = best.copy()
-                p[axis] += sign * steps[axis]
-                trial.append(p)
-        scores = t2(trial, phi)
+        scores, trial = _round(best, steps, phi, region, x0, y0)
         k = max(range(8), key=scores.__getitem__)
         if scores[k] > best_t2 * (1.0 + 1e-9):
             best, best_t2 = trial[k], scores[k]
@@ -206,6 +189,45 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
         wj1 - 1 - cy if wj1 < H else math.inf,
     ]
     return best, best_t2, min(cuts)
+
+
+def _round(best, steps, phi, region, x0: float, y0: float):
+    """One round of the pattern search: the 8 moves of ``best`` by ±``steps`` and
+    their t² (:func:`_scores`). A move of the centre keeps the form's P, Q, R; a
+    move of ρ or θ keeps the centre, which is on the region."""
+    P, Q, R = _weight_row(best, x0, y0)[:3]
+    trial, rows, ok = [], [], []
+    for sign in (1.0, -1.0):
+        for axis in (0, 1):
+            p = best.copy()
+            p[axis] += sign * steps[axis]
+            dx, dy = p[0] - x0, p[1] - y0
+            gx, gy = P * dx + Q * dy, Q * dx + R * dy
+            trial.append(p)
+            rows.append((P, Q, R, gx, gy, gx * dx + gy * dy))
+            ok.append(_on_region(region, p[0], p[1]))
+        for axis in (2, 3):
+            p = best.copy()
+            p[axis] += sign * steps[axis]
+            trial.append(p)
+            rows.append(_weight_row(p, x0, y0))
+            ok.append(abs(p[2]) <= _RHO_MAX)
+    return _scores(rows, phi, ok), trial
+
+
+def _scores(rows, phi, ok) -> list[float]:
+    """t² of the candidates whose :func:`_weight_row` are ``rows``: the least form
+    over the edge points' features ``phi``; 0 for a candidate not ``ok`` (its
+    centre off the region's pixels, where the ellipse would sit in a hole, or its
+    aspect past ASPECT_MAX)."""
+    out = (np.array(rows) @ phi).min(axis=1).tolist()
+    return [max(v, 0.0) if good else 0.0 for v, good in zip(out, ok, strict=True)]  # ≥ 0
+
+
+def _on_region(region: NDArray[np.bool_], cx: float, cy: float) -> bool:
+    """Whether the pixel nearest ``(cx, cy)`` (clamped to the array) is in ``region``."""
+    H, W = region.shape
+    return bool(region[min(max(round(cy), 0), H - 1), min(max(round(cx), 0), W - 1)])
 
 
 def _features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -48,17 +48,19 @@ def wall_homography(camera: Camera, background: Background) -> NDArray[np.float6
     return camera.K @ camera.R @ shifted
 
 
-def _pixel_grid(size):
+def _ray_dz(camera: Camera, size) -> NDArray[np.float64]:
+    """The world Z component of each pixel's ray ``d = Rᵀ K⁻¹ [x, y, 1]ᵀ``, (H, W):
+    affine in the pixel, so a row and a column broadcast to the whole grid."""
     W, H = size
-    jj, ii = np.mgrid[0:H, 0:W].astype(np.float64)
-    return ii, jj
+    r = (camera.R.T @ camera.K_inv)[2]
+    ii = np.arange(W, dtype=np.float64)[None, :]
+    jj = np.arange(H, dtype=np.float64)[:, None]
+    return r[0] * ii + r[1] * jj + r[2]
 
 
 def _wall_visible(camera: Camera, background: Background, size) -> NDArray[np.bool_]:
     """The pixels whose ray meets the wall in front of the camera."""
-    ii, jj = _pixel_grid(size)
-    r = (camera.R.T @ camera.K_inv)[2]  # the world Z component of each pixel's ray
-    dz = r[0] * ii + r[1] * jj + r[2]
+    dz = _ray_dz(camera, size)
     ahead = background.distance - camera.position[2]
     return (dz * ahead > 0) & (np.abs(dz) > 1e-12)
 
@@ -179,14 +181,39 @@ def render(
     wall = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if k > 1 else big
     if not _all_visible(camera, background, (W, H)):
         wall = np.where(_wall_visible(camera, background, (W, H)), wall, background.fill)
-    image = wall.astype(np.float64)
     box = sphere_box(camera, threat, radius, (W, H))
-    if box is not None:
-        cover = _coverage_in(camera, threat, radius, box)
-        image[box] = image[box] * (1.0 - cover) + threat_level * cover
     if noise_std > 0:
         # Noise on the exact image, then one rounding: as a sensor quantises.
+        image = wall.astype(np.float64)
+        if box is not None:
+            image[box] = _with_sphere(image[box], camera, threat, radius, box, threat_level)
         image += gaussian_noise(image.shape, noise_std, rng)
+        return _to_uint8(image)
+    # Without noise the wall's samples are rounded to levels as they are, and only
+    # the sphere's box is blended (in double precision): the same levels.
+    frame = _to_uint8(wall)
+    if box is not None:
+        frame[box] = _to_uint8(
+            _with_sphere(wall[box].astype(np.float64), camera, threat, radius, box, threat_level)
+        )
+    return frame
+
+
+def _with_sphere(wall, camera, threat, radius, box, threat_level) -> NDArray[np.float64]:
+    """The pixels of ``box`` (the wall's levels ``wall``) with the sphere blended in
+    by its coverage (:func:`_coverage_in`)."""
+    cover = _coverage_in(camera, threat, radius, box)
+    return wall * (1.0 - cover) + threat_level * cover
+
+
+def _to_uint8(image: NDArray) -> NDArray[np.uint8]:
+    """``image`` rounded to the nearest level (halves to even) and saturated to
+    0–255, as uint8: float32 by OpenCV (its ``saturate_cast`` rounds the same
+    way, at a fraction of the cost), other types by NumPy."""
+    if image.dtype == np.float32:
+        import cv2
+
+        return cv2.add(image, 0.0, dtype=cv2.CV_8U)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
@@ -248,9 +275,7 @@ def wall_depth(camera: Camera, background: Background, size) -> NDArray[np.float
     with ray ``d = Rᵀ K⁻¹ [x, 1]`` (unit depth), ``(Z_wall − c_z)/d_z``; NaN where
     the ray does not meet the wall ahead (what a depth camera reports as no depth)."""
     W, H = (int(v) for v in size)
-    ii, jj = _pixel_grid((W, H))
-    r = (camera.R.T @ camera.K_inv)[2]  # the world Z component of each pixel's ray
-    dz = r[0] * ii + r[1] * jj + r[2]
+    dz = _ray_dz(camera, (W, H))
     ahead = background.distance - camera.position[2]
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = ahead / dz
