@@ -635,8 +635,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--anchor",
         default="estimate",
         metavar="{estimate,plan}",
-        help="between re-plans hold the plan's background point behind the latest threat "
-        "estimate (default), or follow the plan as planned",
+        help="between re-plans hold the plan's background point (cone, cone-horizon) "
+        "behind the latest threat estimate (default), or follow the plan as planned",
     )
     sim.add_argument("--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4")
     sim.add_argument("--noise", type=float, default=4.0, help="sensor noise [gray levels]")

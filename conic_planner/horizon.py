@@ -23,7 +23,9 @@ plan enters its cone as soon as the speed limit allows and stays in it. The
 stand-off stays hard.
 
 The problem is written in Clarabel's standard form (centred on the host, lengths
-scaled by ``L``), like the single-cone model of :mod:`conic_planner.solver`;
+scaled by ``L``), like the single-cone model of :mod:`conic_planner.solver`, and
+under the planner's options (the flight cost, the cross-section clearance, an
+uncertain apex) like :func:`conic_planner.extended.solve_extended`;
 :func:`horizon_problem` writes the same problem in cvxpy, which checks it (DCP)
 the first time each structure is solved and which the tests solve as the
 reference.
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -90,33 +93,85 @@ class HorizonPlan:
         """True when the region has a plan (``status == "optimal"``)."""
         return self.status == "optimal"
 
-    def reference(self, times: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(positions, velocities)`` (n, 3) of the plan at ``times`` [s from now].
+    def reference(
+        self,
+        times: ArrayLike,
+        threat: ArrayLike | None = None,
+        threat_velocity: ArrayLike | None = None,
+        elapsed: float = 0.0,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(positions, velocities)`` (n, 3) of the plan at ``times`` [s], counted
+        from ``elapsed`` seconds after the plan was made (default 0: from then).
 
         Within the horizon the plan is followed piecewise linearly through
-        ``X_0 = host, X_1, …, X_N`` at ``0, ΔT, …, NΔT`` (the velocity is each
-        segment's); beyond it the last position's cone coordinates (u*, v*) are
-        kept while the apex moves with the threat, as :meth:`ConePlan.reference`.
+        ``X_0 = host, X_1, …, X_N`` at ``0, ΔT, …, NΔT`` after planning (the
+        velocity is each segment's); beyond it the last position's cone
+        coordinates (u*, v*) are kept while the apex moves with the threat, as
+        :meth:`ConePlan.reference`.
+
+        With ``threat`` and ``threat_velocity`` (a newer estimate of the threat's
+        position [m] and velocity [m/s], holding at ``elapsed``, e.g. the filter's
+        at this step), every step is re-anchored on it, as
+        :meth:`ConePlan.reference` re-anchors its one position: ``X_k`` keeps its
+        background point ``X_ell(u_k)`` and ``v_k`` (eq. (7)) in ``cone_k`` while
+        its apex becomes ``threat + (kΔT − elapsed) · threat_velocity``, the new
+        estimate's prediction for that step. ``X_0`` stays the host.
         """
+        from ._validation import MAX_COORDINATE, as_in_range, as_vector
+
         if not self.found:
             raise InputError(f"this horizon plan has no positions (status {self.status!r})")
         t = _times(times)
+        elapsed = as_in_range("elapsed", elapsed, 0.0, np.inf, InputError, " s (since planning)")
+        if threat is None and threat_velocity is None:
+            held = None
+        elif threat is None or threat_velocity is None:
+            raise InputError(
+                "give both threat and threat_velocity (a newer estimate of the threat), "
+                "or neither (the plan's own)"
+            )
+        else:
+            held = (
+                as_vector("threat", threat, 3, InputError, MAX_COORDINATE),
+                as_vector("threat_velocity", threat_velocity, 3, InputError, 1e4),
+            )
+        tau = t + elapsed  # since planning
         N = len(self.positions)
         knots = np.arange(N + 1) * self.dt
-        path = np.vstack([self.host, self.positions])
+        if held is None:
+            path = np.vstack([self.host, self.positions])
+        else:
+            x_ell, v = self._coordinates
+            apex = held[0][None, :] + (knots[1:] - elapsed)[:, None] * held[1][None, :]
+            path = np.vstack([self.host, apex + v[:, None] * (x_ell - apex)])
         pos = np.empty((len(t), 3))
         vel = np.empty((len(t), 3))
-        within = t <= knots[-1]
-        seg = np.clip(np.searchsorted(knots, t[within], side="right") - 1, 0, N - 1)
-        frac = (t[within] - knots[seg]) / self.dt
+        within = tau <= knots[-1]
+        seg = np.clip(np.searchsorted(knots, tau[within], side="right") - 1, 0, N - 1)
+        frac = (tau[within] - knots[seg]) / self.dt
         pos[within] = path[seg] + frac[:, None] * (path[seg + 1] - path[seg])
         vel[within] = (path[seg + 1] - path[seg]) / self.dt
         if np.any(~within):
-            p, v = _cone_reference(
-                self.cones[-1], self.positions[-1], self.threat, self.threat_velocity, t[~within]
-            )
-            pos[~within], vel[~within] = p, v
+            if held is None:
+                p, w = _cone_reference(
+                    self.cones[-1],
+                    self.positions[-1],
+                    self.threat,
+                    self.threat_velocity,
+                    tau[~within],
+                )
+            else:
+                x_ell, v = self._coordinates
+                p, w = _held_reference(x_ell[-1], v[-1], *held, tau[~within] - elapsed)
+            pos[~within], vel[~within] = p, w
         return pos, vel
+
+    @cached_property
+    def _coordinates(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(X_ell(u_k), v_k)`` of every step's position in its cone, eq. (7):
+        (steps, 3) and (steps,)."""
+        pairs = [_background_point(c, x) for c, x in zip(self.cones, self.positions, strict=True)]
+        return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
 @dataclass(frozen=True)
@@ -393,8 +448,8 @@ def horizon_problem(
     by the flight cost, its robustness is the cross-section clearance, and with an
     uncertain apex each step must also meet the robust condition, softened by the
     same slack: ``(margin_k(X_k) + s_k)/D_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
-    (``t_k > ε_k`` hard); :meth:`Planner.plan_horizon` solves this form through
-    cvxpy and Clarabel.
+    (``t_k > ε_k`` hard); :meth:`Planner.plan_horizon` solves the same model in
+    Clarabel's standard form (:func:`_extended_rows`).
     """
     import cvxpy as cp
 
@@ -615,29 +670,27 @@ def _no_plan(i, status, message, dt, threat, velocity, host) -> HorizonPlan:
     )
 
 
-#: cvxpy's statuses mapped onto conic_planner's.
-_CVXPY_STATUS = {
-    "optimal": "optimal",
-    "optimal_inaccurate": "inaccurate",
-    "infeasible": "infeasible",
-    "infeasible_inaccurate": "infeasible",
-    "unbounded": "unbounded",
-    "unbounded_inaccurate": "unbounded",
-}
+_CHECKED_EXTENDED: set[tuple] = set()
 
 
-def _solve_extended_horizon(
-    planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
-) -> HorizonPlan:
-    """One region's horizon under the planner's options: :func:`horizon_problem`
-    with ``options``, through cvxpy and Clarabel; the cost re-evaluated in NumPy."""
-    import cvxpy as cp
+def _check_extended_model(cones, host, threat, velocity, dt, max_speed, planner, options):
+    """Check :func:`horizon_problem` with ``options`` for DCP once per structure
+    (steps, rate term, flight cost, cross-section, uncertain apex), on this call's
+    data; :class:`~conic_planner.ModelError` if not."""
+    from .costs import rate_term_present
 
-    from .costs import weighted_total
-    from .extended import ConeGeometry, extended_terms, robust_margin
-
-    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
-    problem, X, _ = horizon_problem(
+    w = planner.weights
+    fc = options.flight_cost
+    key = (
+        len(cones),
+        rate_term_present(w, float(np.linalg.norm(np.cross(cones[0].normal, velocity)))),
+        fc is not None and not fc.isotropic,
+        options.robustness,
+        options.uncertainty is not None,
+    )
+    if key in _CHECKED_EXTENDED:
+        return
+    problem = horizon_problem(
         cones,
         host,
         threat,
@@ -645,35 +698,216 @@ def _solve_extended_horizon(
         dt,
         max_speed * dt,
         cones[0].background_range,
-        weights,
-        refs,
-        sigma,
-        entry_weight,
+        w,
+        planner.refs,
+        planner.min_standoff,
+        DEFAULT_ENTRY_WEIGHT,
         options,
-    )
+    )[0]
     if not problem.is_dcp():
         raise ModelError("internal error: the horizon model is not DCP; please report this bug")
+    _CHECKED_EXTENDED.add(key)
+
+
+def _extended_rows(
+    cones, host, threat, velocity, dt, max_speed, weights, refs, sigma, entry_weight, options
+):
+    """:func:`horizon_problem`'s model under ``options`` in Clarabel's standard form
+    (inputs trusted): ``(q, A, b, cones, L, nv)`` with ``b − A x ∈ cones``, the
+    objective ``qᵀx`` up to a constant, and per step k the ``nv`` variables
+    ``(Y_k, t_k, σ_k[, τ_k, z_k][, m_k][, r_k, ρ_k][, ψ_k])`` in lengths scaled by
+    ``L`` (``X_k = host + L Y_k``): the move's epigraph t_k, the slack σ_k = s_k/L,
+    the flight distance's τ_k and vertical z_k, the cone's epigraph m_k ≥
+    ``‖H_k(Y_k − A_k)‖``, the rate's r_k and ρ_k, the robust condition's
+    reciprocal ψ_k ≥ 1/(t_k − ε_k). A message instead, when a step's confidence
+    ellipsoid reaches the background plane (ε_k ≥ 1: no cone holds every apex)."""
+    import clarabel
+
+    from .extended import ConeGeometry, robust_bound
+
+    N = len(cones)
+    n_vec = cones[0].normal
+    lam = cones[0].background_range
+    speed = float(np.linalg.norm(np.cross(n_vec, velocity)))
+    rate = weights.rate * speed > 0
+    fc = options.flight_cost
+    flight = fc is not None and not fc.isotropic
+    cross = options.robustness == "cross_section"
+    unc = options.uncertainty
+    geo = [ConeGeometry.of(c) for c in cones]
+    bounds = [robust_bound(g, unc, n_vec) for g in geo] if unc is not None else None
+    if bounds is not None and any(eps >= 1.0 for _, eps in bounds):
+        return (
+            "the threat's confidence ellipsoid reaches the background plane at some "
+            "step: no cone holds every apex"
+        )
+    names = ["y0", "y1", "y2", "t", "slack"]
+    if flight:
+        names += ["tau", "z"]
+    if cross or unc is not None:
+        names.append("m")
+    if rate:
+        names += ["r", "rho"]
+    if bounds is not None and any(eps > 0.0 for _, eps in bounds):
+        names.append("psi")
+    col = {name: j for j, name in enumerate(names)}
+    nv = len(names)
+    L = max(float(np.linalg.norm(host - cones[0].apex)), sigma, 1.0)
+    nx = N * nv
+    rows_nn, rows_soc, kinds = [], [], []  # (coefficients over x, constant): k + cᵀx
+
+    def var(k: int, name: str, value: float = 1.0) -> np.ndarray:
+        c = np.zeros(nx)
+        c[k * nv + col[name]] = value
+        return c
+
+    def on_y(k: int, vec) -> np.ndarray:
+        c = np.zeros(nx)
+        c[k * nv : k * nv + 3] = vec
+        return c
+
+    zero = np.zeros(nx)
+    I3 = np.eye(3)
+    q = np.zeros(nx)
+    for k, c in enumerate(cones):
+        g = geo[k]
+        A_k = (c.apex - host) / L
+        nA = float(n_vec @ A_k)
+        H = c.soc_matrix
+        gl = L / g.D  # t = −(L/D) nᵀ(Y − A)
+
+        # The move Y_k − Y_{k−1} (Y_0 = 0: the host), as rows of (c, k).
+        def move(i: int, k=k) -> tuple[np.ndarray, float]:
+            row = on_y(k, I3[i])
+            if k > 0:
+                row = row - on_y(k - 1, I3[i])
+            return row, 0.0
+
+        rows_nn.append((-var(k, "t"), max_speed * dt / L))  # t_k ≤ v_max ΔT / L
+        rows_nn.append((var(k, "slack"), 0.0))  # σ_k ≥ 0
+        rows_nn.append((on_y(k, -n_vec), nA - sigma / L))  # nᵀ(Y_k − A_k) ≤ −σ/L
+        rows_soc.append([(var(k, "t"), 0.0)] + [move(i) for i in range(3)])
+        distance = "t"
+        if flight:
+            up = np.asarray(fc.up)
+            rise = sum((up[i] * move(i)[0] for i in range(3)), zero)
+            rows_nn.append((var(k, "z") - fc.climb * rise, 0.0))
+            rows_nn.append((var(k, "z") + fc.descend * rise, 0.0))
+            P = fc.lateral * (I3 - np.outer(up, up))
+            lateral = [(sum((P[j, i] * move(i)[0] for i in range(3)), zero), 0.0) for j in range(3)]
+            rows_soc.append([(var(k, "tau"), 0.0), *lateral, (var(k, "z"), 0.0)])
+            distance = "tau"
+        # The cone, softened by the slack: ‖H(Y − A)‖ ≤ −nᵀ(Y − A) + σ, through
+        # m ≥ ‖H(Y − A)‖ when the margin −nᵀ(Y − A) − m enters elsewhere.
+        soc_rows = [(on_y(k, H[j]), -float(H[j] @ A_k)) for j in range(2)]
+        if "m" in col:
+            rows_soc.append([(var(k, "m"), 0.0), *soc_rows])
+            rows_nn.append((on_y(k, -n_vec) - var(k, "m") + var(k, "slack"), nA))
+        else:
+            rows_soc.append([(on_y(k, -n_vec) + var(k, "slack"), nA), *soc_rows])
+        if bounds is not None:
+            # (margin + s)/D ≥ R (t + 1 + ε) + R ε (1 + ε) ψ, all over L/D:
+            # gl(−nᵀ(Y − A) − m + σ) − R (t + 1 + ε) − R ε (1 + ε) ψ ≥ 0.
+            R, eps = bounds[k]
+            t_row, t_const = on_y(k, -gl * n_vec), gl * nA
+            row = gl * (on_y(k, -n_vec) - var(k, "m") + var(k, "slack")) - R * t_row
+            const = gl * nA - R * (t_const + 1.0 + eps)
+            if "psi" in col:
+                row = row - R * eps * (1.0 + eps) * var(k, "psi")
+                # ψ (t − ε) ≥ 1: (ψ + t − ε, 2, ψ − t + ε) ∈ SOC; t > ε hard.
+                rows_soc.append(
+                    [
+                        (var(k, "psi") + t_row, t_const - eps),
+                        (zero, 2.0),
+                        (var(k, "psi") - t_row, eps - t_const),
+                    ]
+                )
+            rows_nn.append((row, const))
+        if rate:
+            B_k = (threat + k * dt * velocity - host) / L  # Xt + (k−1)ΔT vt, step k = 1..N
+            kappa = L / lam
+            rows_soc.append(
+                [(var(k, "r"), 0.0)] + [(on_y(k, I3[i]), -float(B_k[i])) for i in range(3)]
+            )
+            rows_soc.append(
+                [
+                    (var(k, "rho") - kappa * var(k, "r"), 1.0),
+                    (zero, 2.0),
+                    (var(k, "rho") + kappa * var(k, "r"), -1.0),
+                ]
+            )
+            q[k * nv + col["rho"]] = weights.rate * speed / refs.v_ref / N
+        # The objective: (1/N) Σ terms + w_e/d_ref Σ s_k.
+        q[k * nv + col[distance]] += weights.proximity / refs.d_ref * L / N
+        q[k * nv + col["slack"]] += entry_weight / refs.d_ref * L
+        if cross:
+            w = weights.robustness * g.b_min / refs.r_ref / N  # −w·margin/D
+            q += -w * gl * (on_y(k, -n_vec) - var(k, "m"))
+        else:
+            q[k * nv : k * nv + 3] += (
+                weights.robustness * c.equivalent_radius / refs.r_ref / N * gl * n_vec
+            )
+    A_rows = [-c for c, _ in rows_nn]
+    b = [k for _, k in rows_nn]
+    kinds.append(clarabel.NonnegativeConeT(len(rows_nn)))
+    for cone_rows in rows_soc:
+        A_rows += [-c for c, _ in cone_rows]
+        b += [k for _, k in cone_rows]
+        kinds.append(clarabel.SecondOrderConeT(len(cone_rows)))
+    return q, np.array(A_rows), np.array(b), kinds, L, nv
+
+
+def _solve_extended_horizon(
+    planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
+) -> HorizonPlan:
+    """One region's horizon under the planner's options: :func:`horizon_problem`'s
+    model with ``options``, in Clarabel's standard form (:func:`_extended_rows`; a
+    fresh solver per region, since the rows depend on the options and the cones);
+    the cost re-evaluated in NumPy. The cvxpy form is checked DCP once per
+    structure."""
+    import clarabel
+    import scipy.sparse as sp
+
+    from .costs import weighted_total
+    from .extended import ConeGeometry, extended_terms, robust_margin
+    from .solver import CLARABEL_STATUS, clarabel_settings
+
+    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
+    _check_extended_model(cones, host, threat, velocity, dt, max_speed, planner, options)
+    common = dict(cones=cones, dt=dt, threat=threat, threat_velocity=velocity, host=host)
+    built = _extended_rows(
+        cones, host, threat, velocity, dt, max_speed, weights, refs, sigma, entry_weight, options
+    )
+    if isinstance(built, str):
+        return HorizonPlan(i, "infeasible", message=f"no plan for this region: {built}", **common)
+    q, A, b, kinds, L, nv = built
+    scale = float(np.max(np.abs(q))) or 1.0
+    n = len(q)
     t0 = time.perf_counter()
     try:
-        problem.solve(solver=cp.CLARABEL)
-        status = _CVXPY_STATUS.get(problem.status, "solver_error")
-        message = "" if status == "optimal" else f"cvxpy/Clarabel status {problem.status}"
-    except cp.error.SolverError as exn:  # reported, never raised
-        status, message = "solver_error", f"Clarabel failed: {exn}"
-    elapsed = time.perf_counter() - t0
-    common = dict(
-        cones=cones,
-        dt=dt,
-        threat=threat,
-        threat_velocity=velocity,
-        host=host,
-        clarabel_time=elapsed,
+        solver = clarabel.DefaultSolver(
+            sp.csc_matrix((n, n)),
+            q / scale,
+            sp.csc_matrix(A),
+            b,
+            kinds,
+            clarabel_settings(iterative_refinement_enable=False),
+        )
+        sol = solver.solve()
+        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+        message = "" if status == "optimal" else f"Clarabel status {sol.status}"
+    except Exception as exn:  # reported, never raised
+        sol, status, message = None, "solver_error", f"Clarabel raised {exn}"
+    common |= dict(
+        clarabel_time=time.perf_counter() - t0,
+        iterations=int(sol.iterations) if sol is not None else 0,
     )
-    if status != "optimal" or X.value is None or not np.all(np.isfinite(X.value)):
+    x = np.array(sol.x) if status == "optimal" else None
+    if x is None or not np.all(np.isfinite(x)):
         if status == "optimal":
             status, message = "numerical_error", "Clarabel returned a non-finite point"
         return HorizonPlan(i, status, message=f"no plan for this region: {message}", **common)
-    positions = np.array(X.value)
+    positions = host + L * x.reshape(len(cones), nv)[:, 0:3]
     speed = float(np.linalg.norm(np.cross(cones[0].normal, velocity)))
     prev = np.vstack([host, positions[:-1]])
     slacks = np.zeros(len(cones))

@@ -382,9 +382,11 @@ class Planner:
             confidence: The confidence ellipsoid's probability.
 
         The planner's ``robustness`` and ``flight_cost`` (each step's move) apply.
-        Under any option beyond the paper's model the horizon SOCP is solved
-        through cvxpy and Clarabel (:func:`~conic_planner.horizon.horizon_problem`),
-        several times slower than the default path's direct Clarabel form.
+        Under any option beyond the paper's model each region's horizon SOCP is
+        written in Clarabel's standard form for its options and solved by a fresh
+        Clarabel solver (the default path updates one in place);
+        :func:`~conic_planner.horizon.horizon_problem` is the same model in cvxpy,
+        checked DCP once per structure.
 
         Returns:
             A :class:`~conic_planner.horizon.HorizonResult`; failures are statuses.

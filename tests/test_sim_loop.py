@@ -286,3 +286,46 @@ def test_holding_the_background_point_behind_the_estimate_beats_following_the_pl
         good[anchor] = np.mean([r.metrics.good_fraction_after(3) for r in runs])
     assert good["estimate"] >= 0.9
     assert good["estimate"] >= good["plan"] + 0.3
+
+
+def test_a_horizon_plan_held_behind_the_estimate_beats_following_it():
+    """The same for ``cone-horizon``: each step of its plan keeps its background
+    point behind the filter's latest estimate (HorizonPlan.reference with the
+    estimate and the time since planning). Seeds 1–4 gave 1.00 against 0.80, 0.81,
+    0.86 and 0.86 (100 steps); the margin asked over seeds 1–2 (1.00 against 0.81),
+    0.1, is about half of their gap."""
+    from conic_planner.sim.policies import ConePolicy
+
+    given = []
+
+    class Recording(ConePolicy):
+        def track(self, obs, reference):
+            times = obs.dt * np.arange(1, self.horizon + 1)
+            since = obs.t - self.planned_at
+            args = (obs.threat_position, obs.threat_velocity, since)
+            expected = self.plan.reference(times, *args)[0]
+            np.testing.assert_allclose(reference(times)[0], expected, atol=1e-9)
+            given.append(since)
+            return super().track(obs, reference)
+
+    policy = Recording(8.0, 4.0, 0.1, horizon_steps=4)
+    simulate(SimConfig(scenario="scene-c", motion="weave", steps=15, policy="cone-horizon"), policy)
+    assert any(since > 0 for since in given)
+    good = {}
+    for anchor in ("estimate", "plan"):
+        runs = [
+            simulate(
+                SimConfig(
+                    scenario="scene-c",
+                    motion="weave",
+                    policy="cone-horizon",
+                    steps=100,
+                    seed=s,
+                    anchor=anchor,
+                )
+            )
+            for s in (1, 2)
+        ]
+        good[anchor] = np.mean([r.metrics.good_fraction_after(3) for r in runs])
+    assert good["estimate"] >= 0.9
+    assert good["estimate"] >= good["plan"] + 0.1

@@ -158,10 +158,11 @@ class SimConfig:
         region_ranges: Whether the cone policies give each region its own λ_i: the
             median, inside its ellipse, of the depth image the loop renders beside
             the frame (``background_ranges`` of :meth:`Planner.plan`).
-        anchor: What the cone policies' MPC tracks between re-plans:
-            ``"estimate"`` (default) holds each plan's background point behind the
-            filter's latest estimate of the threat, every step; ``"plan"`` follows
-            the plan's reference as planned (:class:`~conic_planner.sim.ConePolicy`).
+        anchor: What the cone policies' MPC tracks between re-plans (``cone`` and
+            ``cone-horizon``): ``"estimate"`` (default) holds each plan's background
+            point behind the filter's latest estimate of the threat, every step;
+            ``"plan"`` follows the plan's reference as planned
+            (:class:`~conic_planner.sim.ConePolicy`).
         faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
             of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
             None for none.

@@ -159,12 +159,13 @@ class ConePolicy(_Tracker):
     nearer on one side than on the other.
 
     ``anchor`` says what the MPC tracks between re-plans (:meth:`ConePlan.reference
-    <conic_planner.ConePlan.reference>`): ``"estimate"`` (default) holds the plan's
-    background point X_ell(u*) and v* of eq. (7) behind the filter's *latest*
-    estimate of the threat, every step, so the host answers a turn of the threat at
-    once (the control law that enforces the perspective); ``"plan"`` follows the
-    plan's own reference, its apex moving on at the velocity estimated when it was
-    planned. A ``cone-horizon`` plan is followed as planned either way.
+    <conic_planner.ConePlan.reference>`, :meth:`HorizonPlan.reference
+    <conic_planner.HorizonPlan.reference>`): ``"estimate"`` (default) holds
+    the plan's background point X_ell(u*) and v* of eq. (7) (each step's, for a
+    ``cone-horizon`` plan) behind the filter's *latest* estimate of the threat,
+    every step, so the host answers a turn of the threat at once (the control law
+    that enforces the perspective); ``"plan"`` follows the plan's own reference,
+    its apex moving on at the velocity estimated when it was planned.
     """
 
     name = "cone"
@@ -278,10 +279,12 @@ class ConePolicy(_Tracker):
             obs.info.setdefault("reason", "no plan yet: hovering")
             return brake(obs)
         plan = self.plan
-        if self.anchor == "estimate" and isinstance(plan, ConePlan):
-            p, v = obs.threat_position, obs.threat_velocity
-            return self.track(obs, lambda times: plan.reference(times, p, v))
         since = obs.t - self.planned_at
+        if self.anchor == "estimate":
+            p, v = obs.threat_position, obs.threat_velocity
+            if isinstance(plan, ConePlan):
+                return self.track(obs, lambda times: plan.reference(times, p, v))
+            return self.track(obs, lambda times: plan.reference(times, p, v, since))
         return self.track(obs, lambda times: plan.reference(times + since))
 
     def act(self, obs: Observation) -> NDArray[np.float64]:
