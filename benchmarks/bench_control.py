@@ -9,6 +9,9 @@ Targets (issue #8), measured in this one run on the same inputs:
 - ``Planner.plan_horizon`` with 20 steps: at most 3 ms per cone, and at least 10×
   faster than building the horizon problem in cvxpy per call.
 
+It also times ``plan_horizon`` with an uncertain apex beside the same model built in
+cvxpy per call (no target).
+
 Every target missed is named on its line and at the end.
 """
 
@@ -147,9 +150,53 @@ def horizon_rows(repeat: int) -> None:
     )
 
 
+def robust_horizon_rows(repeat: int) -> None:
+    """The same horizon with an uncertain apex (the closed loop's cone-horizon
+    default): plan_horizon's own standard form against the same model built in
+    cvxpy (``horizon_problem`` with the options) and solved per call. No target."""
+    from conic_planner.extended import ApexUncertainty, ExtendedOptions
+
+    ex = paper.EXAMPLES[4]
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, ex.weights)
+    cov = np.diag([0.5, 0.5, 2.0]) ** 2  # [m²]: the filter's order of magnitude
+    args = (ex.ellipses, paper.THREAT, ex.threat_velocity, 0.5, 10, 6.0)
+    kw = {"host": paper.HOST, "threat_covariance": cov}
+    result = planner.plan_horizon(*args, **kw)
+    options = ExtendedOptions(planner.robustness, planner.flight_cost, ApexUncertainty(cov))
+    t = median_s(lambda: planner.plan_horizon(*args, **kw), repeat)
+
+    def cvxpy_per_call():
+        for plan in result.plans:
+            problem, _, _ = horizon_problem(
+                plan.cones,
+                paper.HOST,
+                paper.THREAT,
+                np.array(ex.threat_velocity, float),
+                0.5,
+                6.0 * 0.5,
+                paper.BACKGROUND_RANGE,
+                planner.weights,
+                planner.refs,
+                planner.min_standoff,
+                100.0,
+                options,
+            )
+            problem.solve(solver="CLARABEL")
+
+    cvx = median_s(cvxpy_per_call, max(3, repeat // 10))
+    found = sum(p.found for p in result.plans)
+    print(
+        f"\nplan_horizon with an uncertain apex, 10 steps ({len(result.plans)} cones, "
+        f"{found} planned), median per call:"
+    )
+    print(f"  plan_horizon                          {t * 1e3:9.3f} ms")
+    print(f"  cvxpy, built and solved per call      {cvx * 1e3:9.3f} ms  {cvx / t:5.1f}x")
+
+
 def main() -> int:
     mpc_rows(400)
     horizon_rows(60)
+    robust_horizon_rows(30)
     return report(MISSED)
 
 

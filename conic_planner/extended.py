@@ -55,7 +55,7 @@ from .cone import EllipticCone
 from .costs import CostTerms, References, Weights
 from .exceptions import InputError
 from .flight import FlightCost
-from .solver import SolveOutcome, outcome_of
+from .solver import ConeRows, SolveOutcome, outcome_of
 
 __all__ = [
     "ROBUSTNESS",
@@ -289,23 +289,6 @@ def extended_terms(
     )
 
 
-class _Rows:
-    """Clarabel's ``b − A x ∈ K``, assembled one cone at a time (dense: ≤ 30 × 10)."""
-
-    def __init__(self, nvar: int) -> None:
-        self.n = nvar
-        self.A: list[np.ndarray] = []
-        self.b: list[float] = []
-        self.cones: list = []
-
-    def add(self, kind, rows: list[tuple[np.ndarray, float]]) -> None:
-        """Append rows ``k + cᵀx`` (given as ``(c, k)``) that lie in cone ``kind``."""
-        for c, k in rows:
-            self.A.append(-c)
-            self.b.append(k)
-        self.cones.append(kind(len(rows)))
-
-
 def solve_extended(
     cone: EllipticCone,
     host: NDArray[np.float64],
@@ -377,7 +360,7 @@ def solve_extended(
         c[:3] = vec
         return c
 
-    rows = _Rows(nv)
+    rows = ConeRows(nv)
     zero = np.zeros(nv)
     # Stand-off: −σ/L − nᵀy ≥ 0.
     nonneg = [(on_y(-n), -min_standoff / L)]

@@ -723,13 +723,15 @@ def _extended_rows(
     ellipsoid reaches the background plane (ε_k ≥ 1: no cone holds every apex)."""
     import clarabel
 
+    from .costs import rate_term_present
     from .extended import ConeGeometry, robust_bound
+    from .solver import ConeRows
 
     N = len(cones)
     n_vec = cones[0].normal
     lam = cones[0].background_range
     speed = float(np.linalg.norm(np.cross(n_vec, velocity)))
-    rate = weights.rate * speed > 0
+    rate = rate_term_present(weights, speed)
     fc = options.flight_cost
     flight = fc is not None and not fc.isotropic
     cross = options.robustness == "cross_section"
@@ -754,7 +756,8 @@ def _extended_rows(
     nv = len(names)
     L = max(float(np.linalg.norm(host - cones[0].apex)), sigma, 1.0)
     nx = N * nv
-    rows_nn, rows_soc, kinds = [], [], []  # (coefficients over x, constant): k + cᵀx
+    rows = ConeRows(nx)  # each row (c, k): k + cᵀx
+    NN, SOC = clarabel.NonnegativeConeT, clarabel.SecondOrderConeT
 
     def var(k: int, name: str, value: float = 1.0) -> np.ndarray:
         c = np.zeros(nx)
@@ -783,28 +786,30 @@ def _extended_rows(
                 row = row - on_y(k - 1, I3[i])
             return row, 0.0
 
-        rows_nn.append((-var(k, "t"), max_speed * dt / L))  # t_k ≤ v_max ΔT / L
-        rows_nn.append((var(k, "slack"), 0.0))  # σ_k ≥ 0
-        rows_nn.append((on_y(k, -n_vec), nA - sigma / L))  # nᵀ(Y_k − A_k) ≤ −σ/L
-        rows_soc.append([(var(k, "t"), 0.0)] + [move(i) for i in range(3)])
+        nonneg = [
+            (-var(k, "t"), max_speed * dt / L),  # t_k ≤ v_max ΔT / L
+            (var(k, "slack"), 0.0),  # σ_k ≥ 0
+            (on_y(k, -n_vec), nA - sigma / L),  # nᵀ(Y_k − A_k) ≤ −σ/L
+        ]
+        rows.add(SOC, [(var(k, "t"), 0.0)] + [move(i) for i in range(3)])
         distance = "t"
         if flight:
             up = np.asarray(fc.up)
             rise = sum((up[i] * move(i)[0] for i in range(3)), zero)
-            rows_nn.append((var(k, "z") - fc.climb * rise, 0.0))
-            rows_nn.append((var(k, "z") + fc.descend * rise, 0.0))
+            nonneg.append((var(k, "z") - fc.climb * rise, 0.0))
+            nonneg.append((var(k, "z") + fc.descend * rise, 0.0))
             P = fc.lateral * (I3 - np.outer(up, up))
             lateral = [(sum((P[j, i] * move(i)[0] for i in range(3)), zero), 0.0) for j in range(3)]
-            rows_soc.append([(var(k, "tau"), 0.0), *lateral, (var(k, "z"), 0.0)])
+            rows.add(SOC, [(var(k, "tau"), 0.0), *lateral, (var(k, "z"), 0.0)])
             distance = "tau"
         # The cone, softened by the slack: ‖H(Y − A)‖ ≤ −nᵀ(Y − A) + σ, through
         # m ≥ ‖H(Y − A)‖ when the margin −nᵀ(Y − A) − m enters elsewhere.
         soc_rows = [(on_y(k, H[j]), -float(H[j] @ A_k)) for j in range(2)]
         if "m" in col:
-            rows_soc.append([(var(k, "m"), 0.0), *soc_rows])
-            rows_nn.append((on_y(k, -n_vec) - var(k, "m") + var(k, "slack"), nA))
+            rows.add(SOC, [(var(k, "m"), 0.0), *soc_rows])
+            nonneg.append((on_y(k, -n_vec) - var(k, "m") + var(k, "slack"), nA))
         else:
-            rows_soc.append([(on_y(k, -n_vec) + var(k, "slack"), nA), *soc_rows])
+            rows.add(SOC, [(on_y(k, -n_vec) + var(k, "slack"), nA), *soc_rows])
         if bounds is not None:
             # (margin + s)/D ≥ R (t + 1 + ε) + R ε (1 + ε) ψ, all over L/D:
             # gl(−nᵀ(Y − A) − m + σ) − R (t + 1 + ε) − R ε (1 + ε) ψ ≥ 0.
@@ -815,28 +820,31 @@ def _extended_rows(
             if "psi" in col:
                 row = row - R * eps * (1.0 + eps) * var(k, "psi")
                 # ψ (t − ε) ≥ 1: (ψ + t − ε, 2, ψ − t + ε) ∈ SOC; t > ε hard.
-                rows_soc.append(
+                rows.add(
+                    SOC,
                     [
                         (var(k, "psi") + t_row, t_const - eps),
                         (zero, 2.0),
                         (var(k, "psi") - t_row, eps - t_const),
-                    ]
+                    ],
                 )
-            rows_nn.append((row, const))
+            nonneg.append((row, const))
         if rate:
             B_k = (threat + k * dt * velocity - host) / L  # Xt + (k−1)ΔT vt, step k = 1..N
             kappa = L / lam
-            rows_soc.append(
-                [(var(k, "r"), 0.0)] + [(on_y(k, I3[i]), -float(B_k[i])) for i in range(3)]
+            rows.add(
+                SOC, [(var(k, "r"), 0.0)] + [(on_y(k, I3[i]), -float(B_k[i])) for i in range(3)]
             )
-            rows_soc.append(
+            rows.add(
+                SOC,
                 [
                     (var(k, "rho") - kappa * var(k, "r"), 1.0),
                     (zero, 2.0),
                     (var(k, "rho") + kappa * var(k, "r"), -1.0),
-                ]
+                ],
             )
             q[k * nv + col["rho"]] = weights.rate * speed / refs.v_ref / N
+        rows.add(NN, nonneg)
         # The objective: (1/N) Σ terms + w_e/d_ref Σ s_k.
         q[k * nv + col[distance]] += weights.proximity / refs.d_ref * L / N
         q[k * nv + col["slack"]] += entry_weight / refs.d_ref * L
@@ -847,14 +855,7 @@ def _extended_rows(
             q[k * nv : k * nv + 3] += (
                 weights.robustness * c.equivalent_radius / refs.r_ref / N * gl * n_vec
             )
-    A_rows = [-c for c, _ in rows_nn]
-    b = [k for _, k in rows_nn]
-    kinds.append(clarabel.NonnegativeConeT(len(rows_nn)))
-    for cone_rows in rows_soc:
-        A_rows += [-c for c, _ in cone_rows]
-        b += [k for _, k in cone_rows]
-        kinds.append(clarabel.SecondOrderConeT(len(cone_rows)))
-    return q, np.array(A_rows), np.array(b), kinds, L, nv
+    return q, np.array(rows.A), np.array(rows.b), rows.cones, L, nv
 
 
 def _solve_extended_horizon(

@@ -45,6 +45,7 @@ from .exceptions import InputError
 
 __all__ = [
     "CLARABEL_STATUS",
+    "ConeRows",
     "ConeSolver",
     "SolveOutcome",
     "clarabel_settings",
@@ -159,6 +160,27 @@ def _layout(with_rate: bool):
 
 
 _LAYOUTS = {flag: _layout(flag) for flag in (False, True)}
+
+
+class ConeRows:
+    """Clarabel's ``b − A x ∈ K`` assembled one cone at a time, dense: for the
+    models whose rows depend on their options (:func:`conic_planner.extended.
+    solve_extended`, the horizon under options). Each row is given as ``(c, k)``,
+    the affine function ``k + cᵀx``."""
+
+    def __init__(self, nvar: int) -> None:
+        self.n = nvar
+        self.A: list[np.ndarray] = []
+        self.b: list[float] = []
+        self.cones: list = []
+
+    def add(self, kind, rows: list[tuple[np.ndarray, float]]) -> None:
+        """Append ``rows`` (each ``(c, k)``: ``k + cᵀx``), which lie in one cone of
+        ``kind`` (e.g. ``clarabel.SecondOrderConeT``) of their count."""
+        for c, k in rows:
+            self.A.append(-c)
+            self.b.append(k)
+        self.cones.append(kind(len(rows)))
 
 
 class ConeSolver:
