@@ -117,24 +117,13 @@ class HorizonPlan:
         its apex becomes ``threat + (kΔT − elapsed) · threat_velocity``, the new
         estimate's prediction for that step. ``X_0`` stays the host.
         """
-        from ._validation import MAX_COORDINATE, as_in_range, as_vector
+        from ._validation import as_in_range
 
         if not self.found:
             raise InputError(f"this horizon plan has no positions (status {self.status!r})")
         t = _times(times)
         elapsed = as_in_range("elapsed", elapsed, 0.0, np.inf, InputError, " s (since planning)")
-        if threat is None and threat_velocity is None:
-            held = None
-        elif threat is None or threat_velocity is None:
-            raise InputError(
-                "give both threat and threat_velocity (a newer estimate of the threat), "
-                "or neither (the plan's own)"
-            )
-        else:
-            held = (
-                as_vector("threat", threat, 3, InputError, MAX_COORDINATE),
-                as_vector("threat_velocity", threat_velocity, 3, InputError, 1e4),
-            )
+        held = _newer_estimate(threat, threat_velocity)
         tau = t + elapsed  # since planning
         N = len(self.positions)
         knots = np.arange(N + 1) * self.dt
@@ -214,6 +203,25 @@ def _times(times) -> NDArray[np.float64]:
     if np.any(t < 0):
         raise InputError("times must be ≥ 0 s (measured from now)")
     return t
+
+
+def _newer_estimate(threat, threat_velocity):
+    """``(threat, threat_velocity)`` validated (3-vectors [m], [m/s]) for a plan's
+    ``reference`` to re-anchor on, or None when neither is given (the plan's own
+    estimate); :class:`InputError` for one without the other."""
+    from ._validation import MAX_COORDINATE, as_vector
+
+    if threat is None and threat_velocity is None:
+        return None
+    if threat is None or threat_velocity is None:
+        raise InputError(
+            "give both threat and threat_velocity (a newer estimate of the threat), "
+            "or neither (the plan's own)"
+        )
+    return (
+        as_vector("threat", threat, 3, InputError, MAX_COORDINATE),
+        as_vector("threat_velocity", threat_velocity, 3, InputError, 1e4),
+    )
 
 
 def _cone_reference(cone, position, threat, velocity, t):

@@ -134,22 +134,13 @@ class ConePlan:
         perspective between re-plans: the host answers a turn of the threat at
         once, not at the next plan.
         """
-        from ._validation import MAX_COORDINATE, as_vector
-        from .horizon import _held_reference, _times
+        from .horizon import _held_reference, _newer_estimate, _times
 
         if not self.found or self.threat is None:
             raise InputError(f"this cone has no plan to follow (status {self.status!r})")
         t = _times(times)
-        if threat is None and threat_velocity is None:
-            apex, velocity = self.threat, self.threat_velocity
-        elif threat is None or threat_velocity is None:
-            raise InputError(
-                "give both threat and threat_velocity (a newer estimate of the threat), "
-                "or neither (the plan's own)"
-            )
-        else:
-            apex = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
-            velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, 1e4)
+        held = _newer_estimate(threat, threat_velocity)
+        apex, velocity = (self.threat, self.threat_velocity) if held is None else held
         return _held_reference(*self._coordinates, apex, velocity, t)
 
     @property
