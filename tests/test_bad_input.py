@@ -291,6 +291,13 @@ CASES = {
     ),
     "ConePlan.reference": (PLAN.reference, ([0.0, 0.5],), {}, {0: [[-1.0], [[1, 2], [3, 4]]]}),
     "HorizonPlan.reference": (HORIZON.reference, ([0.0, 0.5],), {}, {0: [[-1.0]]}),
+    "ConePlan.reference (estimate)": (PLAN.reference, ([0.0, 0.5], THREAT, VT), {}, {}),
+    "HorizonPlan.reference (estimate)": (
+        HORIZON.reference,
+        ([0.0, 0.5], THREAT, VT),
+        {"elapsed": 0.3},
+        {"elapsed": [-1.0, -1e-9]},
+    ),
     "cone_surface": (cone_surface, (CONE,), {"n_u": 8}, {"n_u": [1]}),
     # Issue #10's options.
     "Planner (options)": (
