@@ -111,6 +111,28 @@ def mpc_rows(repeat: int) -> None:
     )
 
 
+def solve_in_cvxpy(planner, plans, options=None) -> None:
+    """Build each plan's horizon problem in cvxpy (Ex V's host, threat and motion,
+    ΔT = 0.5 s, 6 m/s) and solve it with Clarabel: the route without the fast path."""
+    ex = paper.EXAMPLES[4]
+    for plan in plans:
+        problem, _, _ = horizon_problem(
+            plan.cones,
+            paper.HOST,
+            paper.THREAT,
+            np.array(ex.threat_velocity, float),
+            0.5,
+            6.0 * 0.5,
+            paper.BACKGROUND_RANGE,
+            planner.weights,
+            planner.refs,
+            planner.min_standoff,
+            100.0,
+            options,
+        )
+        problem.solve(solver="CLARABEL")
+
+
 def horizon_rows(repeat: int) -> None:
     ex = paper.EXAMPLES[4]
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, ex.weights)
@@ -120,21 +142,7 @@ def horizon_rows(repeat: int) -> None:
     t = median_s(lambda: planner.plan_horizon(*args, host=paper.HOST), repeat)
 
     def cvxpy_per_call():
-        for plan in planner.plan_horizon(*args, host=paper.HOST).plans:
-            problem, _, _ = horizon_problem(
-                plan.cones,
-                paper.HOST,
-                paper.THREAT,
-                np.array(ex.threat_velocity, float),
-                0.5,
-                6.0 * 0.5,
-                paper.BACKGROUND_RANGE,
-                planner.weights,
-                planner.refs,
-                planner.min_standoff,
-                100.0,
-            )
-            problem.solve(solver="CLARABEL")
+        solve_in_cvxpy(planner, planner.plan_horizon(*args, host=paper.HOST).plans)
 
     cvx = median_s(cvxpy_per_call, max(5, repeat // 10)) - t  # minus the plan inside
     per_cone = t / cones
@@ -164,26 +172,7 @@ def robust_horizon_rows(repeat: int) -> None:
     result = planner.plan_horizon(*args, **kw)
     options = ExtendedOptions(planner.robustness, planner.flight_cost, ApexUncertainty(cov))
     t = median_s(lambda: planner.plan_horizon(*args, **kw), repeat)
-
-    def cvxpy_per_call():
-        for plan in result.plans:
-            problem, _, _ = horizon_problem(
-                plan.cones,
-                paper.HOST,
-                paper.THREAT,
-                np.array(ex.threat_velocity, float),
-                0.5,
-                6.0 * 0.5,
-                paper.BACKGROUND_RANGE,
-                planner.weights,
-                planner.refs,
-                planner.min_standoff,
-                100.0,
-                options,
-            )
-            problem.solve(solver="CLARABEL")
-
-    cvx = median_s(cvxpy_per_call, max(3, repeat // 10))
+    cvx = median_s(lambda: solve_in_cvxpy(planner, result.plans, options), max(3, repeat // 10))
     found = sum(p.found for p in result.plans)
     print(
         f"\nplan_horizon with an uncertain apex, 10 steps ({len(result.plans)} cones, "
