@@ -681,21 +681,10 @@ def _no_plan(i, status, message, dt, threat, velocity, host) -> HorizonPlan:
 _CHECKED_EXTENDED: set[tuple] = set()
 
 
-def _check_extended_model(cones, host, threat, velocity, dt, max_speed, planner, options):
+def _check_extended_model(key, cones, host, threat, velocity, dt, max_speed, planner, options):
     """Check :func:`horizon_problem` with ``options`` for DCP once per structure
-    (steps, rate term, flight cost, cross-section, uncertain apex), on this call's
-    data; :class:`~conic_planner.ModelError` if not."""
-    from .costs import rate_term_present
-
-    w = planner.weights
-    fc = options.flight_cost
-    key = (
-        len(cones),
-        rate_term_present(w, float(np.linalg.norm(np.cross(cones[0].normal, velocity)))),
-        fc is not None and not fc.isotropic,
-        options.robustness,
-        options.uncertainty is not None,
-    )
+    ``key`` (the steps and the variables :func:`_extended_rows` laid out), on this
+    call's data; :class:`~conic_planner.ModelError` if not."""
     if key in _CHECKED_EXTENDED:
         return
     problem = horizon_problem(
@@ -706,7 +695,7 @@ def _check_extended_model(cones, host, threat, velocity, dt, max_speed, planner,
         dt,
         max_speed * dt,
         cones[0].background_range,
-        w,
+        planner.weights,
         planner.refs,
         planner.min_standoff,
         DEFAULT_ENTRY_WEIGHT,
@@ -721,8 +710,8 @@ def _extended_rows(
     cones, host, threat, velocity, dt, max_speed, weights, refs, sigma, entry_weight, options
 ):
     """:func:`horizon_problem`'s model under ``options`` in Clarabel's standard form
-    (inputs trusted): ``(q, A, b, cones, L, nv)`` with ``b − A x ∈ cones``, the
-    objective ``qᵀx`` up to a constant, and per step k the ``nv`` variables
+    (inputs trusted): ``(q, A, b, cones, L, names)`` with ``b − A x ∈ cones``, the
+    objective ``qᵀx`` up to a constant, and per step k the variables ``names``
     ``(Y_k, t_k, σ_k[, τ_k, z_k][, m_k][, r_k, ρ_k][, ψ_k])`` in lengths scaled by
     ``L`` (``X_k = host + L Y_k``): the move's epigraph t_k, the slack σ_k = s_k/L,
     the flight distance's τ_k and vertical z_k, the cone's epigraph m_k ≥
@@ -863,7 +852,7 @@ def _extended_rows(
             q[k * nv : k * nv + 3] += (
                 weights.robustness * c.equivalent_radius / refs.r_ref / N * gl * n_vec
             )
-    return q, np.array(rows.A), np.array(rows.b), rows.cones, L, nv
+    return q, np.array(rows.A), np.array(rows.b), rows.cones, L, tuple(names)
 
 
 def _solve_extended_horizon(
@@ -882,14 +871,16 @@ def _solve_extended_horizon(
     from .solver import CLARABEL_STATUS, clarabel_settings
 
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
-    _check_extended_model(cones, host, threat, velocity, dt, max_speed, planner, options)
     common = dict(cones=cones, dt=dt, threat=threat, threat_velocity=velocity, host=host)
     built = _extended_rows(
         cones, host, threat, velocity, dt, max_speed, weights, refs, sigma, entry_weight, options
     )
     if isinstance(built, str):
         return HorizonPlan(i, "infeasible", message=f"no plan for this region: {built}", **common)
-    q, A, b, kinds, L, nv = built
+    q, A, b, kinds, L, names = built
+    nv = len(names)
+    key = (len(cones), names)
+    _check_extended_model(key, cones, host, threat, velocity, dt, max_speed, planner, options)
     scale = float(np.max(np.abs(q))) or 1.0
     n = len(q)
     t0 = time.perf_counter()
