@@ -230,6 +230,7 @@ def main() -> int:
                                     m.filter_ms_median,
                                     m.plan_ms_median,
                                     m.step_ms_median,
+                                    m.step_ms_mean,
                                 )
                             )
                     cells.append((float(np.mean(good)), float(np.min(good))))
@@ -318,7 +319,7 @@ def main() -> int:
     print(f"  limits and stand-off held at every step of every run: {limits_ok}")
     if step_ms:
         parts = np.median(np.array(step_ms), axis=0)
-        step = float(parts[-1])
+        step, mean = float(parts[-2]), float(parts[-1])
         if step > 3.0:
             MISSED.append(f"one step {step:.1f} ms > 3 ms")
         print(
@@ -326,6 +327,28 @@ def main() -> int:
             f"render {parts[0]:.2f} + detect {parts[1]:.2f} + filter {parts[2]:.2f} + "
             f"plan and MPC {parts[3]:.2f} = {step:.2f} ms (target ≤ 3 ms)"
         )
+        print(
+            f"  the mean step (re-plans and their detection included; median over the "
+            f"runs): {mean:.2f} ms"
+        )
+        minute()
+
+
+def minute() -> None:
+    """The issue's "a 60 s run at 10 Hz takes ≤ 2 s": one Scene B run of 600
+    steps, its pipeline (the logged step times) and its wall time (the metrics,
+    the log and the first plans' one-time model checks included)."""
+    config = SimConfig(scenario="scene-b", policy="cone", steps=600, seed=1)
+    t0 = time.perf_counter()
+    r = simulate(config)
+    wall = time.perf_counter() - t0
+    pipeline = 1e-3 * sum(row["step_ms"] for row in r.log)
+    if pipeline > 2.0:
+        MISSED.append(f"a 60 s run's pipeline {pipeline:.2f} s > 2 s")
+    print(
+        f"  a 60 s run (scene-b, cone, 600 steps of 0.1 s): pipeline {pipeline:.2f} s "
+        f"(target ≤ 2 s), wall {wall:.2f} s with the metrics and the log"
+    )
     return report(MISSED)
 
 

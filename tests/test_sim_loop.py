@@ -4,6 +4,8 @@ logged not raised, and bad configs refused by field."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -329,3 +331,71 @@ def test_a_horizon_plan_held_behind_the_estimate_beats_following_it():
         good[anchor] = np.mean([r.metrics.good_fraction_after(3) for r in runs])
     assert good["estimate"] >= 0.9
     assert good["estimate"] >= good["plan"] + 0.1
+
+
+def test_frames_are_detected_when_a_policy_reads_their_regions(monkeypatch):
+    """The loop detects a frame only when the policy reads ``obs.ellipses``: the
+    cone policy on its re-plan steps, hover never, a policy that reads every step
+    every step. Counted by a spy on ``detect_ellipses``; the regions a policy sees
+    are the detector's, on the policy's own frame with only the threat's disc
+    filled (about its true projection, from the log)."""
+    import conic_planner.detection as detection
+
+    calls = []
+    real = detection.detect_ellipses
+
+    def spy(image, *args, **kwargs):
+        calls.append(image.copy())
+        return real(image, *args, **kwargs)
+
+    monkeypatch.setattr(detection, "detect_ellipses", spy)
+    config = SimConfig(policy="cone", steps=12, scenario="scene-b", seed=2, replan_every=5)
+    cone = simulate(config)
+    assert len(calls) == 3  # steps 0, 5, 10
+    counts = [r["ellipses"] for r in cone.log]
+    assert [k for k, c in enumerate(counts) if c is not None] == [0, 5, 10]
+
+    calls.clear()
+    hover = simulate(replace(config, policy="hover"))
+    assert calls == [] and all(r["ellipses"] is None for r in hover.log)
+
+    seen = []
+
+    class Reader:
+        def act(self, obs):
+            assert not obs.detected
+            seen.append((obs.frame.copy(), list(obs.ellipses), obs.camera))
+            assert obs.detected
+            return np.zeros(3)
+
+    calls.clear()
+    reader = simulate(replace(config, policy="hover"), policy=Reader())
+    assert len(calls) == 12 and all(r["ellipses"] is not None for r in reader.log)
+    for (frame, ellipses, camera), image, row in zip(seen, calls, reader.log, strict=True):
+        assert ellipses == real(image, config.threshold, max_regions=8)
+        threat = np.array([row["threat_x"], row["threat_y"], row["threat_z"]])
+        host = np.array([row["host_x"], row["host_y"], row["host_z"]])
+        centre = camera.project(threat)
+        radius = FOCAL_PX * config.threat_radius / np.linalg.norm(threat - host)
+        jj, ii = np.nonzero(image != frame)
+        assert len(ii) > 0
+        # fill_threat's disc: radius + 2 px, about the measured pixel (σ = 0.5 px
+        # per axis: 2 px is 4σ) at the measured range (σ = 0.5 m, under 2 % here).
+        assert np.hypot(ii - centre[0], jj - centre[1]).max() <= 1.02 * radius + 2.0 + 2.0
+
+
+def test_detecting_on_demand_changes_nothing_the_policy_sees():
+    """With every frame detected (``keep_frames``: the video keeps them all) the
+    run is the same as with frames detected on demand, and its regions on the
+    re-plan steps are the ones the on-demand run logged."""
+    config = SimConfig(policy="cone", steps=40, scenario="scene-c", motion="weave", seed=3)
+    lazy = simulate(config)
+    eager = simulate(config, keep_frames=True)
+    assert len(eager.frames) == 40
+    columns = [c for c in LOG_COLUMNS if not c.endswith("_ms") and c != "ellipses"]
+    for a, b, (_, ellipses, _) in zip(lazy.log, eager.log, eager.frames, strict=True):
+        assert [a[c] for c in columns] == [b[c] for c in columns]
+        assert b["ellipses"] == len(ellipses)
+        if a["ellipses"] is not None:
+            assert a["ellipses"] == b["ellipses"]
+    assert sum(a["ellipses"] is not None for a in lazy.log) == 8  # replan_every = 5

@@ -19,7 +19,10 @@ def configs():
 
 def comparable(rows):
     """The rows without the wall-clock timings (which differ run to run)."""
-    return [{k: v for k, v in r.items() if not k.endswith(("_ms_median", "_ms_p99"))} for r in rows]
+    return [
+        {k: v for k, v in r.items() if not k.endswith(("_ms_median", "_ms_mean", "_ms_p99"))}
+        for r in rows
+    ]
 
 
 def test_expand_makes_the_grid():

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -276,10 +277,15 @@ class Metrics:
         plan_ms_median, plan_ms_p99: Time of the policy's call per step (plan,
             when it re-plans, and the MPC) [ms].
         render_ms_median, detect_ms_median, filter_ms_median: Time of the render
-            (noise included), of ``detect_ellipses`` and of the measurement and
-            filter update per step [ms].
-        step_ms_median: Time of the pipeline per step, render + detect + filter +
-            plan + MPC [ms] (the metrics' own work is not counted).
+            (noise included), of the measurement and ``detect_ellipses``, and of
+            the filter update per step [ms]. A frame is detected only when the
+            policy reads its regions (the cone policies: on re-plan steps; see
+            :class:`~conic_planner.sim.policies.Observation`), so the median is
+            that of the steps without detection when most are.
+        step_ms_median, step_ms_mean: Time of the pipeline per step, render +
+            detect + filter + plan + MPC [ms] (the metrics' own work is not
+            counted): the median, and the mean, re-plan steps included (a run's
+            pipeline takes ``steps × step_ms_mean``).
         no_cone_steps: Steps whose re-plan found no usable cone.
         failed_steps: Steps logged with a reason (fallbacks; host 0's).
         covered_fraction: Share of steps where at least one host has good
@@ -312,6 +318,7 @@ class Metrics:
     detect_ms_median: float
     filter_ms_median: float
     step_ms_median: float
+    step_ms_mean: float
     no_cone_steps: int
     failed_steps: int
     covered_fraction: float = 0.0
@@ -529,6 +536,9 @@ class Loop:
         self.wall = cfg.wall()
         self.rng = np.random.default_rng(cfg.seed + 1)
         self.fault_rng = np.random.default_rng([cfg.seed, 11])
+        # Misses draw from their own stream: a frame's regions are detected when the
+        # policy reads them, after the step's other faults are drawn.
+        self.miss_rng = np.random.default_rng([cfg.seed, 12])
         self.motion = ThreatMotion(
             cfg.motion,
             cfg.threat,
@@ -640,21 +650,31 @@ class Loop:
             self.counts["drop"] += 1
             record = None
         info: dict = {}
-        ellipses: list = []
+        ellipses: list | Callable[[], list] = []
+        clock = {"detect_ms": 0.0}
         seen_camera, seen_lam, seen_depth = camera, lam, None
         if record is None:
             info["reason"] = "no frame (" + ", ".join(tags) + "): the filter predicts"
         else:
             seen, seen_camera, pixel, rho, seen_lam, seen_depth = record
-            if cfg.mask_threat and pixel is not None:
-                seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
-            ellipses = detect_ellipses(seen, cfg.threshold, max_regions=8)
-            if faults.miss and ellipses:
-                kept = [e for e in ellipses if self.fault_rng.uniform() >= faults.miss]
-                if len(kept) < len(ellipses):
-                    tags.append(f"miss={len(ellipses) - len(kept)}")
-                    self.counts["miss"] += len(ellipses) - len(kept)
-                ellipses = kept
+
+            def detect(seen=seen, pixel=pixel, rho=rho) -> list:
+                """The frame's bright regions, detected when the policy first reads
+                them (its time is the step's ``detect_ms``)."""
+                t = time.perf_counter()
+                if cfg.mask_threat and pixel is not None:
+                    seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
+                found = detect_ellipses(seen, cfg.threshold, max_regions=8)
+                if faults.miss and found:
+                    kept = [e for e in found if self.miss_rng.uniform() >= faults.miss]
+                    if len(kept) < len(found):
+                        tags.append(f"miss={len(found) - len(kept)}")
+                        self.counts["miss"] += len(found) - len(kept)
+                    found = kept
+                clock["detect_ms"] += 1e3 * (time.perf_counter() - t)
+                return found
+
+            ellipses = detect
         t_filter = time.perf_counter()
         flt = h.filter
         if record is not None and pixel is not None:
@@ -704,12 +724,10 @@ class Loop:
             (lambda horizon, f=flt: f.predicted(horizon)[1]) if flt.initialised else None,
             seen_depth,
         )
-        ms = (
-            1e3 * (t_detect - t0),
-            1e3 * (t_filter - t_detect),
-            1e3 * (t_end - t_filter),
-        )
-        return obs, frame, clean, camera, ms, tags
+        clock["render_ms"] = 1e3 * (t_detect - t0)
+        clock["measure_ms"] = 1e3 * (t_filter - t_detect)
+        clock["filter_ms"] = 1e3 * (t_end - t_filter)
+        return obs, frame, clean, camera, clock, tags
 
     def observe(self) -> list:
         """Every host's :class:`~conic_planner.sim.policies.Observation` of this step
@@ -728,6 +746,8 @@ class Loop:
         cfg = self.config
         observations = self.observe()
         threat, sensed = self._sensed
+        clocks = [c for _, _, _, _, c, _ in sensed]
+        detected_before = sum(c["detect_ms"] for c in clocks)
         t_plan = time.perf_counter()
         plan_ms = []
         accels = []
@@ -740,6 +760,7 @@ class Loop:
                     obs.info["reason"] = f"team failed ({type(exn).__name__}: {exn}): hovering"
         for i, h in enumerate(self.hosts):
             t_i = time.perf_counter()
+            detected_i = clocks[i]["detect_ms"]
             obs = observations[i]
             try:
                 if actions and i in actions:
@@ -756,10 +777,15 @@ class Loop:
                 obs.info["reason"] = f"policy failed ({type(exn).__name__}: {exn}): hovering"
                 a = -h.v / cfg.dt
             accels.append(a)
-            plan_ms.append(1e3 * (time.perf_counter() - t_i))
+            # The policy's time, less the detection its first read of the regions ran.
+            detecting = clocks[i]["detect_ms"] - detected_i
+            plan_ms.append(1e3 * (time.perf_counter() - t_i) - detecting)
         if team_accels is not None:  # the team's planning, shared out evenly
-            share = 1e3 * (time.perf_counter() - t_plan) / len(self.hosts)
+            detecting = sum(c["detect_ms"] for c in clocks) - detected_before
+            share = (1e3 * (time.perf_counter() - t_plan) - detecting) / len(self.hosts)
             plan_ms = [share] * len(self.hosts)
+        if self.keep_frames:
+            observations[0].ellipses  # noqa: B018 (the frames keep them: detect now)
         accels = np.clip(np.array(accels), -cfg.max_accel, cfg.max_accel)
         if len(self.hosts) > 1:
             accels = separate(
@@ -772,9 +798,14 @@ class Loop:
             )
         rows = []
         for i, h in enumerate(self.hosts):
-            obs, frame, clean, camera, ms, tags = sensed[i]
+            obs, frame, clean, camera, clock, tags = sensed[i]
             rows.append(self._measure(h, obs, frame, clean, camera, threat, accels[i], tags))
-            rows[-1].update(render_ms=ms[0], detect_ms=ms[1], filter_ms=ms[2], plan_ms=plan_ms[i])
+            rows[-1].update(
+                render_ms=clock["render_ms"],
+                detect_ms=clock["measure_ms"] + clock["detect_ms"],
+                filter_ms=clock["filter_ms"],
+                plan_ms=plan_ms[i],
+            )
         row = self._row(threat, rows)
         self.log.append(row)
         if self.keep_frames:
@@ -816,7 +847,7 @@ class Loop:
             "good": int(good),
             "contrast": contrast,
             "detected": int(detected),
-            "ellipses": len(obs.ellipses),
+            "ellipses": len(obs.ellipses) if obs.detected else None,
             "planned": int(bool(info.get("planned"))),
             "region": info.get("region", -1),
             "faults": ";".join(tags),
@@ -982,6 +1013,7 @@ def _metrics(cfg: SimConfig, log: list[dict], counts: dict) -> Metrics:
         detect_ms_median=float(np.median([r["detect_ms"] for r in log])),
         filter_ms_median=float(np.median([r["filter_ms"] for r in log])),
         step_ms_median=float(np.median([r["step_ms"] for r in log])),
+        step_ms_mean=float(np.mean([r["step_ms"] for r in log])),
         no_cone_steps=int(sum(r["_no_cone"] > 0 for r in log)),
         failed_steps=int(sum(bool(x) for x in reasons)),
         covered_fraction=float(covered.mean()),

@@ -41,7 +41,12 @@ class Observation:
             perfectly, §II.A).
         camera: The camera of this frame (at the host, turned to the threat).
         frame: The rendered camera frame (uint8 gray), noise included.
-        ellipses: The bright regions detected in it.
+        ellipses: The bright regions detected in it (a list of
+            :class:`~conic_planner.Ellipse`). It may be given as a function of no
+            arguments that returns them: it is then called once, on the first
+            read. The loop does so, so that a frame is detected only when a
+            policy looks at its regions (the cone policies: on re-plan steps);
+            :attr:`detected` tells whether that has happened.
         threat_position, threat_velocity: The filter's estimate [m, m/s].
         threat_covariance: Its 3 × 3 position covariance [m²].
         background_range: λ, the range to the wall along the optical axis [m].
@@ -67,6 +72,30 @@ class Observation:
     info: dict = field(default_factory=dict)
     predicted_covariance: Callable[[float], NDArray[np.float64]] | None = None
     depth: NDArray[np.float64] | None = None
+
+    @property
+    def detected(self) -> bool:
+        """Whether :attr:`ellipses` is known: given as a list, or its function
+        already called."""
+        return not callable(self.__dict__["_ellipses"])
+
+
+def _get_ellipses(obs: Observation) -> list:
+    value = obs.__dict__["_ellipses"]
+    if callable(value):
+        value = obs.__dict__["_ellipses"] = list(value())
+    return value
+
+
+def _set_ellipses(obs: Observation, value) -> None:
+    obs.__dict__["_ellipses"] = value
+
+
+# A property over the dataclass field (set after the class is made, so that the
+# field keeps no default): the loop's detection runs on the first read.
+Observation.ellipses = property(  # type: ignore[method-assign, assignment]
+    _get_ellipses, _set_ellipses, doc="The bright regions detected in the frame."
+)
 
 
 class Policy(Protocol):
