@@ -51,17 +51,35 @@ from ._validation import (
 )
 from .exceptions import InputError
 
-__all__ = ["OSQP_SETTINGS", "MPCPlan", "TrackingMPC", "speed_polytope"]
+__all__ = ["IPM_SETTINGS", "OSQP_SETTINGS", "MPCPlan", "TrackingMPC", "speed_polytope"]
 
 #: OSQP's settings for the tracking QP: tolerances of 10⁻⁷ (absolute and
-#: relative), solution polishing on (it makes the active set exact), warm starts.
+#: relative), solution polishing on (it makes the active set exact), warm starts,
+#: and at most 300 iterations. Half the solves take 50, and one takes about as long
+#: as Clarabel's whole solve at 300; past that OSQP's ADMM can stall for thousands
+#: (a host far from its reference: nearly every speed and acceleration bound
+#: active, a degenerate QP), so :data:`IPM_SETTINGS`' Clarabel solves it instead
+#: (see :meth:`TrackingMPC.solve`).
 OSQP_SETTINGS = {
     "eps_abs": 1e-7,
     "eps_rel": 1e-7,
     "polishing": True,
     "warm_starting": True,
-    "max_iter": 10000,
+    "max_iter": 300,
     "verbose": False,
+}
+
+#: Clarabel's tolerances when it takes over a QP from OSQP: an absolute gap of
+#: 10⁻¹⁰ and a relative one of 10⁻¹². The QP's objective is flat in the
+#: accelerations (w_a = 0.01) and large where the reference is far (10³–10⁴), so
+#: Clarabel's default 10⁻⁸ relative gap leaves accelerations up to 2·10⁻² m/s² off
+#: the optimum; at these they are within 2·10⁻⁵ m/s² of a 10⁻¹⁰ OSQP solve, for
+#: about 10 % more time (1.7 ms at N = 20).
+IPM_SETTINGS = {
+    "tol_gap_abs": 1e-10,
+    "tol_gap_rel": 1e-12,
+    "tol_feas": 1e-10,
+    "tol_ktratio": 1e-8,
 }
 
 _OSQP_STATUS = {
@@ -120,9 +138,11 @@ class MPCPlan:
         velocities: (N+1, 3) v₀ … v_N [m/s].
         accelerations: (N, 3) a₀ … a_{N−1} [m/s²].
         cost: The QP's objective (the sum above) at the solution.
-        solve_time: Wall time of OSQP's update and solve [s].
-        iterations: OSQP's iterations.
+        solve_time: Wall time of the solvers' updates and solves [s].
+        iterations: OSQP's iterations, plus Clarabel's when it took over.
         message: Detail for relaxed or failed solves ("" otherwise).
+        solver: ``"osqp"``, or ``"clarabel"`` when OSQP reached its iteration
+            limit and Clarabel solved the QP (:meth:`TrackingMPC.solve`).
     """
 
     status: str
@@ -133,6 +153,7 @@ class MPCPlan:
     solve_time: float = 0.0
     iterations: int = 0
     message: str = ""
+    solver: str = "osqp"
 
     @property
     def found(self) -> bool:
@@ -403,7 +424,14 @@ class TrackingMPC:
             ``max_accel`` can shed, or falling below ``min_altitude``) is not an
             error: the QP is solved again with the bounds relaxed to a braking
             trajectory's values (see :meth:`_braking`), and the status is
-            ``"relaxed_start"``. Other OSQP failures are statuses.
+            ``"relaxed_start"``. Other failures are statuses.
+
+        OSQP solves the QP, warm-started from the last call. Where it reaches its
+        iteration limit (``OSQP_SETTINGS["max_iter"]``) Clarabel, an interior-point
+        method, whose iterations do not depend on the QP's conditioning, solves it
+        from scratch to :data:`IPM_SETTINGS` (``plan.solver == "clarabel"``); so
+        does it where OSQP stops "solved inaccurate" (its tolerances met only 10×
+        looser, which it checks when it stops at that limit).
         """
         p0, v0, r, rd = self._check(position, velocity, reference_positions, reference_velocities)
         plan = self._solve(p0, v0, r, rd, relax=False)
@@ -431,17 +459,23 @@ class TrackingMPC:
                 solve_time=time.perf_counter() - t0,
                 message=f"OSQP raised {type(exn).__name__}: {exn}",
             )
-        elapsed = time.perf_counter() - t0
         status = _OSQP_STATUS.get(str(res.info.status), "solver_error")
-        if status != "optimal" or res.x is None or not np.all(np.isfinite(res.x)):
+        x, iterations, solver = res.x, int(res.info.iter), "osqp"
+        detail = f"OSQP status {res.info.status}"
+        if status in ("max_iterations", "inaccurate"):
+            x, status, detail, more = self._interior_point(q, lo, hi)
+            iterations, solver = iterations + more, "clarabel"
+        elapsed = time.perf_counter() - t0
+        if status != "optimal" or x is None or not np.all(np.isfinite(x)):
             return MPCPlan(
                 status if status != "optimal" else "numerical_error",
                 solve_time=elapsed,
-                iterations=int(res.info.iter),
-                message=f"OSQP status {res.info.status}" + (f"; {reasons}" if reasons else ""),
+                iterations=iterations,
+                message=detail + (f"; {reasons}" if reasons else ""),
+                solver=solver,
             )
         N = self.horizon
-        z = np.asarray(res.x, dtype=float)
+        z = np.asarray(x, dtype=float)
         acc = z[: 3 * N].reshape(N, 3).copy()
         vel = np.vstack([v0, z[3 * N : 6 * N].reshape(N, 3)])
         pos = np.vstack([p0, z[6 * N :].reshape(N, 3)])
@@ -455,6 +489,40 @@ class TrackingMPC:
             acc,
             cost,
             elapsed,
-            int(res.info.iter),
+            iterations,
             reasons,
+            solver,
         )
+
+    def _interior_point(self, q, lo, hi):
+        """``(x, status, detail, iterations)``: the QP solved by Clarabel to
+        :data:`IPM_SETTINGS`: the dynamics ``A_eq z = b`` in Clarabel's zero cone,
+        the finite bounds of the other rows as ``A_i z ≤ u_i`` and ``−A_i z ≤ −l_i``
+        in its nonnegative cone. Failures are statuses."""
+        import clarabel
+        import scipy.sparse as sp
+
+        from .solver import CLARABEL_STATUS, clarabel_settings
+
+        n_eq = 6 * self.horizon
+        ineq = self.A[n_eq:]
+        upper, lower = np.isfinite(hi[n_eq:]), np.isfinite(lo[n_eq:])
+        A = sp.vstack([self.A[:n_eq], ineq[upper], -ineq[lower]], format="csc")
+        b = np.concatenate([lo[:n_eq], hi[n_eq:][upper], -lo[n_eq:][lower]])
+        cones = [
+            clarabel.ZeroConeT(n_eq),
+            clarabel.NonnegativeConeT(int(upper.sum() + lower.sum())),
+        ]
+        try:
+            ipm = clarabel.DefaultSolver(
+                sp.triu(self.P, format="csc"), q, A, b, cones, clarabel_settings(**IPM_SETTINGS)
+            )
+            sol = ipm.solve()
+        except Exception as exn:  # reported in the status, never raised
+            return None, "solver_error", f"Clarabel raised {type(exn).__name__}: {exn}", 0
+        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+        detail = (
+            f"OSQP stopped at its limit of {OSQP_SETTINGS['max_iter']} iterations; "
+            f"Clarabel status {sol.status}"
+        )
+        return np.asarray(sol.x, dtype=float), status, detail, int(sol.iterations)

@@ -11,7 +11,7 @@ import qpsolvers
 import scipy.sparse as sp
 
 from conic_planner import InputError
-from conic_planner.control import TrackingMPC, speed_polytope
+from conic_planner.control import OSQP_SETTINGS, TrackingMPC, speed_polytope
 
 N, T = 20, 0.1
 
@@ -92,6 +92,67 @@ def test_fast_path_equals_an_independent_qp(options, seed):
         assert np.all(np.linalg.norm(plan.velocities[1:], axis=1) <= mpc.max_speed + 1e-6)
     if mpc.min_altitude is not None:
         assert np.all(plan.positions[1:] @ mpc.up >= mpc.min_altitude - 1e-6)
+
+
+def mpc_kwargs(options):
+    return {"max_speed": 6.0, "max_accel": 3.0, **options}
+
+
+def far_case(rng, max_speed):
+    """A start 60–150 m from a reference that barely moves: the host sprints, so
+    nearly every speed and acceleration bound is active (a degenerate QP, on
+    which OSQP's ADMM stalls for thousands of iterations)."""
+    d = rng.normal(size=3)
+    p0 = rng.normal(0, 2, 3)
+    p0[1] = -abs(p0[1])
+    ref = p0 + d / np.linalg.norm(d) * rng.uniform(60, 150)
+    ref = ref + np.cumsum(rng.normal(0, 0.2, (N, 3)), axis=0)
+    v0 = rng.normal(size=3)
+    v0 *= rng.uniform(0, 0.7 * max_speed) / np.linalg.norm(v0)
+    return p0, v0, ref, np.zeros((N, 3))
+
+
+@pytest.mark.parametrize("options", OPTIONS)
+@pytest.mark.parametrize("seed", range(3))
+def test_a_qp_osqp_stalls_on_is_solved_by_clarabel(options, seed):
+    rng = np.random.default_rng(70 + seed)
+    mpc = TrackingMPC(T, N, **mpc_kwargs(options))
+    case = far_case(rng, mpc.max_speed)
+    plan = mpc.solve(*case)
+    assert plan.status == "optimal", plan.message
+    cost, acc = independent(mpc, *case)
+    if plan.solver == "osqp":  # it converged within its limit: the bound above holds
+        assert plan.iterations <= OSQP_SETTINGS["max_iter"]
+    else:
+        assert plan.solver == "clarabel" and plan.iterations > OSQP_SETTINGS["max_iter"]
+    # Against the states-as-variables model at Clarabel's 1e-11: on these QPs the
+    # accelerations agree to 7.2e-5 m/s² at worst (measured; the objective, 10³–10⁴
+    # here, is flat in them, w_a = 0.01) and J to 3.4e-12 of its size.
+    assert plan.cost == pytest.approx(cost, rel=1e-9)
+    np.testing.assert_allclose(plan.accelerations, acc, atol=1e-4)
+    assert np.all(np.abs(plan.accelerations) <= mpc.max_accel + 1e-6)
+    assert np.all(np.abs(plan.velocities[1:]) <= mpc.max_speed + 1e-6)
+    step = plan.positions[:-1] + T * plan.velocities[:-1] + T * T / 2 * plan.accelerations
+    np.testing.assert_allclose(plan.positions[1:], step, atol=1e-6)
+    if mpc.speed_norm:
+        assert np.all(np.linalg.norm(plan.velocities[1:], axis=1) <= mpc.max_speed + 1e-6)
+    if mpc.min_altitude is not None:
+        assert np.all(plan.positions[1:] @ mpc.up >= mpc.min_altitude - 1e-6)
+    # The next call, warm-started from where this one left OSQP, gives what a fresh
+    # controller gives.
+    case = random_case(rng, mpc.max_speed)
+    again, fresh = mpc.solve(*case), TrackingMPC(T, N, **mpc_kwargs(options)).solve(*case)
+    assert again.status == fresh.status == "optimal"
+    np.testing.assert_allclose(again.accelerations, fresh.accelerations, atol=1e-4)
+
+
+def test_clarabel_takes_over_in_the_fallbacks_counted():
+    """Of 12 sprinting starts (far_case) OSQP stalls on most: the fallback is
+    exercised, not only allowed."""
+    rng = np.random.default_rng(90)
+    mpc = TrackingMPC(T, N, 6.0, 3.0)
+    solvers = [mpc.solve(*far_case(rng, 6.0)).solver for _ in range(12)]
+    assert solvers.count("clarabel") >= 6
 
 
 @pytest.mark.parametrize("seed", range(5))
