@@ -81,8 +81,12 @@ def test_fast_path_equals_an_independent_qp(options, seed):
     # at worst (measured); 1e-4 m/s² is the bound.
     assert plan.cost == pytest.approx(cost, rel=1e-7)
     np.testing.assert_allclose(plan.accelerations, acc, atol=1e-4)
-    # Limits and dynamics, recomputed from the plan itself (to OSQP's feasibility
-    # tolerance, 1e-7 absolute plus relative).
+    assert_limits_and_dynamics(mpc, plan)
+
+
+def assert_limits_and_dynamics(mpc, plan):
+    """Limits and dynamics, recomputed from the plan itself (to the solvers'
+    feasibility tolerances: OSQP's 1e-7 absolute plus relative, Clarabel's 1e-10)."""
     assert np.all(np.abs(plan.accelerations) <= mpc.max_accel + 1e-6)
     assert np.all(np.abs(plan.velocities[1:]) <= mpc.max_speed + 1e-6)
     np.testing.assert_allclose(np.diff(plan.velocities, axis=0), T * plan.accelerations, atol=1e-6)
@@ -130,14 +134,7 @@ def test_a_qp_osqp_stalls_on_is_solved_by_clarabel(options, seed):
     # here, is flat in them, w_a = 0.01) and J to 3.4e-12 of its size.
     assert plan.cost == pytest.approx(cost, rel=1e-9)
     np.testing.assert_allclose(plan.accelerations, acc, atol=1e-4)
-    assert np.all(np.abs(plan.accelerations) <= mpc.max_accel + 1e-6)
-    assert np.all(np.abs(plan.velocities[1:]) <= mpc.max_speed + 1e-6)
-    step = plan.positions[:-1] + T * plan.velocities[:-1] + T * T / 2 * plan.accelerations
-    np.testing.assert_allclose(plan.positions[1:], step, atol=1e-6)
-    if mpc.speed_norm:
-        assert np.all(np.linalg.norm(plan.velocities[1:], axis=1) <= mpc.max_speed + 1e-6)
-    if mpc.min_altitude is not None:
-        assert np.all(plan.positions[1:] @ mpc.up >= mpc.min_altitude - 1e-6)
+    assert_limits_and_dynamics(mpc, plan)
     # The next call, warm-started from where this one left OSQP, gives what a fresh
     # controller gives.
     case = random_case(rng, mpc.max_speed)

@@ -63,7 +63,7 @@ class Observation:
     host_velocity: NDArray[np.float64]
     camera: object
     frame: NDArray[np.uint8] | None
-    ellipses: list
+    ellipses: list | Callable[[], list]
     threat_position: NDArray[np.float64]
     threat_velocity: NDArray[np.float64]
     threat_covariance: NDArray[np.float64]
