@@ -1,4 +1,5 @@
-"""The control law that enforces the perspective: a tracking MPC solved by OSQP.
+"""The control law that enforces the perspective: a tracking MPC solved by OSQP
+(with Clarabel where OSQP stalls).
 
 The planner gives a host position that keeps the threat in front of bright
 background (eq. (12)); :meth:`ConePlan.reference` turns it into a moving reference
@@ -28,7 +29,8 @@ subject to ``|v_{k,i}| ≤ v_max`` (k = 1..N), ``|a_{k,i}| ≤ a_max``, and opti
 times a lateral acceleration, the paper's flight-mode cost) and ``‖v_k‖₂ ≤ v_max``
 through an inscribed polytope. Only the vectors ``q, l, u`` of the QP depend on the
 state and the reference, so one ``osqp.OSQP`` is set up per controller and each
-call updates them and solves warm-started. A start the limits cannot hold (faster
+call updates them and solves warm-started; where OSQP's ADMM stalls (at its
+iteration limit), Clarabel solves that QP. A start the limits cannot hold (faster
 than ``v_max``) is not an error: see :meth:`TrackingMPC.solve`.
 """
 
@@ -132,8 +134,9 @@ class MPCPlan:
         status: ``"optimal"``; ``"relaxed_start"`` when the start could not meet
             the limits (a speed above ``max_speed``, or below ``min_altitude``)
             and the bounds were relaxed to what the acceleration limit can reach
-            (see :meth:`TrackingMPC.solve`); otherwise OSQP's failure
-            (``"infeasible"``, ``"inaccurate"``, ``"max_iterations"``, …).
+            (see :meth:`TrackingMPC.solve`); otherwise the failure of OSQP or,
+            where it took over, Clarabel (``"infeasible"``, ``"inaccurate"``,
+            ``"max_iterations"``, ``"numerical_error"``, …).
         positions: (N+1, 3) p₀ … p_N [m] (None unless solved).
         velocities: (N+1, 3) v₀ … v_N [m/s].
         accelerations: (N, 3) a₀ … a_{N−1} [m/s²].
@@ -167,7 +170,8 @@ class MPCPlan:
 
 
 class TrackingMPC:
-    """The tracking QP of :mod:`conic_planner.control`, set up once, solved by OSQP.
+    """The tracking QP of :mod:`conic_planner.control`, set up once, solved by OSQP
+    (Clarabel where OSQP reaches its iteration limit, :meth:`solve`).
 
     Args:
         dt: ΔT, the step [s], > 0.
