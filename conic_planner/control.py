@@ -274,6 +274,7 @@ class TrackingMPC:
             )
         self.A = sp.vstack(rows, format="csc")
         self._solver = None
+        self._ipm = None  # Clarabel's form of the QP (see _interior_point), made once
 
     # -- the QP ---------------------------------------------------------------------
 
@@ -509,18 +510,17 @@ class TrackingMPC:
         from .solver import CLARABEL_STATUS, clarabel_settings
 
         n_eq = 6 * self.horizon
-        ineq = self.A[n_eq:]
         upper, lower = np.isfinite(hi[n_eq:]), np.isfinite(lo[n_eq:])
-        A = sp.vstack([self.A[:n_eq], ineq[upper], -ineq[lower]], format="csc")
+        key = (upper.tobytes(), lower.tobytes())  # which bounds are finite: fixed in practice
+        if self._ipm is None or self._ipm[0] != key:
+            ineq = self.A[n_eq:]
+            A = sp.vstack([self.A[:n_eq], ineq[upper], -ineq[lower]], format="csc")
+            self._ipm = (key, sp.triu(self.P, format="csc"), A)
+        _, P, A = self._ipm
         b = np.concatenate([lo[:n_eq], hi[n_eq:][upper], -lo[n_eq:][lower]])
-        cones = [
-            clarabel.ZeroConeT(n_eq),
-            clarabel.NonnegativeConeT(int(upper.sum() + lower.sum())),
-        ]
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(A.shape[0] - n_eq)]
         try:
-            ipm = clarabel.DefaultSolver(
-                sp.triu(self.P, format="csc"), q, A, b, cones, clarabel_settings(**IPM_SETTINGS)
-            )
+            ipm = clarabel.DefaultSolver(P, q, A, b, cones, clarabel_settings(**IPM_SETTINGS))
             sol = ipm.solve()
         except Exception as exn:  # reported in the status, never raised
             return None, "solver_error", f"Clarabel raised {type(exn).__name__}: {exn}", 0

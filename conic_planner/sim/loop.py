@@ -108,7 +108,11 @@ HOST_COLUMNS = (
 def log_columns(hosts: int = 1) -> tuple[str, ...]:
     """The log's columns: :data:`LOG_COLUMNS` for one host; for several, ``t``, each
     host's :data:`HOST_COLUMNS`, the threat's position, ``covered`` (some host has
-    good background), ``separation`` (the closest pair) and the timings."""
+    good background), ``separation`` (the closest pair) and the timings.
+
+    ``ellipses`` is the count of the frame's detected regions, or None (an empty
+    CSV cell) on a step whose policy did not read them: frames are detected on
+    demand (:class:`~conic_planner.sim.policies.Observation`)."""
     if hosts == 1:
         return LOG_COLUMNS
     per = [c.format(i=i) for i in range(hosts) for c in HOST_COLUMNS]
