@@ -323,9 +323,10 @@ def main() -> int:
         if step > 3.0:
             MISSED.append(f"one step {step:.1f} ms > 3 ms")
         print(
-            f"\none step of the pipeline at 256², cone policy, median over the preset runs: "
-            f"render {parts[0]:.2f} + detect {parts[1]:.2f} + filter {parts[2]:.2f} + "
-            f"plan and MPC {parts[3]:.2f} = {step:.2f} ms (target ≤ 3 ms)"
+            f"\none step of the pipeline at 256², cone policy, median over the preset runs "
+            f"of each run's median: the step {step:.2f} ms (target ≤ 3 ms); its parts' own "
+            f"medians render {parts[0]:.2f}, detect {parts[1]:.2f}, filter {parts[2]:.2f}, "
+            f"plan and MPC {parts[3]:.2f} ms (medians, so they need not add up to the step's)"
         )
         print(
             f"  the mean step (re-plans and their detection included; median over the "
