@@ -14,7 +14,8 @@ Targets (issue #9): ``cone`` ≥ 0.95 after 3 s (the mean over the seeds) on eve
 preset under constant motion and ≥ 0.85 under random and weave; on the random scenarios on average
 ≥ 0.5 above ``follow``; the limits and the stand-off held at every step of every
 run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
-starts on dark background; one step ≤ 3 ms median. Misses are named.
+starts on dark background; one step ≤ 3 ms median, and a 60 s run (600 steps) ≤ 2 s
+in the pipeline. Misses are named.
 
 ``cone`` is the loop's default: cones robust to the filter's predicted covariance
 (``robust_cones``, 95 %), each plan's background point held behind the filter's
