@@ -240,6 +240,26 @@ def test_a_start_above_the_speed_limit_is_relaxed_not_raised(speed_norm):
     assert np.all(np.abs(plan.accelerations) <= 2.0 + 1e-6)
 
 
+@pytest.mark.parametrize("speed_norm", [False, True])
+def test_clarabel_alone_finds_the_infeasible_start_and_solves_it_relaxed(monkeypatch, speed_norm):
+    """With OSQP stopped after one iteration every QP goes to Clarabel: its
+    infeasibility certificate must lead to the relaxed start, as OSQP's does, and
+    the relaxed plan must be the one OSQP gives when let run to convergence."""
+    n = 30
+    v0 = np.array([9.0, -3.0, 1.0])
+    case = ([0, 0, 0], v0, np.tile([30.0, 0, 0], (n, 1)), np.tile(v0, (n, 1)))
+    monkeypatch.setitem(OSQP_SETTINGS, "max_iter", 200000)
+    osqp_plan = TrackingMPC(T, n, 5.0, 2.0, speed_norm=speed_norm).solve(*case)
+    monkeypatch.setitem(OSQP_SETTINGS, "max_iter", 1)
+    plan = TrackingMPC(T, n, 5.0, 2.0, speed_norm=speed_norm).solve(*case)
+    assert osqp_plan.solver == "osqp" and plan.solver == "clarabel"
+    assert plan.status == osqp_plan.status == "relaxed_start"
+    assert "exceeds the speed limit" in plan.message
+    # The same relaxed QP solved by both (OSQP at 1e-7: see the first tests).
+    np.testing.assert_allclose(plan.accelerations, osqp_plan.accelerations, atol=1e-4)
+    assert plan.cost == pytest.approx(osqp_plan.cost, rel=1e-7)
+
+
 def test_speed_polytope_is_inscribed():
     D, h = speed_polytope()
     rng = np.random.default_rng(0)
