@@ -49,13 +49,16 @@ from conic_planner.sim import PRESETS, SimConfig, simulate
 
 MISSED: list[str] = []
 
-#: The cone policy under issue #10's options (SimConfig fields).
+#: The cone policy under issue #10's options (SimConfig fields), and ``team/1``: the
+#: team policy with one host, which is the cone policy with the team's damping of
+#: region switches (its current region costs ``switch_cost`` less at a re-plan).
 VARIANTS = {
     "cone": {},
     "cone/plan": {"anchor": "plan"},
     "cone/nominal": {"robust_cones": False},
     "cone/cross": {"robustness": "cross_section", "robust_cones": False},
     "cone/both": {"robustness": "cross_section"},
+    "team/1": {"policy": "team"},
 }
 
 

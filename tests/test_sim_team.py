@@ -202,6 +202,45 @@ def _args(obs):
     ), {"camera": obs.camera, "background_range": obs.background_range}
 
 
+def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
+    """With switch_cost = 0 the team of one host flies exactly the cone policy's
+    path (the assignment of one host is its cheapest cone); with the default
+    damping it changes region less often (TeamPolicy.switches)."""
+    from conic_planner.sim.policies import TeamPolicy
+
+    # Random scenario 40 of bench_closed_loop.py, where the cone policy's plans
+    # jump between regions.
+    cfg = SimConfig(
+        scenario="random",
+        seed=140,
+        threat=(-2.3883047299891462, -7.325576223229547, 66.49784886457016),
+        threat_velocity=(-2.8997276438132222, -0.9203876254493086, 1.486394526887908),
+        steps=80,
+    )
+    options = {  # what the loop gives its cone policies for this config
+        "weights": cfg.weights,
+        "replan_every": cfg.replan_every,
+        "min_standoff": cfg.min_standoff,
+        "robustness": cfg.robustness,
+        "flight_cost": cfg.flight_cost,
+        "confidence": cfg.confidence,
+        "region_ranges": cfg.region_ranges,
+        "anchor": cfg.anchor,
+    }
+    cone = simulate(cfg)
+    switches = {}
+    for switch_cost in (0.0, 0.05):
+        team = TeamPolicy(1, cfg.max_speed, cfg.max_accel, cfg.dt, switch_cost, **options)
+        run = simulate(replace(cfg, policy="team"), policy=team)
+        switches[switch_cost] = team.switches
+        if switch_cost == 0.0:
+            for a, b in zip(cone.log, run.log, strict=True):
+                assert [a[k] for k in ("host_x", "host_y", "host_z")] == [
+                    b[k] for k in ("host_x", "host_y", "host_z")
+                ]
+    assert switches[0.05] < switches[0.0]
+
+
 def test_separation_filter_keeps_two_hosts_apart():
     """Two hosts flown straight at each other at full speed stop short of the
     separation (the barrier, not the policies, keeps them apart)."""
