@@ -510,6 +510,21 @@ class _Host:
         self.refused = 0  # measurements refused in a row by the filter's gate
 
 
+def _cone_options(cfg: SimConfig) -> dict:
+    """The :class:`~conic_planner.sim.policies.ConePolicy` options of ``cfg`` (its
+    cone and team policies' members)."""
+    return {
+        "weights": cfg.weights,
+        "replan_every": cfg.replan_every,
+        "min_standoff": cfg.min_standoff,
+        "robustness": cfg.robustness,
+        "flight_cost": cfg.flight_cost,
+        "confidence": cfg.confidence if cfg.robust_cones else None,
+        "region_ranges": cfg.region_ranges,
+        "anchor": cfg.anchor,
+    }
+
+
 class Loop:
     """The closed loop of a :class:`SimConfig`, one step at a time (what
     :func:`simulate` runs, and what :class:`~conic_planner.sim.env.TrackingEnv`
@@ -555,16 +570,7 @@ class Loop:
         if policy is None:
             options = {}
             if cfg.policy.startswith("cone") or cfg.policy == "team":
-                options = {
-                    "weights": cfg.weights,
-                    "replan_every": cfg.replan_every,
-                    "min_standoff": cfg.min_standoff,
-                    "robustness": cfg.robustness,
-                    "flight_cost": cfg.flight_cost,
-                    "confidence": cfg.confidence if cfg.robust_cones else None,
-                    "region_ranges": cfg.region_ranges,
-                    "anchor": cfg.anchor,
-                }
+                options = _cone_options(cfg)
             if cfg.policy == "team":
                 self.team = TeamPolicy(n, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
                 policies = list(self.team.members)
