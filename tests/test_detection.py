@@ -391,3 +391,40 @@ def test_inscribed_search_against_an_exhaustive_one():
     # confined to the grid), and never far below it on any (0.87 the worst seen).
     assert np.median(ratios) >= 0.98
     assert min(ratios) >= 0.8
+
+
+def _ellipse_masks(seed: int, count: int):
+    """Seeded solid ellipses (bool masks of 20–80 pixels a side)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        H, W = (int(v) for v in rng.integers(20, 80, 2))
+        m = np.zeros((H, W), np.uint8)
+        axes = (int(W / 2.5), int(H / 3))
+        cv2.ellipse(m, (W // 2, H // 2), axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        yield m.astype(bool)
+
+
+def test_the_distance_transform_is_exact_and_the_same_on_every_call():
+    # The inscribed search starts from the largest value of this transform. Against
+    # a brute-force one (the nearest pixel centre outside, the array's frame
+    # included); ≤ 1 ulp of float32, since OpenCV takes the square root in single
+    # precision of what the reference rounds from double. And the same bits on
+    # every call with the heap in another state: OpenCV's IPP path, which this
+    # function avoids, differs between such calls on 18 of these 20 masks
+    # (opencv/opencv#24082).
+    from conic_planner.detection.inscribed import distance_to_outside
+
+    churn = np.random.default_rng(0)
+    for m in _ellipse_masks(3, 20):
+        framed = np.pad(m, 1)
+        oj, oi = np.nonzero(~framed)
+        jj, ii = np.nonzero(m)
+        d2 = ((jj[:, None] + 1 - oj) ** 2 + (ii[:, None] + 1 - oi) ** 2).min(axis=1)
+        exact = np.zeros(m.shape, np.float32)
+        exact[jj, ii] = np.sqrt(d2)
+        got = distance_to_outside(m)
+        assert got.dtype == np.float32 and got.shape == m.shape
+        assert np.all(np.abs(got - exact) <= np.spacing(exact))
+        for _ in range(20):
+            _ = [np.empty(int(n)) for n in churn.integers(100, 20000, 5)]
+            np.testing.assert_array_equal(distance_to_outside(m), got)

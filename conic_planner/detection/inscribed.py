@@ -39,7 +39,13 @@ from ..ellipse import Ellipse
 from ..exceptions import EllipseError
 from .regions import pass_fraction
 
-__all__ = ["ASPECT_MAX", "MAX_ITERATIONS", "inscribed_ellipse", "shrink_to_pass"]
+__all__ = [
+    "ASPECT_MAX",
+    "MAX_ITERATIONS",
+    "distance_to_outside",
+    "inscribed_ellipse",
+    "shrink_to_pass",
+]
 
 #: Largest axis ratio a/b searched. It bounds the search window (see the module
 #: docstring); a region longer than this relative to its width (a long horizon
@@ -54,6 +60,28 @@ MAX_ITERATIONS = 40
 STEP_TOLERANCE = 0.05
 
 _RHO_MAX = 0.5 * math.log(ASPECT_MAX)
+
+
+def distance_to_outside(region: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """The exact Euclidean distance [pixels] from each pixel centre of ``region`` to
+    the nearest pixel centre outside it (or outside the array), 0 outside; float32,
+    of ``region``'s shape.
+
+    OpenCV's ``distanceTransform(DIST_L2, DIST_MASK_PRECISE)``, run by OpenCV's own
+    code: with Intel IPP enabled (the default of the PyPI wheels) that call goes to
+    ``ippiTrueDistanceTransform``, whose values change from call to call by a few
+    10⁻⁶ pixels (opencv/opencv#24082, open), enough to move the inscribed search's
+    start between tied maxima, so that the same frame would not always give the
+    same ellipse. ``cv2.ipp.setUseIPP`` is per thread; it is restored afterwards.
+    """
+    padded = np.pad(region.view(np.uint8), 1)
+    ipp = cv2.ipp.useIPP()
+    cv2.ipp.setUseIPP(False)
+    try:
+        dist = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    finally:
+        cv2.ipp.setUseIPP(ipp)
+    return dist[1:-1, 1:-1]
 
 
 def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -89,9 +117,7 @@ def inscribed_ellipse(
     whenever a shrink of under half its semi-minor axis achieves it.
     """
     H, W = region.shape
-    dist = cv2.distanceTransform(
-        np.pad(region.view(np.uint8), 1), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
-    )[1:-1, 1:-1]
+    dist = distance_to_outside(region)
     j0, i0 = np.unravel_index(int(np.argmax(dist)), dist.shape)
     r0 = float(dist[j0, i0])  # distance to the nearest pixel centre outside
     if r0 - 0.5 < min_axis:
