@@ -100,6 +100,17 @@ def as_points(
     name: str, value: Any, dim: int = 3, error: type[InputError] = InputError
 ) -> np.ndarray:
     """Return ``value`` as finite points of shape ``(dim,)`` or ``(n, dim)``, or raise."""
+    # Fast path (the loop's per-frame arrays): a numeric array of the right shape
+    # whose values are all finite, checked by two array methods.
+    if (
+        type(value) is np.ndarray
+        and value.dtype.kind in "fiu"
+        and value.ndim in (1, 2)
+        and value.shape[-1] == dim
+    ):
+        arr = value.astype(float)
+        if np.isfinite(arr).all():
+            return arr
     arr = _numeric_array(name, value, f"finite points of shape ({dim},) or (n, {dim})", error)
     if arr.ndim not in (1, 2) or arr.shape[-1] != dim:
         raise error(

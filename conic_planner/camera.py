@@ -254,9 +254,9 @@ class Camera:
         R.setflags(write=False)
         set_(cam, "R", R)
         set_(cam, "position", position)
-        for name in ("K", "K_inv"):
-            if name in self.__dict__:
-                cam.__dict__[name] = self.__dict__[name]
+        # Computed once on this camera and shared (read-only) by every posed copy: a
+        # loop poses one camera per frame.
+        cam.__dict__["K"], cam.__dict__["K_inv"] = self.K, self.K_inv
         return cam
 
     def to_camera(self, X: ArrayLike) -> NDArray[np.float64]:

@@ -275,6 +275,7 @@ class TrackingMPC:
         self.A = sp.vstack(rows, format="csc")
         self._solver = None
         self._ipm = None  # Clarabel's form of the QP (see _interior_point), made once
+        self._bounds_for = None  # the bounds of the QP as given (see _bounds)
 
     # -- the QP ---------------------------------------------------------------------
 
@@ -322,6 +323,12 @@ class TrackingMPC:
         constant = float(
             self.velocity_weight * np.sum(rd * rd) + self.position_weight * np.sum(r * r)
         )
+        if not relax:
+            # The bounds as given: fixed but for the first step's dynamics rows.
+            lo, hi = (b.copy() for b in self._bounds())
+            lo[0:3] = hi[0:3] = v0
+            lo[n3 : n3 + 3] = hi[n3 : n3 + 3] = p0 + T * v0
+            return q, lo, hi, constant, ""
         dyn_v = np.zeros(n3)
         dyn_v[0:3] = v0
         dyn_p = np.zeros(n3)
@@ -346,6 +353,29 @@ class TrackingMPC:
             lo.append(np.full(26 * N, -np.inf))
             hi.append(bound.ravel())
         return q, np.concatenate(lo), np.concatenate(hi), constant, "; ".join(reasons)
+
+    def _bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(l, u)`` of the QP with the limits as given and a zero start, read-only,
+        kept while the limits stay the same (the dynamics rows of the first step
+        take the state)."""
+        key = (self.horizon, self.max_speed, self.max_accel, self.min_altitude, self.speed_norm)
+        if self._bounds_for is None or self._bounds_for[0] != key:
+            N, n3 = self.horizon, 3 * self.horizon
+            zero = np.zeros(n3)
+            vmax = np.full(n3, self.max_speed)
+            lo = [zero, zero, -vmax, np.full(n3, -self.max_accel)]
+            hi = [zero, zero, vmax, np.full(n3, self.max_accel)]
+            if self.min_altitude is not None:
+                lo.append(np.full(N, self.min_altitude))
+                hi.append(np.full(N, np.inf))
+            if self.speed_norm:
+                lo.append(np.full(26 * N, -np.inf))
+                hi.append(np.full(26 * N, self._h * self.max_speed))
+            bounds = (np.concatenate(lo), np.concatenate(hi))
+            for b in bounds:
+                b.setflags(write=False)
+            self._bounds_for = (key, bounds)
+        return self._bounds_for[1]
 
     def _braking(self, p0, v0):
         """``(v, p, reasons)``: the velocities and positions (N, 3) of the braking

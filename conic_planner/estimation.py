@@ -24,6 +24,7 @@ order_by_dim=False)``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -44,6 +45,10 @@ from .exceptions import InputError
 
 __all__ = ["FilterUpdate", "ThreatFilter", "chi2_quantile_3", "measurement_from_pixel"]
 
+_I3, _I6 = np.eye(3), np.eye(6)
+_I3.setflags(write=False)
+_I6.setflags(write=False)
+
 
 def _chi2_cdf_3(x: float) -> float:
     """The chi-square CDF with 3 degrees of freedom, in closed form."""
@@ -62,6 +67,13 @@ def chi2_quantile_3(probability: float) -> float:
     p = as_in_range("probability", probability, 0.0, 1.0)
     if not 0.0 < p < 1.0:
         raise InputError(f"probability must lie strictly between 0 and 1, got {p:g}")
+    return _chi2_quantile_3(p)
+
+
+@functools.lru_cache(maxsize=64)
+def _chi2_quantile_3(p: float) -> float:
+    """:func:`chi2_quantile_3` of a validated probability (kept: the loop asks for
+    the same confidence at every re-plan)."""
     lo, hi = 0.0, 10.0
     while _chi2_cdf_3(hi) < p:
         hi *= 2.0
@@ -74,8 +86,40 @@ def chi2_quantile_3(probability: float) -> float:
     return 0.5 * (lo + hi)
 
 
+def _is_spd(a: list[list[float]]) -> bool:
+    """Whether the square matrix ``a`` (nested lists) is finite, symmetric to the
+    tolerance of :func:`_covariance` and positive definite (its Cholesky pivots,
+    taken from the lower triangle as LAPACK's, are > 0): scalar arithmetic, for the
+    small covariances of a filter step."""
+    n = len(a)
+    flat = [v for row in a for v in row]
+    if not all(math.isfinite(v) for v in flat):
+        return False
+    atol = 1e-12 * (max(abs(v) for v in flat) or 1.0)
+    for i in range(n):
+        for j in range(i):
+            if abs(a[i][j] - a[j][i]) > atol + 1e-9 * min(abs(a[i][j]), abs(a[j][i])):
+                return False
+    L = [[0.0] * n for _ in range(n)]
+    for j in range(n):
+        d = a[j][j] - sum(L[j][k] * L[j][k] for k in range(j))
+        if not d > 0.0:
+            return False
+        L[j][j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            L[i][j] = (a[i][j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    return True
+
+
 def _covariance(name: str, value: ArrayLike, dim: int) -> NDArray[np.float64]:
     """A finite, symmetric positive definite ``dim × dim`` covariance, or raise."""
+    if (
+        type(value) is np.ndarray
+        and value.shape == (dim, dim)
+        and value.dtype.kind == "f"
+        and _is_spd(value.tolist())
+    ):
+        return value.astype(float)
     arr = as_points(name, value, dim)
     if arr.shape != (dim, dim):
         raise InputError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
@@ -163,6 +207,18 @@ class ThreatFilter:
         self.initialised = False
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.x_post, self.P_post = self.x.copy(), self.P.copy()
+        self._model: tuple | None = None  # (dt, σa, F, Q) of the last step's model
+
+    def _model_for(self, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(F, Q)`` for a step of ``dt`` [s] (read-only arrays), kept while ``dt``
+        and ``accel_std`` stay the same: a loop steps at one rate."""
+        key = (dt, self.accel_std)
+        if self._model is None or self._model[0:2] != key:
+            F, Q = self.transition(dt), self.process_noise(dt)
+            F.setflags(write=False)
+            Q.setflags(write=False)
+            self._model = (*key, F, Q)
+        return self._model[2], self._model[3]
 
     @staticmethod
     def transition(dt: float) -> NDArray[np.float64]:
@@ -187,10 +243,10 @@ class ThreatFilter:
         but record the prior."""
         dt = as_in_range("dt", dt, 0.0, MAX_DT, InputError, " s")
         if self.initialised:
-            self.F = self.transition(dt)
-            self.Q = self.process_noise(dt)
-            self.x = self.F @ self.x
-            self.P = self.F @ self.P @ self.F.T + self.Q
+            F, Q = self._model_for(dt)
+            self.F, self.Q = F.copy(), Q.copy()
+            self.x = F @ self.x
+            self.P = F @ self.P @ F.T + Q
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     def update(self, z: ArrayLike | None, R: ArrayLike | None = None) -> FilterUpdate:
@@ -239,7 +295,7 @@ class ThreatFilter:
             )
         K = PHT @ SI
         self.x = self.x + K @ y
-        I_KH = np.eye(6) - K @ H
+        I_KH = _I6 - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         self.x_post, self.P_post = self.x.copy(), self.P.copy()
         return FilterUpdate(True, nis=nis)
@@ -259,8 +315,8 @@ class ThreatFilter:
         filter: the cone apex ``X̂t = Xt + ΔT vt`` of eq. (12) and its 3 × 3
         covariance (the position block of ``F P Fᵀ + Q``)."""
         dt = as_in_range("dt", dt, 0.0, MAX_DT, InputError, " s")
-        F = self.transition(dt)
-        P = F @ self.P @ F.T + self.process_noise(dt)
+        F, Q = self._model_for(dt)
+        P = F @ self.P @ F.T + Q
         return (F @ self.x)[0:3], P[0:3, 0:3]
 
 
@@ -294,15 +350,18 @@ def measurement_from_pixel(
         raise InputError(f"camera must be a conic_planner.Camera, got {type(camera).__name__}")
     px = as_vector("pixel", pixel, 2)
     rho = as_positive("range", range, InputError, MAX_COORDINATE)
-    std = np.atleast_1d(np.asarray(pixel_std, dtype=float)) if is_numeric(pixel_std) else None
-    if (
-        std is None
-        or std.shape not in ((1,), (2,))
-        or not np.all(np.isfinite(std))
-        or np.any(std <= 0)
-    ):
-        raise InputError(f"pixel_std must be one or two finite numbers > 0, got {pixel_std!r}")
-    sx, sy = (std[0], std[0]) if std.shape == (1,) else std
+    if type(pixel_std) in (float, int) and 0 < pixel_std < math.inf:
+        sx = sy = float(pixel_std)  # one plain number: the loop's case
+    else:
+        std = np.atleast_1d(np.asarray(pixel_std, dtype=float)) if is_numeric(pixel_std) else None
+        if (
+            std is None
+            or std.shape not in ((1,), (2,))
+            or not np.all(np.isfinite(std))
+            or np.any(std <= 0)
+        ):
+            raise InputError(f"pixel_std must be one or two finite numbers > 0, got {pixel_std!r}")
+        sx, sy = (std[0], std[0]) if std.shape == (1,) else std
     s_rho = as_positive("range_std", range_std)
     B = camera.R.T @ camera.K_inv  # world ray per homogeneous pixel
     w = B @ np.array([px[0], px[1], 1.0])
@@ -310,7 +369,7 @@ def measurement_from_pixel(
     r_hat = w / norm
     z = camera.position + rho * r_hat
     J = np.empty((3, 3))
-    J[:, 0:2] = rho * (np.eye(3) - np.outer(r_hat, r_hat)) / norm @ B[:, 0:2]
+    J[:, 0:2] = rho * (_I3 - np.outer(r_hat, r_hat)) / norm @ B[:, 0:2]
     J[:, 2] = r_hat
     cov = J @ np.diag([sx * sx, sy * sy, s_rho * s_rho]) @ J.T
     return z, 0.5 * (cov + cov.T)

@@ -33,7 +33,17 @@ from conic_planner.detection import prepare_image, score_map
 from conic_planner.extended import robust_margin
 from conic_planner.model import ConeModel, solve_with_cvxpy
 from conic_planner.plotting import cone_surface, overlay_ellipses
-from conic_planner.sim import gaussian_noise, sensor_noise
+from conic_planner.sim import (
+    coverage_window,
+    gaussian_noise,
+    preset,
+    render,
+    sensor_noise,
+    sphere_conic,
+    sphere_coverage,
+    wall_homography,
+)
+from conic_planner.sim.render import sphere_box, wall_depth
 from conic_planner.solver import ConeSolver, clarabel_settings
 from conic_planner.synthetic import ellipse_coverage, render_ellipses
 
@@ -51,6 +61,7 @@ bad = st.sampled_from(GENERIC)
 
 # name -> (callable, valid positional args, valid keyword args, extra bad values
 # per argument for those that take numbers with a domain)
+WALL = preset("scene-b")
 FILTER = cp.ThreatFilter(1.0, 0.5, 2.0)
 FILTER.update([0.0, 0.0, 50.0])
 MPC = cp.TrackingMPC(0.1, 5, 5.0, 2.0)
@@ -251,6 +262,40 @@ CASES = {
         {"rng": np.random.default_rng(0)},
         {0: [IMG.astype(float), [[1, 2]]], 1: [-1.0], "rng": [np.random.RandomState(0)]},
     ),
+    # The closed loop's renderer.
+    "render": (
+        render,
+        (CAM, WALL, THREAT, 1.5),
+        {"size": (32, 24), "noise_std": 2.0, "rng": np.random.default_rng(0), "supersample": 2},
+        {
+            0: ["camera"],
+            1: [IMG],
+            3: [0.0, -1.0],
+            "size": [(0, 5), (5,), (2.5, 4)],
+            "noise_std": [-1.0],
+            "supersample": [0, 1.5],
+            "threat_level": [-1.0, 256.0],
+        },
+    ),
+    "wall_homography": (wall_homography, (CAM, WALL), {}, {0: ["camera"], 1: [IMG]}),
+    "wall_depth": (wall_depth, (CAM, WALL, (32, 24)), {}, {2: [(0, 5), (5,)]}),
+    "sphere_conic": (sphere_conic, (CAM, THREAT, 1.5), {}, {1: [[1e9, 0, 0]], 2: [0.0, -1.0]}),
+    "sphere_box": (
+        sphere_box,
+        (CAM, THREAT, 1.5, (32, 24)),
+        {"margin": 2},
+        {3: [(0, 5)], "margin": [-1, 1.5]},
+    ),
+    "sphere_coverage": (sphere_coverage, (CAM, THREAT, 1.5, (32, 24)), {}, {3: [(-1, 5)]}),
+    "coverage_window": (
+        coverage_window,
+        (CAM, THREAT, 1.5, (32, 24), slice(2, 10), slice(0, 32)),
+        {},
+        {
+            4: [slice(-1, 5), slice(5, 2), slice(0, 25), slice(0, 8, 2), slice(None, 4), 3],
+            5: [slice(0, 33), slice(1.0, 4), slice(True, 4)],
+        },
+    ),
     "ThreatFilter": (
         cp.ThreatFilter,
         (1.0, 0.5, 2.0),
@@ -345,6 +390,7 @@ ACCEPTS = {
     ("Camera.looking_at", "position"): [None],
     ("gaussian_noise", "rng"): [None],
     ("sensor_noise", "rng"): [None],
+    ("render", "rng"): [None],
     ("Camera.with_pose", "R"): [None],
     ("Camera.with_pose", "position"): [None],
     ("Planner.plan", 1): [None],

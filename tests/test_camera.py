@@ -83,6 +83,10 @@ def test_looking_at_from_a_position_is_the_moved_camera_turned(seed):
     np.testing.assert_array_equal(rebuilt.R, turned.R)
     np.testing.assert_allclose(turned.project(target), [cam.ox, cam.oy], atol=1e-9)
     assert not turned.R.flags.writeable and not turned.position.flags.writeable
+    # The posed camera shares its intrinsics' K⁻¹ (read-only) with the camera it was
+    # turned from: NumPy's inverse of the same K, computed once.
+    np.testing.assert_array_equal(turned.K_inv, np.linalg.inv(rebuilt.K))
+    assert turned.K_inv is cam.K_inv and not turned.K_inv.flags.writeable
 
 
 def test_looking_at_default_up_is_image_up_of_the_identity_pose():

@@ -84,6 +84,29 @@ def test_fast_path_equals_an_independent_qp(options, seed):
     assert_limits_and_dynamics(mpc, plan)
 
 
+@pytest.mark.parametrize("options", [{}, {"min_altitude": -3.0, "speed_norm": True}])
+def test_limits_changed_between_solves_hold_at_the_next(options):
+    # The bounds of the QP are kept between calls: an MPC whose limits are changed
+    # after a solve plans as one built with the new limits (the same QP; the two
+    # solves start OSQP from different points, so they agree to its tolerances, see
+    # test_fast_path_equals_an_independent_qp).
+    rng = np.random.default_rng(7)
+    mpc = TrackingMPC(T, N, **mpc_kwargs(options))
+    case = far_case(rng, 2.0)
+    assert mpc.solve(*case).status == "optimal"
+    mpc.max_speed, mpc.max_accel = 2.0, 1.5
+    if "min_altitude" in options:
+        mpc.min_altitude = -1.0
+    plan = mpc.solve(*case)
+    fresh = TrackingMPC(T, N, **{**mpc_kwargs(options), "max_speed": 2.0, "max_accel": 1.5})
+    if "min_altitude" in options:
+        fresh.min_altitude = -1.0
+    want = fresh.solve(*case)
+    assert plan.status == want.status == "optimal"
+    np.testing.assert_allclose(plan.accelerations, want.accelerations, atol=1e-4)
+    assert_limits_and_dynamics(mpc, plan)
+
+
 def assert_limits_and_dynamics(mpc, plan):
     """Limits and dynamics, recomputed from the plan itself (to the solvers'
     feasibility tolerances: OSQP's 1e-7 absolute plus relative, Clarabel's 1e-10)."""

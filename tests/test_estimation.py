@@ -55,6 +55,60 @@ def test_equals_filterpys_kalman_filter(seed):
         np.testing.assert_allclose(ours.x_prior, ref.x_prior, rtol=1e-10, atol=1e-10)
 
 
+def test_a_changed_accel_std_takes_effect_at_the_next_predict():
+    # F and Q are kept while dt and σa stay the same: against filterpy's
+    # Q_discrete_white_noise for the new σa after it is changed.
+    f = ThreatFilter(accel_std=1.0, measurement_std=0.5, initial_velocity_std=2.0)
+    f.update([0.0, 0.0, 50.0])
+    f.predict(0.1)
+    f.accel_std = 3.0
+    f.predict(0.1)
+    want = Q_discrete_white_noise(dim=2, dt=0.1, var=9.0, block_size=3, order_by_dim=False)
+    np.testing.assert_allclose(f.Q, want, rtol=1e-12, atol=1e-15)
+    f.Q[0, 0] = 1e9  # the filter's own copy: the next step's Q is not this one
+    f.predict(0.1)
+    np.testing.assert_allclose(f.Q, want, rtol=1e-12, atol=1e-15)
+
+
+def test_the_covariance_check_against_numpy():
+    # update() takes R through a scalar check (finite, symmetric to 1e-9 relative,
+    # Cholesky pivots > 0) before NumPy's. Against NumPy's own test on random 3 × 3
+    # matrices: positive definite, singular, indefinite, asymmetric by a little and
+    # by more than the tolerance; accepted exactly where NumPy's test accepts.
+    from conic_planner.estimation import _covariance, _is_spd
+
+    rng = np.random.default_rng(11)
+    verdicts = []
+    for k in range(400):
+        A = rng.normal(size=(3, 3))
+        kind = k % 5
+        M = A @ A.T + (0.1 if kind != 1 else 0.0) * np.eye(3)
+        if kind == 1:
+            M = np.outer(A[0], A[0])  # rank one
+        if kind == 2:
+            M = M - rng.uniform(0.5, 2.0) * np.linalg.eigvalsh(M).max() * np.eye(3)
+        if kind in (3, 4):
+            E = rng.normal(size=(3, 3))
+            M = M + (1e-12 if kind == 3 else 1e-6) * np.abs(M).max() * (E - E.T)
+        mag = np.abs(M)
+        symmetric = np.all(np.abs(M - M.T) <= 1e-12 * mag.max() + 1e-9 * mag.T)
+        try:
+            np.linalg.cholesky(M)
+            definite = True
+        except np.linalg.LinAlgError:
+            definite = False
+        want = bool(symmetric and definite)
+        try:
+            _covariance("R", M, 3)
+            got = True
+        except InputError:
+            got = False
+        assert got == want, (kind, M)
+        assert _is_spd(M.tolist()) == want, (kind, M)  # the fast check alone, too
+        verdicts.append(want)
+    assert 0.3 < np.mean(verdicts) < 0.8
+
+
 def test_nees_and_nis_are_consistent_over_monte_carlo_runs():
     # The truth follows the filter's own model exactly: constant velocity driven
     # by white-noise acceleration (drawn from Q), the initial velocity from the

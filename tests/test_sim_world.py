@@ -283,3 +283,72 @@ def test_random_walls_are_not_brightest_where_the_threat_starts():
     p = float(np.mean(share))
     assert 0.15 <= p <= 0.5  # a dark wall with bright shapes
     assert abs(np.mean(middle) - p) <= 3 * np.sqrt(p * (1 - p) / n)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_coverage_window_is_that_window_of_the_full_coverage(seed):
+    # The loop's contrast reads the coverage in a window about the threat. Windows
+    # across the silhouette's edge, inside it, away from it and empty, against the
+    # whole image's coverage sliced: the same values, bit for bit (each pixel's
+    # coverage is its own).
+    from conic_planner.sim import coverage_window
+
+    rng = np.random.default_rng(600 + seed)
+    cam = random_camera_facing_the_wall(rng)
+    pixel = np.array([cam.ox, cam.oy]) + rng.uniform(-40, 40, 2)
+    centre, radius = cam.backproject(pixel, rng.uniform(20, 80)), rng.uniform(1.0, 3.0)
+    full = sphere_coverage(cam, centre, radius, (256, 256))
+    assert full.sum() > 1.0
+    x, y = (int(v) for v in np.rint(pixel))
+    for rows, cols in [
+        (slice(y - 30, y + 31), slice(x - 30, x + 31)),
+        (slice(y - 2, y + 3), slice(x, x + 40)),
+        (slice(y + 5, y + 6), slice(x - 1, x + 1)),
+        (slice(0, 10), slice(0, 10)),
+        (slice(y, y), slice(x, x + 5)),
+        (slice(0, 256), slice(0, 256)),
+    ]:
+        rows = slice(max(rows.start, 0), min(rows.stop, 256))
+        cols = slice(max(cols.start, 0), min(cols.stop, 256))
+        got = coverage_window(cam, centre, radius, (256, 256), rows, cols)
+        np.testing.assert_array_equal(got, full[rows, cols])
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_silhouettes_box_comes_from_the_inverse_of_its_conic(seed):
+    # sphere_box takes the dual conic in closed form (Sherman–Morrison); against
+    # NumPy's inverse of sphere_conic's matrix, to round-off (relative 1e-9 of its
+    # largest entry: the conic's entries span ~10 orders of magnitude).
+    from conic_planner.sim.render import _dual_conic
+
+    rng = np.random.default_rng(700 + seed)
+    cam = random_camera_facing_the_wall(rng)
+    pixel = np.array([cam.ox, cam.oy]) + rng.uniform(-60, 60, 2)
+    centre, radius = cam.backproject(pixel, rng.uniform(5, 300)), rng.uniform(0.2, 4.0)
+    want = np.linalg.inv(sphere_conic(cam, centre, radius))
+    got = np.array(_dual_conic(cam, cam.to_camera(centre), radius))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_the_minification_test_against_numpys_inverse():
+    # _minifies takes G⁻¹'s third row and determinant from cofactors; against an
+    # independent form with np.linalg.inv on random homographies (the decision
+    # flips only where the area is within round-off of the threshold: none here).
+    from conic_planner.sim.render import MINIFY_AREA, _minifies
+
+    rng = np.random.default_rng(5)
+    decisions = []
+    for _ in range(300):
+        G = np.diag(rng.uniform(0.2, 3.0, 3)) + rng.normal(0.0, 0.3, (3, 3))
+        G[2, :2] *= 1e-3 * rng.uniform(0, 3)
+        W, H = (int(v) for v in rng.integers(16, 512, 2))
+        Gi = np.linalg.inv(G)
+        ws = [Gi[2] @ [i, j, 1.0] for i in (0, W - 1) for j in (0, H - 1)]
+        if min(ws) * max(ws) <= 0:
+            want = True
+        else:
+            want = max(abs(np.linalg.det(Gi)) / abs(w) ** 3 for w in ws) > MINIFY_AREA
+        assert _minifies(G, W, H) == want
+        decisions.append(want)
+    assert 0.2 < np.mean(decisions) < 0.8  # both answers are exercised
+    assert _minifies(np.zeros((3, 3)), 256, 256)  # singular: treated as minifying

@@ -18,6 +18,7 @@ from .policies import (
     make_policy,
 )
 from .render import (
+    coverage_window,
     gaussian_noise,
     render,
     sensor_noise,
@@ -46,6 +47,7 @@ __all__ = [
     "TeamPolicy",
     "ThreatMotion",
     "TrackingEnv",
+    "coverage_window",
     "expand",
     "gaussian_noise",
     "log_columns",

@@ -429,15 +429,15 @@ def _camera_at(position, target):
 def _contrast(camera, threat, radius, clean: NDArray, centre, radius_px: float) -> float:
     """Weber contrast of the threat in ``clean`` against an annulus around it
     (1.5–2.5 silhouette radii, off the silhouette), computed in the annulus' box."""
-    from .render import sphere_box, sphere_coverage
+    from .render import coverage_window
 
     H, W = clean.shape
     reach = 2.5 * radius_px + 4.0
     i0, i1 = max(0, math.floor(centre[0] - reach)), min(W, math.ceil(centre[0] + reach) + 1)
     j0, j1 = max(0, math.floor(centre[1] - reach)), min(H, math.ceil(centre[1] + reach) + 1)
-    if i0 >= i1 or j0 >= j1 or sphere_box(camera, threat, radius, (W, H)) is None:
+    if i0 >= i1 or j0 >= j1:
         return 0.0
-    cover = sphere_coverage(camera, threat, radius, (W, H))[j0:j1, i0:i1]
+    cover = coverage_window(camera, threat, radius, (W, H), slice(j0, j1), slice(i0, i1))
     patch = clean[j0:j1, i0:i1].astype(float)
     inside = cover > 0.5
     if not inside.any():

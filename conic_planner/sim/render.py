@@ -19,17 +19,26 @@ coverage ``clip(½ − (α − α₀)/δ, 0, 1)`` with δ the pixel's angular si
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import as_generator, as_in_range, as_int
+from .._validation import (
+    MAX_COORDINATE,
+    as_generator,
+    as_in_range,
+    as_int,
+    as_positive,
+    as_vector,
+)
 from ..camera import Camera
 from ..exceptions import InputError
 from .world import Background
 
 __all__ = [
+    "coverage_window",
     "gaussian_noise",
     "render",
     "sensor_noise",
@@ -41,8 +50,38 @@ __all__ = [
 ]
 
 
+def _checked(camera, *backgrounds) -> None:
+    """Raise :class:`InputError` unless ``camera`` is a Camera (and each of
+    ``backgrounds`` a Background)."""
+    if not isinstance(camera, Camera):
+        raise InputError(f"camera must be a conic_planner.Camera, got {type(camera).__name__}")
+    for background in backgrounds:
+        if not isinstance(background, Background):
+            raise InputError(
+                "background must be a conic_planner.sim.Background, got "
+                f"{type(background).__name__}"
+            )
+
+
+def _image_size(size) -> tuple[int, int]:
+    """``size = (W, H)`` [pixels] as two whole numbers ≥ 1, or :class:`InputError`."""
+    if not (isinstance(size, tuple | list) and len(size) == 2):
+        raise InputError(f"size must be (width, height) in pixels, got {size!r}")
+    return as_int("the image width", size[0], 1), as_int("the image height", size[1], 1)
+
+
+def _sphere(camera, center, radius) -> tuple[NDArray[np.float64], float]:
+    """``(Pc, r)``: a sphere's centre [m] in camera coordinates and its radius [m],
+    validated."""
+    _checked(camera)
+    center = as_vector("the sphere's center", center, 3, InputError, MAX_COORDINATE)
+    radius = as_positive("the sphere's radius", radius, InputError, MAX_COORDINATE)
+    return camera.to_camera(center), radius
+
+
 def wall_homography(camera: Camera, background: Background) -> NDArray[np.float64]:
     """``G = K R (M − c e₃ᵀ)``: texture pixels to image pixels (homogeneous)."""
+    _checked(camera, background)
     M = background.texture_to_world()
     shifted = M - np.outer(camera.position, [0.0, 0.0, 1.0])
     return camera.K @ camera.R @ shifted
@@ -72,7 +111,11 @@ def sphere_conic(camera: Camera, center, radius: float) -> NDArray[np.float64]:
     ``C = K⁻ᵀ (Pc Pcᵀ − (‖Pc‖² − r²) I) K⁻¹``: the rays at angle ``asin(r/‖Pc‖)``
     from ``Pc``.
     """
-    Pc = camera.to_camera(center)
+    return _conic_at(camera, *_sphere(camera, center, radius))
+
+
+def _conic_at(camera: Camera, Pc: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+    """:func:`sphere_conic` of the sphere at camera coordinates ``Pc``."""
     dist2 = float(Pc @ Pc)
     if dist2 <= radius * radius:
         raise InputError("the camera is inside the threat's sphere")
@@ -85,8 +128,12 @@ def sphere_box(camera: Camera, center, radius: float, size, margin: int = 2):
     bounding box from the dual conic, grown by ``margin`` pixels for the edge ramp,
     clipped to the image), the whole image when the silhouette is not a bounded
     ellipse, or None when the sphere is behind the camera or off the image."""
-    W, H = (int(v) for v in size)
-    Pc = camera.to_camera(center)
+    W, H = _image_size(size)
+    return _box_at(camera, *_sphere(camera, center, radius), W, H, as_int("margin", margin))
+
+
+def _box_at(camera: Camera, Pc: NDArray[np.float64], radius: float, W: int, H: int, margin: int):
+    """:func:`sphere_box` of the sphere at camera coordinates ``Pc``."""
     dist2 = float(Pc @ Pc)
     if Pc[2] <= 0 or dist2 <= radius * radius:
         return None
@@ -95,10 +142,10 @@ def sphere_box(camera: Camera, center, radius: float, size, margin: int = 2):
     alpha0 = math.asin(radius / math.sqrt(dist2))
     if math.acos(min(1.0, Pc[2] / math.sqrt(dist2))) + alpha0 >= 0.5 * math.pi - 1e-3:
         return slice(0, H), slice(0, W)
-    dual = np.linalg.inv(sphere_conic(camera, center, radius))
+    dual = _dual_conic(camera, Pc, radius)
     bounds = []
     for a in (0, 1):  # the tangent lines x = x0 (a = 0) and y = y0 (a = 1)
-        c2, c1, c0 = dual[2, 2], -2.0 * dual[a, 2], dual[a, a]
+        c2, c1, c0 = dual[2][2], -2.0 * dual[a][2], dual[a][a]
         disc = c1 * c1 - 4.0 * c2 * c0
         if not (disc >= 0.0 and c2 != 0.0):
             return slice(0, H), slice(0, W)
@@ -113,21 +160,58 @@ def sphere_box(camera: Camera, center, radius: float, size, margin: int = 2):
     return slice(j0, j1), slice(i0, i1)
 
 
+def _dual_conic(camera: Camera, Pc: NDArray[np.float64], radius: float) -> list[list[float]]:
+    """The dual ``C⁻¹ = K Q⁻¹ Kᵀ`` of :func:`sphere_conic`'s ``C = K⁻ᵀ Q K⁻¹``, in
+    scalar arithmetic (nested lists): ``Q = Pc Pcᵀ − s I`` with ``s = ‖Pc‖² − r²``
+    has ``Q⁻¹ = −(I − Pc Pcᵀ/r²)/s`` (Sherman–Morrison)."""
+    p = Pc.tolist()
+    s = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - radius * radius
+    Qi = [[((p[i] * p[j]) / (radius * radius) - (i == j)) / s for j in range(3)] for i in range(3)]
+    K = camera.K.tolist()
+    KQ = [[sum(K[i][k] * Qi[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    return [[sum(KQ[i][k] * K[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
 def sphere_coverage(camera: Camera, center, radius: float, size) -> NDArray[np.float64]:
     """The fraction of each pixel the sphere covers, (H, W) in [0, 1] (computed in
     the silhouette's bounding box, :func:`sphere_box`; 0 elsewhere)."""
-    W, H = (int(v) for v in size)
-    cover = np.zeros((H, W))
-    box = sphere_box(camera, center, radius, size)
+    W, H = _image_size(size)
+    return coverage_window(camera, center, radius, (W, H), slice(0, H), slice(0, W))
+
+
+def coverage_window(
+    camera: Camera, center, radius: float, size, rows: slice, cols: slice
+) -> NDArray[np.float64]:
+    """``sphere_coverage(camera, center, radius, size)[rows, cols]``, computed in that
+    window alone (``rows``, ``cols``: slices with explicit ``start`` ≤ ``stop``
+    within the image; a loop's metrics look at a window about the threat)."""
+    W, H = _image_size(size)
+    Pc, radius = _sphere(camera, center, radius)
+    for name, window, n in (("rows", rows, H), ("cols", cols, W)):
+        ends = (window.start, window.stop) if isinstance(window, slice) else (None, None)
+        if not (
+            all(isinstance(e, int | np.integer) and not isinstance(e, bool) for e in ends)
+            and window.step in (None, 1)
+            and 0 <= ends[0] <= ends[1] <= n
+        ):
+            raise InputError(f"{name} must be a slice a:b with 0 ≤ a ≤ b ≤ {n}, got {window!r}")
+    cover = np.zeros((rows.stop - rows.start, cols.stop - cols.start))
+    box = _box_at(camera, Pc, radius, W, H, 2)
     if box is None:
         return cover
-    cover[box] = _coverage_in(camera, center, radius, box)
+    j0, j1 = max(box[0].start, rows.start), min(box[0].stop, rows.stop)
+    i0, i1 = max(box[1].start, cols.start), min(box[1].stop, cols.stop)
+    if j0 < j1 and i0 < i1:
+        window = (slice(j0 - rows.start, j1 - rows.start), slice(i0 - cols.start, i1 - cols.start))
+        cover[window] = _coverage_at(camera, Pc, radius, (slice(j0, j1), slice(i0, i1)))
     return cover
 
 
-def _coverage_in(camera: Camera, center, radius: float, box) -> NDArray[np.float64]:
-    """The sphere's coverage of the pixels of ``box`` (rows, cols slices)."""
-    Pc = camera.to_camera(center)
+def _coverage_at(
+    camera: Camera, Pc: NDArray[np.float64], radius: float, box
+) -> NDArray[np.float64]:
+    """The coverage of the pixels of ``box`` (rows, cols slices) by the sphere at
+    camera coordinates ``Pc``: each pixel's own, so a sub-box gives a sub-array."""
     dist = float(np.linalg.norm(Pc))
     alpha0 = math.asin(radius / dist)
     rows, cols = box
@@ -137,12 +221,13 @@ def _coverage_in(camera: Camera, center, radius: float, box) -> NDArray[np.float
     dx = Ki[0, 0] * ii + Ki[0, 1] * jj + Ki[0, 2]
     dy = Ki[1, 1] * jj + Ki[1, 2]
     norm = np.sqrt(dx * dx + dy * dy + 1.0)
-    cosang = np.clip((dx * Pc[0] + dy * Pc[1] + Pc[2]) / (norm * dist), -1.0, 1.0)
+    # np.clip as two ufuncs (the same values, a fraction of np.clip's overhead).
+    cosang = np.minimum(np.maximum((dx * Pc[0] + dy * Pc[1] + Pc[2]) / (norm * dist), -1.0), 1.0)
     alpha = np.arccos(cosang)
     # The angular size of a pixel at each ray: 1/(f·s) of the focal length, times
     # cos² of the ray's angle off the axis (the geometric mean of both axes).
     delta = math.sqrt(Ki[0, 0] * Ki[1, 1]) / norm**2
-    return np.clip(0.5 - (alpha - alpha0) / delta, 0.0, 1.0)
+    return np.minimum(np.maximum(0.5 - (alpha - alpha0) / delta, 0.0), 1.0)
 
 
 def render(
@@ -161,18 +246,18 @@ def render(
     ``noise_std`` levels (with ``rng``, see :func:`gaussian_noise`)."""
     import cv2
 
-    W, H = (int(v) for v in size)
+    W, H = _image_size(size)
+    Pc, radius = _sphere(camera, threat, radius)
+    noise_std = as_in_range("noise_std", noise_std, 0.0, math.inf, InputError, " levels")
+    if rng is not None:
+        as_generator("rng", rng)
+    supersample = as_int("supersample", supersample, 1)
+    threat_level = as_in_range("threat_level", threat_level, 0.0, 255.0)
     G = wall_homography(camera, background)
-    k = int(supersample) if _minifies(G, W, H) else 1
-    S = (
-        np.diag([k, k, 1.0])
-        @ np.array([[1, 0, 0.5 * (k - 1) / k], [0, 1, 0.5 * (k - 1) / k], [0, 0, 1.0]])
-        if k > 1
-        else np.eye(3)
-    )
+    k = supersample if _minifies(G, W, H) else 1
     big = cv2.warpPerspective(
         background.texture,
-        S @ G,
+        _supersampling(k) @ G,
         (W * k, H * k),
         flags=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT,
@@ -181,12 +266,12 @@ def render(
     wall = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if k > 1 else big
     if not _all_visible(camera, background, (W, H)):
         wall = np.where(_wall_visible(camera, background, (W, H)), wall, background.fill)
-    box = sphere_box(camera, threat, radius, (W, H))
+    box = _box_at(camera, Pc, radius, W, H, 2)
     if noise_std > 0:
         # Noise on the exact image, then one rounding: as a sensor quantises.
         image = wall.astype(np.float64)
         if box is not None:
-            image[box] = _with_sphere(image[box], camera, threat, radius, box, threat_level)
+            image[box] = _with_sphere(image[box], camera, Pc, radius, box, threat_level)
         image += gaussian_noise(image.shape, noise_std, rng)
         return _to_uint8(image)
     # Without noise the wall's samples are rounded to levels as they are, and only
@@ -194,15 +279,29 @@ def render(
     frame = _to_uint8(wall)
     if box is not None:
         frame[box] = _to_uint8(
-            _with_sphere(wall[box].astype(np.float64), camera, threat, radius, box, threat_level)
+            _with_sphere(wall[box].astype(np.float64), camera, Pc, radius, box, threat_level)
         )
     return frame
 
 
-def _with_sphere(wall, camera, threat, radius, box, threat_level) -> NDArray[np.float64]:
-    """The pixels of ``box`` (the wall's levels ``wall``) with the sphere blended in
-    by its coverage (:func:`_coverage_in`)."""
-    cover = _coverage_in(camera, threat, radius, box)
+@functools.cache
+def _supersampling(k: int) -> NDArray[np.float64]:
+    """``S``: image pixels to the pixels of the ``k``× render whose k × k blocks
+    average to them (read-only)."""
+    S = (
+        np.diag([k, k, 1.0])
+        @ np.array([[1, 0, 0.5 * (k - 1) / k], [0, 1, 0.5 * (k - 1) / k], [0, 0, 1.0]])
+        if k > 1
+        else np.eye(3)
+    )
+    S.setflags(write=False)
+    return S
+
+
+def _with_sphere(wall, camera, Pc, radius, box, threat_level) -> NDArray[np.float64]:
+    """The pixels of ``box`` (the wall's levels ``wall``) with the sphere at camera
+    coordinates ``Pc`` blended in by its coverage (:func:`_coverage_at`)."""
+    cover = _coverage_at(camera, Pc, radius, box)
     return wall * (1.0 - cover) + threat_level * cover
 
 
@@ -229,13 +328,19 @@ def gaussian_noise(
     is set on every call (code of the caller's thread that relies on
     ``cv2.theRNG`` sees it changed).
     """
-    import cv2
 
     if not isinstance(shape, (tuple, list)):
         raise InputError(f"shape must be a tuple of sizes, got {shape!r}")
     shape = tuple(as_int("each size of shape", v) for v in shape)
     std = as_in_range("the noise's std", std, 0.0, math.inf, InputError, " levels")
     gen = as_generator("rng", rng, allow_none=True)
+    return _draw(shape, std, gen)
+
+
+def _draw(shape: tuple[int, ...], std: float, gen: np.random.Generator) -> NDArray[np.float32]:
+    """:func:`gaussian_noise` of validated arguments."""
+    import cv2
+
     # One flat channel: OpenCV reads a trailing axis of ≤ 4 as channels and a scalar
     # std as (std, 0, 0, 0), which would leave all but the first channel clean.
     out = np.empty(math.prod(shape), np.float32)
@@ -261,7 +366,8 @@ def sensor_noise(
         as_generator("rng", rng)
     if std == 0.0 or frame.size == 0:
         return frame
-    return cv2.add(frame, gaussian_noise(frame.shape, std, rng), dtype=cv2.CV_8U)
+    noise = _draw(frame.shape, std, as_generator("rng", rng, allow_none=True))
+    return cv2.add(frame, noise, dtype=cv2.CV_8U)
 
 
 #: Texture area (in texture pixels) above which one image pixel is supersampled:
@@ -274,7 +380,8 @@ def wall_depth(camera: Camera, background: Background, size) -> NDArray[np.float
     """The depth image of the wall [m along the optical axis], (H, W): for pixel x
     with ray ``d = Rᵀ K⁻¹ [x, 1]`` (unit depth), ``(Z_wall − c_z)/d_z``; NaN where
     the ray does not meet the wall ahead (what a depth camera reports as no depth)."""
-    W, H = (int(v) for v in size)
+    _checked(camera, background)
+    W, H = _image_size(size)
     dz = _ray_dz(camera, (W, H))
     ahead = background.distance - camera.position[2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -287,12 +394,15 @@ def _minifies(G: NDArray[np.float64], W: int, H: int) -> bool:
     (so that bilinear sampling alone would alias). The area scale of ``G⁻¹`` is
     ``|det G⁻¹| / w³`` with w affine in the pixel, so the image's corners bound it;
     a wall edge in view (w changing sign) counts as minifying."""
-    try:
-        Gi = np.linalg.inv(G)
-    except np.linalg.LinAlgError:
+    # G⁻¹ = adj(G)/det G: its third row from the cofactors of G's third column, in
+    # scalar arithmetic (NumPy's inverse costs more than the rest of this test).
+    (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = G.tolist()
+    c0, c1, c2 = g10 * g21 - g11 * g20, g01 * g20 - g00 * g21, g00 * g11 - g01 * g10
+    det_G = g02 * c0 + g12 * c1 + g22 * c2
+    if det_G == 0.0 or not math.isfinite(det_G):
         return True
-    det = abs(float(np.linalg.det(Gi)))
-    ws = [Gi[2, 0] * i + Gi[2, 1] * j + Gi[2, 2] for i in (0, W - 1) for j in (0, H - 1)]
+    det = 1.0 / abs(det_G)
+    ws = [(c0 * i + c1 * j + c2) / det_G for i in (0, W - 1) for j in (0, H - 1)]
     if min(ws) * max(ws) <= 0.0:
         return True
     return max(det / abs(w) ** 3 for w in ws) > MINIFY_AREA
