@@ -34,8 +34,9 @@ the world ellipse's 3×2 matrix:
   robust set is empty when ``R ≥ 1`` (the uncertainty, seen on the background
   plane, is as large as the region).
 
-:func:`solve_extended` writes the model in Clarabel's standard form (a fresh
-solver per cone: the row count depends on the options), :func:`extended_terms`
+:func:`solve_extended` writes the model in Clarabel's standard form (one solver
+per layout of rows and cones, which the options decide, updated in place from
+cone to cone: :class:`~conic_planner.solver.RowSolvers`), :func:`extended_terms`
 evaluates the cost in NumPy, and :func:`extended_problem` gives the same model as
 a cvxpy problem (checked DCP) to print or solve.
 """
@@ -55,7 +56,7 @@ from .cone import EllipticCone
 from .costs import CostTerms, References, Weights
 from .exceptions import InputError
 from .flight import FlightCost
-from .solver import ConeRows, SolveOutcome, outcome_of
+from .solver import ConeRows, RowSolvers, SolveOutcome, outcome_of
 
 __all__ = [
     "ROBUSTNESS",
@@ -126,6 +127,18 @@ class ApexUncertainty:
 
         return math.sqrt(chi2_quantile_3(self.confidence))
 
+    @property
+    def root(self) -> NDArray[np.float64]:
+        """Σ^{1/2}, the symmetric square root of :attr:`covariance` [m] (read-only;
+        computed once: the object is immutable)."""
+        root = self.__dict__.get("_root")
+        if root is None:
+            w, V = np.linalg.eigh(self.covariance)
+            root = V @ np.diag(np.sqrt(np.maximum(w, 0.0))) @ V.T
+            root.setflags(write=False)
+            self.__dict__["_root"] = root
+        return root
+
     def radii(self, normal: ArrayLike) -> tuple[float, float, float]:
         """``(ρ, ρ_⊥, ρ_n)`` [m]: the ellipsoid's largest extent, its largest extent
         within the plane ⊥ ``normal``, and its extent along ``normal``."""
@@ -180,9 +193,14 @@ class ConeGeometry:
         n = cone.normal
         d = cone.center - cone.apex
         D = float(n @ d)
-        pinv = np.linalg.pinv(M)
+        # M (3 × 2) has full column rank (a world ellipse's two axes), so with the
+        # 2 × 2 Gram matrix G = MᵀM: M⁺ = G⁻¹Mᵀ and σ_min(M)² = λ_min(G) = det G / λ_max(G),
+        # in closed form (λ_min as det/λ_max: no cancellation for a narrow ellipse).
+        (g00, g01), (_, g11) = (M.T @ M).tolist()
+        det = g00 * g11 - g01 * g01
+        pinv = np.array([[g11, -g01], [-g01, g00]]) @ M.T / det
+        b_min = math.sqrt(max(det, 0.0) / (0.5 * (g00 + g11) + math.hypot(0.5 * (g00 - g11), g01)))
         d_perp = d - (n @ d) * n
-        b_min = float(np.linalg.svd(M, compute_uv=False)[-1])
         return cls(D, b_min, pinv, (float(np.linalg.norm(pinv @ d_perp)) + 1.0) / D)
 
 
@@ -208,12 +226,15 @@ def robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -
     """``(R, ε)`` of the robust condition for one cone (module docstring), both
     dimensionless: R in units of the region, ε = ρ_n/D."""
     n = np.asarray(normal, float)
-    w, V = np.linalg.eigh(uncertainty.covariance)
-    root = V @ np.diag(np.sqrt(np.maximum(w, 0.0))) @ V.T  # Σ^{1/2}
+    root = uncertainty.root  # Σ^{1/2}
     kappa = uncertainty.kappa
-    P = np.eye(3) - np.outer(n, n)
-    rho_u = kappa * float(np.linalg.norm(geometry.pinv @ P @ root, 2))
-    rho_n = kappa * float(np.linalg.norm(root @ n))
+    along = n @ root
+    B = geometry.pinv @ (root - np.outer(n, along))  # M⁺ P Σ^{1/2}, P = I − n nᵀ
+    # ‖B‖₂ of the 2 × 3 B: the root of the larger eigenvalue of the 2 × 2 B Bᵀ.
+    (g00, g01), (_, g11) = (B @ B.T).tolist()
+    top = 0.5 * (g00 + g11) + math.hypot(0.5 * (g00 - g11), g01)
+    rho_u = kappa * math.sqrt(max(top, 0.0))
+    rho_n = kappa * math.sqrt(float(along @ along))
     return rho_u + geometry.tan_u * rho_n, rho_n / geometry.D
 
 
@@ -303,8 +324,13 @@ def solve_extended(
     *,
     on_axis: bool = False,
     geometry: ConeGeometry | None = None,
+    solvers: RowSolvers | None = None,
 ) -> SolveOutcome:
     """One cone's SOCP under ``options`` through Clarabel; failures are statuses.
+
+    ``solvers`` keeps one Clarabel solver per layout of the model, updated in place
+    from call to call (a :class:`~conic_planner.Planner` passes its own); None sets
+    one up for this call alone.
 
     With ``on_axis`` the point is held on the cone's axis (``HY = 0``) and only
     its (flight) distance from the host is minimised: §III.E's rule for a host
@@ -434,14 +460,15 @@ def solve_extended(
         offset = weights.robustness + weights.visibility * dark
     scale = float(np.max(np.abs(q))) or 1.0
     q = q / scale
-    import scipy.sparse as sp
-
-    A = sp.csc_matrix(np.array(rows.A))
-    b = np.array(rows.b)
+    if solvers is None:
+        solvers = RowSolvers(settings)
+    elif not isinstance(solvers, RowSolvers):
+        raise InputError(
+            f"solvers must be a conic_planner.solver.RowSolvers, got {type(solvers).__name__}"
+        )
     t0 = time.perf_counter()
     try:
-        solver = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, A, b, rows.cones, settings)
-        sol = solver.solve()
+        sol = solvers.solve(rows, q)
     except Exception as exn:  # reported in the status, never raised
         return SolveOutcome.failure(
             "solver_error",

@@ -66,7 +66,7 @@ from .extended import (
 )
 from .flight import FlightCost
 from .results import ConePlan, PlanResult, select_best
-from .solver import ConeSolver, SolveOutcome
+from .solver import ConeSolver, RowSolvers, SolveOutcome
 
 __all__ = ["DEFAULT_MIN_STANDOFF", "Planner"]
 
@@ -148,6 +148,8 @@ class Planner:
 
         check_models()
         self._solvers = {flag: ConeSolver(flag, clarabel_settings) for flag in (False, True)}
+        # The extended models' solvers (options beyond the paper's), one per layout.
+        self._row_solvers = RowSolvers(self._solvers[False].settings)
         self._clarabel_settings = clarabel_settings
         self._horizon: dict = {}
 
@@ -585,6 +587,7 @@ class Planner:
             settings,
             on_axis=inside,
             geometry=geometry,
+            solvers=self._row_solvers,
         )
         outcome = _into_cone(outcome, cone, self.min_standoff)
         terms = cost = margin = robust = X = None

@@ -47,6 +47,7 @@ __all__ = [
     "CLARABEL_STATUS",
     "ConeRows",
     "ConeSolver",
+    "RowSolvers",
     "SolveOutcome",
     "clarabel_settings",
     "outcome_of",
@@ -173,6 +174,7 @@ class ConeRows:
         self.A: list[np.ndarray] = []
         self.b: list[float] = []
         self.cones: list = []
+        self.layout: list[tuple[str, int]] = []  # (kind, size) of each cone
 
     def add(self, kind, rows: list[tuple[np.ndarray, float]]) -> None:
         """Append ``rows`` (each ``(c, k)``: ``k + cᵀx``), which lie in one cone of
@@ -181,6 +183,55 @@ class ConeRows:
             self.A.append(-c)
             self.b.append(k)
         self.cones.append(kind(len(rows)))
+        self.layout.append((kind.__name__, len(rows)))
+
+    def dense_data(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(A_data, b)``: every entry of A in column-major (CSC) order, zeros
+        included, so that models of one :attr:`layout` share A's pattern."""
+        return np.array(self.A).ravel(order="F"), np.array(self.b, dtype=float)
+
+
+class RowSolvers:
+    """Clarabel solvers of :class:`ConeRows` models, one per layout (variable count
+    and cones), each set up on first use and then updated in place
+    (``update(q=, A=, b=)``): A is stored dense, so its pattern depends on the
+    layout alone. A loop that plans the same options every frame then builds no
+    solver after its first frames. Not thread-safe: each
+    :class:`~conic_planner.Planner` has its own.
+
+    Args:
+        settings: Clarabel settings (:func:`clarabel_settings`: they keep explicit
+            zeros, which the fixed pattern needs).
+    """
+
+    def __init__(self, settings: clarabel.DefaultSettings) -> None:
+        self.settings = settings
+        self._solvers: dict = {}
+
+    def solve(self, rows: ConeRows, q: NDArray[np.float64]):
+        """Clarabel's solution of ``min qᵀx`` s.t. ``rows`` (raises what Clarabel
+        raises; a solver that raised is dropped and set up again next time)."""
+        key = (rows.n, tuple(rows.layout))
+        A_data, b = rows.dense_data()
+        solver = self._solvers.get(key)
+        try:
+            if solver is None:
+                import scipy.sparse as sp
+
+                m, n = len(b), rows.n
+                A = sp.csc_matrix(
+                    (A_data, np.tile(np.arange(m), n), np.arange(0, m * n + 1, m)), shape=(m, n)
+                )
+                solver = clarabel.DefaultSolver(
+                    sp.csc_matrix((n, n)), q, A, b, rows.cones, self.settings
+                )
+                self._solvers[key] = solver
+            else:
+                solver.update(q=q, A=A_data, b=b)
+            return solver.solve()
+        except Exception:
+            self._solvers.pop(key, None)
+            raise
 
 
 class ConeSolver:

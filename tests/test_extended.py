@@ -448,3 +448,65 @@ def test_flight_cost_up_must_be_a_direction():
         FlightCost(up=(0, 0, 0))
     with pytest.raises(InputError):
         FlightCost.coerce(3.0)
+
+
+def test_cone_geometry_and_robust_bound_against_numpy(rng):
+    # M⁺ and σ_min(M) come from M's 2 × 2 Gram matrix in closed form, ‖M⁺PΣ^½‖₂ from
+    # a 2 × 2 eigenvalue: against NumPy's pinv and SVD and the README's formula with
+    # a Cholesky root (any root gives the same norm), on random cones (axis ratios
+    # up to 50) and covariances; to 1e-9 relative (the closed forms lose no more
+    # than the Gram matrix's condition number, ≤ 50² here, times round-off).
+    from conic_planner.extended import robust_bound
+
+    checked = 0
+    for s in outside_scenarios(31, 10):
+        planner = Planner(s.camera, s.background_range, WEIGHTS)
+        (cone,) = planner.cones(s.ellipses, s.threat, s.threat_velocity, s.dt)
+        g = ConeGeometry._compute(cone)
+        M, n = cone.directrix, cone.normal
+        np.testing.assert_allclose(g.pinv, np.linalg.pinv(M), rtol=1e-9, atol=1e-12)
+        b_min = np.linalg.svd(M, compute_uv=False)[-1]
+        assert g.b_min == pytest.approx(b_min, rel=1e-9)
+        cov = random_covariance(rng, rng.uniform(0.1, 5.0))
+        unc = ApexUncertainty(cov, 0.9)
+        R, eps = robust_bound(g, unc, n)
+        kappa = np.sqrt(chi2_quantile_3(0.9))
+        P = np.eye(3) - np.outer(n, n)
+        L = np.linalg.cholesky(cov)
+        rho_n = kappa * np.sqrt(n @ cov @ n)
+        want = kappa * np.linalg.norm(np.linalg.pinv(M) @ P @ L, 2) + g.tan_u * rho_n
+        assert R == pytest.approx(want, rel=1e-9)
+        assert eps == pytest.approx(rho_n / g.D, rel=1e-12)
+        checked += 1
+    assert checked == 10
+
+
+def test_a_planner_reuses_its_extended_solvers_with_the_same_results():
+    # The extended models' Clarabel solvers are kept per layout and updated in
+    # place: a planner that has planned other cones before gives the plans a fresh
+    # planner gives, on the same scenarios. Not bit for bit: Clarabel scales updated
+    # data by the equilibration of the first problem it was set up with
+    # (clarabel's data_updating.rs), so the two take different paths to its 1e-8
+    # tolerances; J agrees to 7e-8 on these (measured; 1e-6 is the bound) and both
+    # points are verified in their cones. Where J is flat the points differ by more
+    # (up to 1.4 cm here), as any two solves within tolerance may.
+    kwargs = {"robustness": "cross_section"}
+    used = None
+    compared = 0
+    for s in outside_scenarios(41, 6):
+        cov = random_covariance(np.random.default_rng(5), 0.5)
+        if used is None:
+            used = Planner(s.camera, s.background_range, WEIGHTS, **kwargs)
+        fresh = Planner(s.camera, s.background_range, WEIGHTS, **kwargs)
+        args = s.plan_args()
+        frame = {"camera": s.camera, "background_range": s.background_range}
+        for options in ({}, {"threat_covariance": cov}):
+            got = used.plan(*args, **frame, **options).cones[0]
+            want = fresh.plan(*args, **options).cones[0]
+            assert got.status == want.status
+            if want.found:
+                assert got.verified and want.verified
+                assert got.cost == pytest.approx(want.cost, rel=0, abs=1e-6)
+                compared += 1
+    assert compared >= 10
+    assert len(used._row_solvers._solvers) == 2  # one per layout, reused since
