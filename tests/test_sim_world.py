@@ -285,6 +285,16 @@ def test_random_walls_are_not_brightest_where_the_threat_starts():
     assert abs(np.mean(middle) - p) <= 3 * np.sqrt(p * (1 - p) / n)
 
 
+def sphere_in_view(seed, spread, depths, radii):
+    """``(camera, pixel, centre, radius)``: a random camera facing the wall and a
+    sphere of a radius in ``radii`` [m] at a depth in ``depths`` [m], seen within
+    ``spread`` pixels of the principal point."""
+    rng = np.random.default_rng(seed)
+    cam = random_camera_facing_the_wall(rng)
+    pixel = np.array([cam.ox, cam.oy]) + rng.uniform(-spread, spread, 2)
+    return cam, pixel, cam.backproject(pixel, rng.uniform(*depths)), rng.uniform(*radii)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_a_coverage_window_is_that_window_of_the_full_coverage(seed):
     # The loop's contrast reads the coverage in a window about the threat. Windows
@@ -293,10 +303,7 @@ def test_a_coverage_window_is_that_window_of_the_full_coverage(seed):
     # coverage is its own).
     from conic_planner.sim import coverage_window
 
-    rng = np.random.default_rng(600 + seed)
-    cam = random_camera_facing_the_wall(rng)
-    pixel = np.array([cam.ox, cam.oy]) + rng.uniform(-40, 40, 2)
-    centre, radius = cam.backproject(pixel, rng.uniform(20, 80)), rng.uniform(1.0, 3.0)
+    cam, pixel, centre, radius = sphere_in_view(600 + seed, 40, (20, 80), (1.0, 3.0))
     full = sphere_coverage(cam, centre, radius, (256, 256))
     assert full.sum() > 1.0
     x, y = (int(v) for v in np.rint(pixel))
@@ -321,10 +328,7 @@ def test_the_silhouettes_box_comes_from_the_inverse_of_its_conic(seed):
     # largest entry: the conic's entries span ~10 orders of magnitude).
     from conic_planner.sim.render import _dual_conic
 
-    rng = np.random.default_rng(700 + seed)
-    cam = random_camera_facing_the_wall(rng)
-    pixel = np.array([cam.ox, cam.oy]) + rng.uniform(-60, 60, 2)
-    centre, radius = cam.backproject(pixel, rng.uniform(5, 300)), rng.uniform(0.2, 4.0)
+    cam, _, centre, radius = sphere_in_view(700 + seed, 60, (5, 300), (0.2, 4.0))
     want = np.linalg.inv(sphere_conic(cam, centre, radius))
     got = np.array(_dual_conic(cam, cam.to_camera(centre), radius))
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
