@@ -313,15 +313,12 @@ class TrackingMPC:
 
     def _vectors(self, p0, v0, r, rd, relax: bool):
         N, T, n3 = self.horizon, self.dt, 3 * self.horizon
-        q = np.concatenate(
-            [
-                np.zeros(n3),
-                -2.0 * self.velocity_weight * rd.ravel(),
-                -2.0 * self.position_weight * r.ravel(),
-            ]
-        )
+        q = np.empty(3 * n3)
+        q[:n3] = 0.0
+        np.multiply(-2.0 * self.velocity_weight, rd.ravel(), out=q[n3 : 2 * n3])
+        np.multiply(-2.0 * self.position_weight, r.ravel(), out=q[2 * n3 :])
         constant = float(
-            self.velocity_weight * np.sum(rd * rd) + self.position_weight * np.sum(r * r)
+            self.velocity_weight * (rd * rd).sum() + self.position_weight * (r * r).sum()
         )
         if not relax:
             # The bounds as given: fixed but for the first step's dynamics rows.
@@ -501,7 +498,7 @@ class TrackingMPC:
             x, status, detail, more = self._interior_point(q, lo, hi)
             iterations, solver = iterations + more, "clarabel"
         elapsed = time.perf_counter() - t0
-        if status != "optimal" or x is None or not np.all(np.isfinite(x)):
+        if status != "optimal" or x is None or not np.isfinite(x).all():
             return MPCPlan(
                 status if status != "optimal" else "numerical_error",
                 solve_time=elapsed,
@@ -512,8 +509,9 @@ class TrackingMPC:
         N = self.horizon
         z = np.asarray(x, dtype=float)
         acc = z[: 3 * N].reshape(N, 3).copy()
-        vel = np.vstack([v0, z[3 * N : 6 * N].reshape(N, 3)])
-        pos = np.vstack([p0, z[6 * N :].reshape(N, 3)])
+        vel, pos = np.empty((N + 1, 3)), np.empty((N + 1, 3))
+        vel[0], vel[1:] = v0, z[3 * N : 6 * N].reshape(N, 3)
+        pos[0], pos[1:] = p0, z[6 * N :].reshape(N, 3)
         cost = float(0.5 * z @ (self.P @ z) + q @ z + constant)
         for arr in (pos, vel, acc):
             arr.setflags(write=False)

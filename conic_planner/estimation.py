@@ -276,10 +276,10 @@ class ThreatFilter:
             self.nis = None
             self.x_post, self.P_post = self.x.copy(), self.P.copy()
             return FilterUpdate(True, initialised=True)
-        H = self.H
-        y = z - H @ self.x
-        PHT = self.P @ H.T
-        S = H @ PHT + R
+        # H = [I 0]: H x, P Hᵀ and H P Hᵀ are slices (the same values as the products).
+        y = z - self.x[0:3]
+        PHT = self.P[:, 0:3].copy()  # contiguous, as the product was
+        S = PHT[0:3] + R
         SI = np.linalg.inv(S)
         nis = float(y @ SI @ y)
         self.y, self.S, self.nis = y, S, nis
@@ -295,7 +295,8 @@ class ThreatFilter:
             )
         K = PHT @ SI
         self.x = self.x + K @ y
-        I_KH = _I6 - K @ H
+        I_KH = _I6.copy()
+        I_KH[:, 0:3] -= K  # I − K H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         self.x_post, self.P_post = self.x.copy(), self.P.copy()
         return FilterUpdate(True, nis=nis)

@@ -191,6 +191,10 @@ def _times(times) -> NDArray[np.float64]:
     """``times`` [s] as a finite 1-D array ≥ 0, or :class:`InputError`."""
     from ._validation import as_points
 
+    if type(times) is np.ndarray and times.ndim == 1 and times.dtype.kind == "f":
+        t = times.astype(float)  # the loop's case: one finite, non-negative check
+        if np.isfinite(t).all() and not (t < 0).any():
+            return t
     if isinstance(times, str | bytes) or times is None:
         raise InputError(f"times must be numbers of seconds ≥ 0, got {times!r}")
     try:
@@ -243,7 +247,9 @@ def _held_reference(x_ell, v, threat, velocity, t):
     behind a threat moving at constant velocity (trusted arrays)."""
     pos = threat[None, :] + t[:, None] * velocity[None, :]
     pos += v * (x_ell[None, :] - pos)
-    return pos, np.broadcast_to((1.0 - v) * velocity, pos.shape).copy()
+    vel = np.empty_like(pos)
+    vel[:] = (1.0 - v) * velocity
+    return pos, vel
 
 
 # -- the standard form ------------------------------------------------------------------

@@ -334,7 +334,13 @@ CASES = {
         {"host": HOST},
         {3: [0.0, -1.0], 4: [0, 2.5, 500], 5: [0.0, -2.0]},
     ),
-    "ConePlan.reference": (PLAN.reference, ([0.0, 0.5],), {}, {0: [[-1.0], [[1, 2], [3, 4]]]}),
+    "ConePlan.reference": (
+        PLAN.reference,
+        ([0.0, 0.5],),
+        {},
+        # Arrays too: a float array takes a fast path, which must refuse the same.
+        {0: [[-1.0], [[1, 2], [3, 4]], np.array([0.0, -1.0]), np.array([np.nan, 0.5])]},
+    ),
     "HorizonPlan.reference": (HORIZON.reference, ([0.0, 0.5],), {}, {0: [[-1.0]]}),
     "ConePlan.reference (estimate)": (PLAN.reference, ([0.0, 0.5], THREAT, VT), {}, {}),
     "HorizonPlan.reference (estimate)": (
