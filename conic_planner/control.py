@@ -320,36 +320,26 @@ class TrackingMPC:
         constant = float(
             self.velocity_weight * (rd * rd).sum() + self.position_weight * (r * r).sum()
         )
+        # The bounds as given: fixed but for the first step's dynamics rows.
+        lo, hi = (b.copy() for b in self._bounds())
+        lo[0:3] = hi[0:3] = v0
+        lo[n3 : n3 + 3] = hi[n3 : n3 + 3] = p0 + T * v0
         if not relax:
-            # The bounds as given: fixed but for the first step's dynamics rows.
-            lo, hi = (b.copy() for b in self._bounds())
-            lo[0:3] = hi[0:3] = v0
-            lo[n3 : n3 + 3] = hi[n3 : n3 + 3] = p0 + T * v0
             return q, lo, hi, constant, ""
-        dyn_v = np.zeros(n3)
-        dyn_v[0:3] = v0
-        dyn_p = np.zeros(n3)
-        dyn_p[0:3] = p0 + T * v0
-        vmax = np.full((N, 3), self.max_speed)
-        floor = None if self.min_altitude is None else np.full(N, self.min_altitude)
-        bound = np.full((N, 26), self._h * self.max_speed)
-        reasons = []
-        if relax:
-            v_brake, p_brake, reasons = self._braking(p0, v0)
-            vmax = np.maximum(vmax, np.abs(v_brake) * (1 + 1e-9) + 1e-9)
-            bound = np.maximum(bound, v_brake @ self._D.T * (1 + 1e-9) + 1e-9)
-            if floor is not None:
-                height = p_brake @ self.up
-                floor = np.minimum(floor, height - 1e-9 * (1 + np.abs(height)))
-        lo = [dyn_v, dyn_p, -vmax.ravel(), np.full(n3, -self.max_accel)]
-        hi = [dyn_v, dyn_p, vmax.ravel(), np.full(n3, self.max_accel)]
-        if floor is not None:
-            lo.append(floor)
-            hi.append(np.full(N, np.inf))
+        # Relaxed to the braking trajectory's values (rows: dynamics 2 × 3N, velocity
+        # 3N, acceleration 3N, then the floor N and the speed polytope 26N if any).
+        v_brake, p_brake, reasons = self._braking(p0, v0)
+        vmax = np.maximum(self.max_speed, np.abs(v_brake) * (1 + 1e-9) + 1e-9).ravel()
+        lo[2 * n3 : 3 * n3], hi[2 * n3 : 3 * n3] = -vmax, vmax
+        row = 4 * n3
+        if self.min_altitude is not None:
+            height = p_brake @ self.up
+            lo[row : row + N] = np.minimum(self.min_altitude, height - 1e-9 * (1 + np.abs(height)))
+            row += N
         if self.speed_norm:
-            lo.append(np.full(26 * N, -np.inf))
-            hi.append(bound.ravel())
-        return q, np.concatenate(lo), np.concatenate(hi), constant, "; ".join(reasons)
+            bound = np.maximum(self._h * self.max_speed, v_brake @ self._D.T * (1 + 1e-9) + 1e-9)
+            hi[row : row + 26 * N] = bound.ravel()
+        return q, lo, hi, constant, "; ".join(reasons)
 
     def _bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(l, u)`` of the QP with the limits as given and a zero start, read-only,

@@ -46,8 +46,9 @@ from .exceptions import InputError
 __all__ = ["FilterUpdate", "ThreatFilter", "chi2_quantile_3", "measurement_from_pixel"]
 
 _I3, _I6 = np.eye(3), np.eye(6)
-_I3.setflags(write=False)
-_I6.setflags(write=False)
+_H = np.hstack([_I3, np.zeros((3, 3))])  # the filter's measurement matrix [I 0]
+for _fixed in (_I3, _I6, _H):
+    _fixed.setflags(write=False)
 
 
 def _chi2_cdf_3(x: float) -> float:
@@ -171,9 +172,9 @@ class ThreatFilter:
             reported and leaves the state unchanged. None: no gate.
 
     Attributes follow filterpy: ``x`` (6,), ``P`` (6, 6), ``F``, ``Q`` (of the last
-    :meth:`predict`), ``H`` (3, 6), ``R`` (3, 3), ``x_prior``/``P_prior`` and
-    ``x_post``/``P_post``, ``y`` and ``S`` (the last innovation and its
-    covariance).
+    :meth:`predict`), ``H`` (3 × 6, the fixed ``[I 0]``, read-only), ``R`` (3, 3),
+    ``x_prior``/``P_prior`` and ``x_post``/``P_post``, ``y`` and ``S`` (the last
+    innovation and its covariance).
 
     Example:
         >>> f = ThreatFilter(accel_std=1.0, measurement_std=0.5, initial_velocity_std=10.0)
@@ -199,7 +200,6 @@ class ThreatFilter:
         self.P = np.eye(6)
         self.F = np.eye(6)
         self.Q = np.zeros((6, 6))
-        self.H = np.hstack([np.eye(3), np.zeros((3, 3))])
         self.R = self.measurement_std**2 * np.eye(3)
         self.y = np.zeros(3)
         self.S = np.zeros((3, 3))
@@ -300,6 +300,12 @@ class ThreatFilter:
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         self.x_post, self.P_post = self.x.copy(), self.P.copy()
         return FilterUpdate(True, nis=nis)
+
+    @property
+    def H(self) -> NDArray[np.float64]:
+        """The measurement matrix ``[I 0]`` (3 × 6, read-only): the filter measures
+        the position, and :meth:`update` relies on that form."""
+        return _H
 
     @property
     def position(self) -> NDArray[np.float64]:

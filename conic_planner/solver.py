@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import clarabel
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_bool
+from ._validation import as_bool, is_numeric
 from .exceptions import InputError
 
 __all__ = [
@@ -200,17 +200,27 @@ class RowSolvers:
     :class:`~conic_planner.Planner` has its own.
 
     Args:
-        settings: Clarabel settings (:func:`clarabel_settings`: they keep explicit
-            zeros, which the fixed pattern needs).
+        settings: Clarabel settings (default :func:`clarabel_settings`, which keep
+            explicit zeros, as the fixed pattern needs).
     """
 
-    def __init__(self, settings: clarabel.DefaultSettings) -> None:
-        self.settings = settings
+    def __init__(self, settings: clarabel.DefaultSettings | None = None) -> None:
+        if settings is not None and not isinstance(settings, clarabel.DefaultSettings):
+            raise InputError(
+                "settings must be clarabel.DefaultSettings (see conic_planner.solver."
+                f"clarabel_settings), got {type(settings).__name__}"
+            )
+        self.settings = settings if settings is not None else clarabel_settings()
         self._solvers: dict = {}
 
-    def solve(self, rows: ConeRows, q: NDArray[np.float64]):
+    def solve(self, rows: ConeRows, q: ArrayLike):
         """Clarabel's solution of ``min qᵀx`` s.t. ``rows`` (raises what Clarabel
         raises; a solver that raised is dropped and set up again next time)."""
+        if not isinstance(rows, ConeRows):
+            raise InputError(f"rows must be a ConeRows, got {type(rows).__name__}")
+        q = np.asarray(q, dtype=float) if is_numeric(q) else None
+        if q is None or q.shape != (rows.n,) or not np.isfinite(q).all():
+            raise InputError(f"q must be {rows.n} finite numbers (one per variable)")
         key = (rows.n, tuple(rows.layout))
         A_data, b = rows.dense_data()
         solver = self._solvers.get(key)

@@ -10,6 +10,7 @@ first, so that a broken fixture cannot make the test pass vacuously.
 
 from __future__ import annotations
 
+import clarabel
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -44,7 +45,7 @@ from conic_planner.sim import (
     wall_homography,
 )
 from conic_planner.sim.render import sphere_box, wall_depth
-from conic_planner.solver import ConeSolver, clarabel_settings
+from conic_planner.solver import ConeRows, ConeSolver, RowSolvers, clarabel_settings
 from conic_planner.synthetic import ellipse_coverage, render_ellipses
 
 CAM = paper.CAMERA
@@ -62,6 +63,8 @@ bad = st.sampled_from(GENERIC)
 # name -> (callable, valid positional args, valid keyword args, extra bad values
 # per argument for those that take numbers with a domain)
 WALL = preset("scene-b")
+ROWS = ConeRows(2)  # min qᵀx over x ≥ (1, 1): x₀ ≥ 1, x₁ ≥ 1
+ROWS.add(clarabel.NonnegativeConeT, [(np.array([1.0, 0.0]), -1.0), (np.array([0.0, 1.0]), -1.0)])
 FILTER = cp.ThreatFilter(1.0, 0.5, 2.0)
 FILTER.update([0.0, 0.0, 50.0])
 MPC = cp.TrackingMPC(0.1, 5, 5.0, 2.0)
@@ -262,6 +265,13 @@ CASES = {
         {"rng": np.random.default_rng(0)},
         {0: [IMG.astype(float), [[1, 2]]], 1: [-1.0], "rng": [np.random.RandomState(0)]},
     ),
+    "RowSolvers": (RowSolvers, (), {"settings": clarabel_settings()}, {"settings": [3]}),
+    "RowSolvers.solve": (
+        RowSolvers().solve,
+        (ROWS, [1.0, 0.0]),
+        {},
+        {0: ["rows"], 1: [[1.0], [1.0, 2.0, 3.0], [1.0, np.inf]]},
+    ),
     # The closed loop's renderer.
     "render": (
         render,
@@ -397,6 +407,7 @@ ACCEPTS = {
     ("gaussian_noise", "rng"): [None],
     ("sensor_noise", "rng"): [None],
     ("render", "rng"): [None],
+    ("RowSolvers", "settings"): [None],
     ("Camera.with_pose", "R"): [None],
     ("Camera.with_pose", "position"): [None],
     ("Planner.plan", 1): [None],

@@ -70,6 +70,15 @@ def test_a_changed_accel_std_takes_effect_at_the_next_predict():
     np.testing.assert_allclose(f.Q, want, rtol=1e-12, atol=1e-15)
 
 
+def test_the_measurement_matrix_is_the_fixed_position_selector():
+    # update() takes H x and P Hᵀ as slices, so H is [I 0] and cannot be changed.
+    f = ThreatFilter(accel_std=1.0, measurement_std=0.5, initial_velocity_std=2.0)
+    np.testing.assert_array_equal(f.H, np.hstack([np.eye(3), np.zeros((3, 3))]))
+    assert not f.H.flags.writeable
+    with pytest.raises(AttributeError):
+        f.H = np.eye(3, 6)
+
+
 def test_the_covariance_check_against_numpy():
     # update() takes R through a scalar check (finite, symmetric to 1e-9 relative,
     # Cholesky pivots > 0) before NumPy's. Against NumPy's own test on random 3 × 3
