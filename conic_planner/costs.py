@@ -23,10 +23,12 @@ __all__ = [
     "References",
     "Weights",
     "cost_terms",
+    "present_terms",
     "proximity_cost",
     "rate_cost",
     "rate_term_present",
     "robustness_cost",
+    "total_of",
     "transverse_speed",
     "visibility_cost",
     "weighted_total",
@@ -117,11 +119,26 @@ class CostTerms(NamedTuple):
 def weighted_total(weights: Weights, terms) -> float:
     """Eq. (8): ``Σ wᵢ·termᵢ`` over the four terms; a term of zero weight is absent,
     even where its value is infinite."""
-    if not isinstance(weights, Weights):
-        weights = Weights.coerce(weights)
     if len(terms) != 4:
         raise InputError(f"terms must be the four terms of eq. (13), got {len(terms)}")
-    return float(sum(w * t for w, t in zip(weights, terms, strict=True) if w != 0.0))
+    return total_of(present_terms(weights), terms)
+
+
+def present_terms(weights: Weights) -> tuple[tuple[int, float], ...]:
+    """``(i, wᵢ)`` of the terms of eq. (8) present under ``weights``: those of
+    non-zero weight (for :func:`total_of`, when many totals share the weights)."""
+    if not isinstance(weights, Weights):
+        weights = Weights.coerce(weights)
+    return tuple((i, w) for i, w in enumerate(weights) if w != 0.0)
+
+
+def total_of(present: tuple[tuple[int, float], ...], terms) -> float:
+    """``Σ wᵢ·termᵢ`` over the ``present`` terms (:func:`present_terms`), in their
+    order: :func:`weighted_total` with the weights taken apart once."""
+    total = 0
+    for i, w in present:
+        total = total + w * terms[i]
+    return float(total)
 
 
 def _distance(p: ArrayLike, q: ArrayLike) -> float:

@@ -533,7 +533,7 @@ def numpy_horizon_cost(
     """The horizon objective at ``positions`` (NumPy): the plan's reported cost,
     each step's terms by the planner's own scalar evaluation of eq. (13)."""
     from ._kernels import cost_term_values, cross_speed
-    from .costs import weighted_total
+    from .costs import present_terms, total_of
 
     N = len(cones)
     speed = cross_speed(cones[0].normal, threat_velocity)
@@ -542,6 +542,7 @@ def numpy_horizon_cost(
     X = positions.tolist()
     prev = [host.tolist(), *X[:-1]]
     current = (threat + dt * np.arange(N)[:, None] * threat_velocity).tolist()
+    present = present_terms(weights)  # the weights taken apart once, not per step
     total = 0.0
     for k, c in enumerate(cones):
         terms = cost_term_values(
@@ -555,7 +556,7 @@ def numpy_horizon_cost(
             speed,
             refs,
         )
-        total += weighted_total(weights, terms)
+        total += total_of(present, terms)
     return total / N + entry_weight / refs.d_ref * float(np.sum(slacks))
 
 
