@@ -87,6 +87,11 @@ def _chi2_quantile_3(p: float) -> float:
     return 0.5 * (lo + hi)
 
 
+#: A covariance is symmetric when ``|aᵢⱼ − aⱼᵢ| ≤ SYM_ATOL·max|a| + SYM_RTOL·|aⱼᵢ|``
+#: (both checks of :func:`_covariance`, the scalar one and NumPy's, use these).
+_SYM_ATOL, _SYM_RTOL = 1e-12, 1e-9
+
+
 def _is_spd(a: list[list[float]]) -> bool:
     """Whether the square matrix ``a`` (nested lists) is finite, symmetric to the
     tolerance of :func:`_covariance` and positive definite (its Cholesky pivots,
@@ -96,10 +101,10 @@ def _is_spd(a: list[list[float]]) -> bool:
     flat = [v for row in a for v in row]
     if not all(math.isfinite(v) for v in flat):
         return False
-    atol = 1e-12 * (max(abs(v) for v in flat) or 1.0)
+    atol = _SYM_ATOL * (max(abs(v) for v in flat) or 1.0)
     for i in range(n):
         for j in range(i):
-            if abs(a[i][j] - a[j][i]) > atol + 1e-9 * min(abs(a[i][j]), abs(a[j][i])):
+            if abs(a[i][j] - a[j][i]) > atol + _SYM_RTOL * min(abs(a[i][j]), abs(a[j][i])):
                 return False
     L = [[0.0] * n for _ in range(n)]
     for j in range(n):
@@ -124,10 +129,10 @@ def _covariance(name: str, value: ArrayLike, dim: int) -> NDArray[np.float64]:
     arr = as_points(name, value, dim)
     if arr.shape != (dim, dim):
         raise InputError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
-    # np.allclose(arr, arr.T, rtol=1e-9, atol=1e-12 max|arr|), in fewer calls.
+    # np.allclose(arr, arr.T, rtol=_SYM_RTOL, atol=_SYM_ATOL max|arr|), in fewer calls.
     mag = np.abs(arr)
-    atol = 1e-12 * (float(mag.max()) or 1.0)
-    if not bool(np.all(np.abs(arr - arr.T) <= atol + 1e-9 * mag.T)):
+    atol = _SYM_ATOL * (float(mag.max()) or 1.0)
+    if not bool(np.all(np.abs(arr - arr.T) <= atol + _SYM_RTOL * mag.T)):
         raise InputError(f"{name} must be symmetric")
     try:
         np.linalg.cholesky(arr)
