@@ -56,7 +56,7 @@ from .cone import EllipticCone
 from .costs import CostTerms, References, Weights
 from .exceptions import InputError
 from .flight import FlightCost
-from .solver import ConeRows, RowSolvers, SolveOutcome, outcome_of
+from .solver import CLARABEL_STATUS, ConeRows, RowSolvers, SolveOutcome, outcome_of
 
 __all__ = [
     "ROBUSTNESS",
@@ -68,6 +68,9 @@ __all__ = [
     "robust_margin",
     "solve_extended",
 ]
+
+#: eq. (9)'s distance as a flight cost (the model's, when no flight cost is given).
+_EQ9 = FlightCost()
 
 #: The robustness terms :class:`~conic_planner.Planner` accepts.
 ROBUSTNESS = ("axial", "cross_section")
@@ -96,21 +99,32 @@ class ApexUncertainty:
         S = as_points("threat_covariance", self.covariance, 3)
         if S.shape != (3, 3):
             raise InputError(f"threat_covariance must have shape (3, 3), got {S.shape}")
-        scale = float(np.abs(S).max())
+        rows = S.tolist()
+        scale = max(abs(v) for row in rows for v in row)
         if scale > 1e12:
             raise InputError(f"threat_covariance must have entries ≤ 1e12 m², got {scale:g}")
-        if not np.allclose(S, S.T, rtol=1e-9, atol=1e-12 * (scale or 1.0)):
-            raise InputError("threat_covariance must be symmetric")
+        # np.allclose(S, Sᵀ, rtol=1e-9, atol=1e-12·scale), entry by entry in scalars.
+        atol = 1e-12 * (scale or 1.0)
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            a, b = rows[i][j], rows[j][i]
+            if abs(a - b) > atol + 1e-9 * min(abs(a), abs(b)):
+                raise InputError("threat_covariance must be symmetric")
         S = 0.5 * (S + S.T)
-        lowest = float(np.linalg.eigvalsh(S)[0])
+        # One eigendecomposition for the check and for Σ^{1/2} (:attr:`root`).
+        w, V = np.linalg.eigh(S)
+        lowest = float(w[0])
         if lowest < -1e-9 * (scale or 1.0):
             raise InputError(
                 f"threat_covariance must be positive semi-definite, got an eigenvalue {lowest:g}"
             )
         conf = self.check_confidence(self.confidence)
         S.setflags(write=False)
+        root = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        root.setflags(write=False)
         object.__setattr__(self, "covariance", S)
         object.__setattr__(self, "confidence", conf)
+        self.__dict__["_root"] = root
+        self.__dict__["_bounds"] = {}
 
     @staticmethod
     def check_confidence(confidence) -> float:
@@ -130,14 +144,9 @@ class ApexUncertainty:
     @property
     def root(self) -> NDArray[np.float64]:
         """Σ^{1/2}, the symmetric square root of :attr:`covariance` [m] (read-only;
-        computed once: the object is immutable)."""
-        root = self.__dict__.get("_root")
-        if root is None:
-            w, V = np.linalg.eigh(self.covariance)
-            root = V @ np.diag(np.sqrt(np.maximum(w, 0.0))) @ V.T
-            root.setflags(write=False)
-            self.__dict__["_root"] = root
-        return root
+        computed once, from the eigendecomposition of the PSD check: the object is
+        immutable)."""
+        return self.__dict__["_root"]
 
     def radii(self, normal: ArrayLike) -> tuple[float, float, float]:
         """``(ρ, ρ_⊥, ρ_n)`` [m]: the ellipsoid's largest extent, its largest extent
@@ -224,7 +233,24 @@ class ExtendedOptions:
 
 def robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -> tuple:
     """``(R, ε)`` of the robust condition for one cone (module docstring), both
-    dimensionless: R in units of the region, ε = ρ_n/D."""
+    dimensionless: R in units of the region, ε = ρ_n/D.
+
+    Kept on ``uncertainty`` per cone (``geometry`` and a read-only ``normal``, as a
+    cone's own is): a plan asks for it when it checks the host, sets up the SOCP
+    and verifies the point."""
+    memo = uncertainty.__dict__["_bounds"]
+    key = (id(geometry), id(normal))
+    hit = memo.get(key)
+    if hit is not None and hit[0] is geometry and hit[1] is normal:
+        return hit[2]
+    bound = _robust_bound(geometry, uncertainty, normal)
+    if isinstance(normal, np.ndarray) and not normal.flags.writeable:
+        memo[key] = (geometry, normal, bound)  # the references keep the ids unique
+    return bound
+
+
+def _robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -> tuple:
+    """:func:`robust_bound`, computed."""
     n = np.asarray(normal, float)
     root = uncertainty.root  # Σ^{1/2}
     kappa = uncertainty.kappa
@@ -349,7 +375,7 @@ def solve_extended(
     yh = host - a
     L = max(float(np.linalg.norm(yh)), min_standoff, 1e-3 * D)
     yh = yh / L
-    fc = options.flight_cost if options.flight_cost is not None else FlightCost()
+    fc = options.flight_cost if options.flight_cost is not None else _EQ9
     flight = not fc.isotropic
     cross = options.robustness == "cross_section"
     unc = options.uncertainty
@@ -375,74 +401,94 @@ def solve_extended(
         names.append("psi")
     col = {name: i for i, name in enumerate(names)}
     nv = len(names)
+    # Rows as lists of Python floats (the same arithmetic as NumPy's, without its
+    # per-call cost on vectors of a few entries): e(name) is a variable's unit
+    # row, on_y(v) a row on y alone, lin(...) a linear combination of rows.
 
-    def e(name: str, value: float = 1.0) -> np.ndarray:
-        c = np.zeros(nv)
+    def e(name: str, value: float = 1.0) -> list[float]:
+        c = [0.0] * nv
         c[col[name]] = value
         return c
 
-    def on_y(vec) -> np.ndarray:
-        c = np.zeros(nv)
-        c[:3] = vec
-        return c
+    def on_y(vec) -> list[float]:
+        return [*vec, *[0.0] * (nv - 3)]
 
+    def lin(*terms) -> list[float]:
+        """Σ wᵢ rᵢ of ``(wᵢ, rᵢ)`` pairs, summed left to right."""
+        (w0, r0), *rest = terms
+        out = [w0 * v for v in r0] if w0 != 1.0 else list(r0)
+        for w, r in rest:
+            out = [o + w * v for o, v in zip(out, r, strict=True)]
+        return out
+
+    nl = n.tolist()
+    minus_n = [-v for v in nl]
+    H0, H1 = H.tolist()
+    unit = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    yh_l = yh.tolist()
     rows = ConeRows(nv)
-    zero = np.zeros(nv)
+    zero = [0.0] * nv
     # Stand-off: −σ/L − nᵀy ≥ 0.
-    nonneg = [(on_y(-n), -min_standoff / L)]
+    nonneg = [(on_y(minus_n), -min_standoff / L)]
     if flight:
         up = np.asarray(fc.up)
         # z ≥ climb·upᵀ(y − yh) and z ≥ −descend·upᵀ(y − yh).
-        nonneg.append((e("z") - on_y(fc.climb * up), fc.climb * float(up @ yh)))
-        nonneg.append((e("z") + on_y(fc.descend * up), -fc.descend * float(up @ yh)))
+        climb, descend = (on_y((k * up).tolist()) for k in (fc.climb, fc.descend))
+        nonneg.append((lin((1.0, e("z")), (-1.0, climb)), fc.climb * float(up @ yh)))
+        nonneg.append((lin((1.0, e("z")), (1.0, descend)), -fc.descend * float(up @ yh)))
     if "s" in col and unc is None:
-        nonneg.append((on_y(-n) - e("s"), 0.0))  # c(X) ≥ 0: in the cone
+        nonneg.append((lin((1.0, on_y(minus_n)), (-1.0, e("s"))), 0.0))  # c(X) ≥ 0: in the cone
     if unc is not None:
         # (L/D)(−nᵀy − s) − R (t + 1 + ε) − R ε (1 + ε) ψ ≥ 0 with t = −(L/D) nᵀy:
         # margin(X)/D ≥ the bound.
         g = L / D
-        c = on_y(-g * n + R * g * n) - g * e("s")
+        Rg = R * g
+        c = lin((1.0, on_y([-g * v + Rg * v for v in nl])), (-1.0, e("s", g)))
         if "psi" in col:
-            c = c - R * eps * (1.0 + eps) * e("psi")
+            c = lin((1.0, c), (-1.0, e("psi", R * eps * (1.0 + eps))))
         nonneg.append((c, -R * (1.0 + eps)))
     rows.add(clarabel.NonnegativeConeT, nonneg)
     if on_axis:
-        rows.add(clarabel.ZeroConeT, [(on_y(H[0]), 0.0), (on_y(H[1]), 0.0)])
+        rows.add(clarabel.ZeroConeT, [(on_y(H0), 0.0), (on_y(H1), 0.0)])
     # Proximity: τ ≥ ‖y − yh‖, or τ ≥ ‖(lateral·P(y − yh), z)‖.
     if flight:
         up = np.asarray(fc.up)
         P = fc.lateral * (np.eye(3) - np.outer(up, up))
-        prox = [(e("tau"), 0.0)] + [(on_y(P[i]), -float(P[i] @ yh)) for i in range(3)]
+        prox = [(e("tau"), 0.0)] + [(on_y(P[i].tolist()), -float(P[i] @ yh)) for i in range(3)]
         prox.append((e("z"), 0.0))
     else:
-        prox = [(e("tau"), 0.0)] + [(on_y(np.eye(3)[i]), -yh[i]) for i in range(3)]
+        prox = [(e("tau"), 0.0)] + [(on_y(unit[i]), -yh_l[i]) for i in range(3)]
     rows.add(clarabel.SecondOrderConeT, prox)
     # The cone: ‖Hy‖ ≤ −nᵀy, or ‖Hy‖ ≤ s.
-    head = e("s") if "s" in col else on_y(-n)
-    rows.add(clarabel.SecondOrderConeT, [(head, 0.0), (on_y(H[0]), 0.0), (on_y(H[1]), 0.0)])
+    head = e("s") if "s" in col else on_y(minus_n)
+    rows.add(clarabel.SecondOrderConeT, [(head, 0.0), (on_y(H0), 0.0), (on_y(H1), 0.0)])
     if rate:
-        yt = (threat - a) / L
+        yt = ((threat - a) / L).tolist()
         kappa = L / cone.background_range
-        soc = [(e("r"), 0.0)] + [(on_y(np.eye(3)[i]), -yt[i]) for i in range(3)]
+        soc = [(e("r"), 0.0)] + [(on_y(unit[i]), -yt[i]) for i in range(3)]
         rows.add(clarabel.SecondOrderConeT, soc)
         # ρ (1 − κ r) ≥ 1: (ρ + 1 − κ r, 2, ρ − 1 + κ r) ∈ SOC.
         rows.add(
             clarabel.SecondOrderConeT,
             [
-                (e("rho") - kappa * e("r"), 1.0),
+                (lin((1.0, e("rho")), (-1.0, e("r", kappa))), 1.0),
                 (zero, 2.0),
-                (e("rho") + kappa * e("r"), -1.0),
+                (lin((1.0, e("rho")), (1.0, e("r", kappa))), -1.0),
             ],
         )
     if "psi" in col:
         # ψ (t − ε) ≥ 1 with t = −(L/D) nᵀy: (ψ + t − ε, 2, ψ − t + ε) ∈ SOC.
-        tv = on_y(-(L / D) * n)
+        tv = on_y([-(L / D) * v for v in nl])
         rows.add(
             clarabel.SecondOrderConeT,
-            [(e("psi") + tv, -eps), (zero, 2.0), (e("psi") - tv, eps)],
+            [
+                (lin((1.0, e("psi")), (1.0, tv)), -eps),
+                (zero, 2.0),
+                (lin((1.0, e("psi")), (-1.0, tv)), eps),
+            ],
         )
     # The objective.
-    q = np.zeros(nv)
+    q = [0.0] * nv
     offset = 0.0
     if on_axis:
         q[col["tau"]] = 1.0
@@ -450,16 +496,17 @@ def solve_extended(
         q[col["tau"]] = weights.proximity * L / refs.d_ref
         if cross:
             g = weights.robustness * geometry.b_min * L / (refs.r_ref * D)
-            q[:3] += g * n
+            q[:3] = [qi + g * v for qi, v in zip(q[:3], nl, strict=True)]
             q[col["s"]] += g
         else:
-            q[:3] += weights.robustness * cone.equivalent_radius * L / (refs.r_ref * D) * n
+            g = weights.robustness * cone.equivalent_radius * L / (refs.r_ref * D)
+            q[:3] = [qi + g * v for qi, v in zip(q[:3], nl, strict=True)]
         if rate:
             q[col["rho"]] = weights.rate * transverse / refs.v_ref
         dark = (refs.I_ref - cone.intensity) / refs.I_ref
         offset = weights.robustness + weights.visibility * dark
-    scale = float(np.max(np.abs(q))) or 1.0
-    q = q / scale
+    scale = max(abs(v) for v in q) or 1.0
+    q = np.array(q) / scale
     if solvers is None:
         solvers = RowSolvers(settings)
     elif not isinstance(solvers, RowSolvers):
@@ -476,7 +523,7 @@ def solve_extended(
             clarabel_time=time.perf_counter() - t0,
         )
     infeasible = ""
-    if unc is not None:
+    if unc is not None and CLARABEL_STATUS.get(str(sol.status)) == "infeasible":
         infeasible = (
             f"no position in this cone keeps every apex of the threat's confidence "
             f"ellipsoid (κ = {unc.kappa:.3g}) in front of the region: seen on the "

@@ -859,7 +859,7 @@ def _extended_rows(
             q[k * nv : k * nv + 3] += (
                 weights.robustness * c.equivalent_radius / refs.r_ref / N * gl * n_vec
             )
-    return q, np.array(rows.A), np.array(rows.b), rows.cones, L, tuple(names)
+    return q, rows.matrix(), np.array(rows.b), rows.cones, L, tuple(names)
 
 
 def _solve_extended_horizon(

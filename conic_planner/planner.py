@@ -463,8 +463,7 @@ class Planner:
         if not options.default:
             threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
             velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
-            plan = self._extended_cone(cone, host, threat, velocity, options, inside=True)
-            return replace(plan, index=index)
+            return self._extended_cone(cone, host, threat, velocity, options, True, index)
         X = cone.nearest_axis_point(host, self.min_standoff)
         return self.finish(index, cone, X, host, threat, threat_velocity, inside=True)
 
@@ -552,27 +551,29 @@ class Planner:
     def _plan_extended(self, cones, host, threat, velocity, options) -> tuple[ConePlan, ...]:
         """Every cone's plan under options beyond the paper's model
         (:mod:`conic_planner.extended`)."""
-        plans = []
-        for i, cone in enumerate(cones):
-            plan = self._extended_cone(cone, host, threat, velocity, options)
-            plans.append(replace(plan, index=i) if i else plan)
-        return tuple(plans)
+        return tuple(
+            self._extended_cone(cone, host, threat, velocity, options, index=i)
+            for i, cone in enumerate(cones)
+        )
 
-    def _extended_cone(self, cone, host, threat, velocity, options, inside=None) -> ConePlan:
+    def _extended_cone(
+        self, cone, host, threat, velocity, options, inside=None, index=0
+    ) -> ConePlan:
         """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
         the same stand-off and robust condition) for a host already inside (the
-        robust set's inside, with an uncertain apex). Index 0."""
-        from .extended import ConeGeometry, extended_terms, robust_margin, solve_extended
+        robust set's inside, with an uncertain apex)."""
+        from .extended import ConeGeometry, extended_terms, robust_margin_of, solve_extended
 
         t0 = time.perf_counter()
         unc = options.uncertainty
         geometry = ConeGeometry.of(cone)
         transverse = cross_speed(cone.normal, velocity)
         with_rate = rate_term_present(self.weights, transverse)
+        robust_at = robust_margin_of(cone, unc, geometry) if unc is not None else None
         if inside is None:
             inside = float(cone.margin(host)) >= 0.0
-            if inside and unc is not None:
-                inside = robust_margin(host, cone, unc, geometry) >= 0.0
+            if inside and robust_at is not None:
+                inside = robust_at(host) >= 0.0
         settings = self._solvers[False].settings
         outcome = solve_extended(
             cone,
@@ -598,15 +599,15 @@ class Planner:
             cost = weighted_total(self.weights, terms)
             margin = float(cone.margin(outcome.X))
             X = tuple(outcome.X.tolist())
-            if unc is not None:
-                robust = robust_margin(outcome.X, cone, unc, geometry)
+            if robust_at is not None:
+                robust = robust_at(outcome.X)
                 if robust < -float(cone.margin_tolerance(outcome.X)):
                     message = f"Clarabel's point misses the robust condition by {-robust:.2g} m"
                     outcome = replace(outcome, status="inaccurate", X=None, message=message)
                     X = None
         share = time.perf_counter() - t0 - outcome.clarabel_time
-        plan = _make_plan(
-            0,
+        return _make_plan(
+            index,
             cone,
             X,
             terms,
@@ -618,8 +619,8 @@ class Planner:
             share,
             threat,
             velocity,
+            robust_margin=robust,
         )
-        return replace(plan, robust_margin=robust) if robust is not None else plan
 
     def _solve_cone(
         self, solver, batch, i, host_t, threat_t, transverse, with_rate
@@ -803,10 +804,25 @@ def _inaccurate(outcome: SolveOutcome, message: str) -> SolveOutcome:
 
 
 def _make_plan(
-    index, cone, X, terms, cost, margin, inside, method, outcome, share, threat, velocity
+    index,
+    cone,
+    X,
+    terms,
+    cost,
+    margin,
+    inside,
+    method,
+    outcome,
+    share,
+    threat,
+    velocity,
+    robust_margin=None,
 ) -> ConePlan:
-    """A :class:`ConePlan` from a position (or None), its terms, cost and margin."""
+    """A :class:`ConePlan` from a position (or None), its terms, cost and margin (and
+    its robust margin, under a threat covariance)."""
     solved = {"threat": threat, "threat_velocity": velocity}
+    if robust_margin is not None:
+        solved["robust_margin"] = robust_margin
     if outcome is not None:
         solved |= {
             "clarabel_time": outcome.clarabel_time,

@@ -171,24 +171,29 @@ class ConeRows:
 
     def __init__(self, nvar: int) -> None:
         self.n = nvar
-        self.A: list[np.ndarray] = []
+        self.c: list = []  # each row's c (an array or a list of n floats)
         self.b: list[float] = []
         self.cones: list = []
         self.layout: list[tuple[str, int]] = []  # (kind, size) of each cone
 
     def add(self, kind, rows: list[tuple[np.ndarray, float]]) -> None:
-        """Append ``rows`` (each ``(c, k)``: ``k + cᵀx``), which lie in one cone of
-        ``kind`` (e.g. ``clarabel.SecondOrderConeT``) of their count."""
+        """Append ``rows`` (each ``(c, k)``: ``k + cᵀx``, c an array or a list of
+        :attr:`n` floats), which lie in one cone of ``kind`` (e.g.
+        ``clarabel.SecondOrderConeT``) of their count."""
         for c, k in rows:
-            self.A.append(-c)
+            self.c.append(c)
             self.b.append(k)
         self.cones.append(kind(len(rows)))
         self.layout.append((kind.__name__, len(rows)))
 
+    def matrix(self) -> NDArray[np.float64]:
+        """A (m × n, dense): row i is −cᵢ."""
+        return np.negative(np.array(self.c, dtype=float))
+
     def dense_data(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(A_data, b)``: every entry of A in column-major (CSC) order, zeros
         included, so that models of one :attr:`layout` share A's pattern."""
-        return np.array(self.A).ravel(order="F"), np.array(self.b, dtype=float)
+        return self.matrix().ravel(order="F"), np.array(self.b, dtype=float)
 
 
 class RowSolvers:

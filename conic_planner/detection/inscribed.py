@@ -177,10 +177,12 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     x0, y0 = xs[0], ys[0]
     feats = _features(edge[:, 0] + (wi0 - x0), edge[:, 1] + (wj0 - y0))
 
+    on_region = _region_test(region)
+
     def t2(params, phi) -> list[float]:
         """t² of each candidate ``(cx, cy, ρ, θ)`` (:func:`_scores`)."""
-        rows = [_weight_row(p, x0, y0) for p in params]
-        ok = [_on_region(region, p[0], p[1]) and abs(p[2]) <= _RHO_MAX for p in params]
+        rows = [v for p in params for v in _weight_row(p, x0, y0)]
+        ok = [on_region(p[0], p[1]) and abs(p[2]) <= _RHO_MAX for p in params]
         return _scores(rows, phi, ok)
 
     grid = [
@@ -198,7 +200,7 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     phi = np.ascontiguousarray(feats[:, keep])
     steps = [0.5 * r0, 0.5 * r0, 0.25, 0.2]
     for _ in range(MAX_ITERATIONS):
-        scores, trial = _round(best, steps, phi, region, x0, y0)
+        scores, trial = _round(best, steps, phi, on_region, x0, y0)
         k = max(range(8), key=scores.__getitem__)
         if scores[k] > best_t2 * (1.0 + 1e-9):
             best, best_t2 = trial[k], scores[k]
@@ -217,7 +219,7 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     return best, best_t2, min(cuts)
 
 
-def _round(best, steps, phi, region, x0: float, y0: float):
+def _round(best, steps, phi, on_region, x0: float, y0: float):
     """One round of the pattern search: the 8 moves of ``best`` by ±``steps`` and
     their t² (:func:`_scores`). A move of the centre keeps the form's P, Q, R; a
     move of ρ or θ keeps the centre, which is on the region."""
@@ -230,30 +232,37 @@ def _round(best, steps, phi, region, x0: float, y0: float):
             dx, dy = p[0] - x0, p[1] - y0
             gx, gy = P * dx + Q * dy, Q * dx + R * dy
             trial.append(p)
-            rows.append((P, Q, R, gx, gy, gx * dx + gy * dy))
-            ok.append(_on_region(region, p[0], p[1]))
+            rows += (P, Q, R, gx, gy, gx * dx + gy * dy)
+            ok.append(on_region(p[0], p[1]))
         for axis in (2, 3):
             p = best.copy()
             p[axis] += sign * steps[axis]
             trial.append(p)
-            rows.append(_weight_row(p, x0, y0))
+            rows += _weight_row(p, x0, y0)
             ok.append(abs(p[2]) <= _RHO_MAX)
     return _scores(rows, phi, ok), trial
 
 
-def _scores(rows, phi, ok) -> list[float]:
-    """t² of the candidates whose :func:`_weight_row` are ``rows``: the least form
-    over the edge points' features ``phi``; 0 for a candidate not ``ok`` (its
-    centre off the region's pixels, where the ellipse would sit in a hole, or its
-    aspect past ASPECT_MAX)."""
-    out = (np.array(rows) @ phi).min(axis=1).tolist()
+def _scores(rows: list[float], phi, ok) -> list[float]:
+    """t² of the candidates whose :func:`_weight_row` are ``rows`` (one after
+    another, 6 numbers each): the least form over the edge points' features
+    ``phi``; 0 for a candidate not ``ok`` (its centre off the region's pixels, where
+    the ellipse would sit in a hole, or its aspect past ASPECT_MAX)."""
+    out = (np.array(rows).reshape(-1, 6) @ phi).min(axis=1).tolist()
     return [max(v, 0.0) if good else 0.0 for v, good in zip(out, ok, strict=True)]  # ≥ 0
 
 
-def _on_region(region: NDArray[np.bool_], cx: float, cy: float) -> bool:
-    """Whether the pixel nearest ``(cx, cy)`` (clamped to the array) is in ``region``."""
+def _region_test(region: NDArray[np.bool_]):
+    """``on_region(cx, cy)``: whether the pixel nearest ``(cx, cy)`` (clamped to the
+    array) is in ``region``, read from its bytes (a search asks it hundreds of
+    times)."""
     H, W = region.shape
-    return bool(region[min(max(round(cy), 0), H - 1), min(max(round(cx), 0), W - 1)])
+    flat = region.tobytes()
+
+    def on_region(cx: float, cy: float) -> bool:
+        return flat[min(max(round(cy), 0), H - 1) * W + min(max(round(cx), 0), W - 1)] != 0
+
+    return on_region
 
 
 def _features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.float64]:
