@@ -337,24 +337,38 @@ def main() -> int:
             f"runs): {mean:.2f} ms"
         )
         minute()
+    return report(MISSED)
 
 
 def minute() -> None:
     """The issue's "a 60 s run at 10 Hz takes ≤ 2 s": one Scene B run of 600
     steps, its pipeline (the logged step times) and its wall time (the metrics,
-    the log and the first plans' one-time model checks included)."""
+    the log and the first plans' one-time model checks included); beside it the
+    same run with every frame rendered in turn (no render thread), whose log is the
+    same but for the times."""
     config = SimConfig(scenario="scene-b", policy="cone", steps=600, seed=1)
-    t0 = time.perf_counter()
-    r = simulate(config)
-    wall = time.perf_counter() - t0
-    pipeline = 1e-3 * sum(row["step_ms"] for row in r.log)
+    out = {}
+    for threaded in (True, False):
+        t0 = time.perf_counter()
+        r = simulate(config, render_thread=threaded)
+        wall = time.perf_counter() - t0
+        steps = [row["step_ms"] for row in r.log]
+        out[threaded] = (1e-3 * sum(steps), float(np.median(steps)), wall)
+    pipeline, median, wall = out[True]
     if pipeline > 2.0:
         MISSED.append(f"a 60 s run's pipeline {pipeline:.2f} s > 2 s")
     print(
         f"  a 60 s run (scene-b, cone, 600 steps of 0.1 s): pipeline {pipeline:.2f} s "
-        f"(target ≤ 2 s), wall {wall:.2f} s with the metrics and the log"
+        f"(target ≤ 2 s), median step {median:.2f} ms, wall {wall:.2f} s with the metrics "
+        f"and the log"
     )
-    return report(MISSED)
+    pipeline, median, wall = out[False]
+    print(
+        f"    the same, rendered in turn: pipeline {pipeline:.2f} s, median step "
+        f"{median:.2f} ms, wall {wall:.2f} s (the render thread: "
+        f"{out[False][0] / out[True][0]:.2f}x the pipeline, "
+        f"{out[False][2] / out[True][2]:.2f}x the wall time)"
+    )
 
 
 if __name__ == "__main__":

@@ -428,3 +428,27 @@ def test_the_distance_transform_is_exact_and_the_same_on_every_call():
         for _ in range(20):
             _ = [np.empty(int(n)) for n in churn.integers(100, 20000, 5)]
             np.testing.assert_array_equal(distance_to_outside(m), got)
+
+
+def test_the_search_takes_large_products_in_blocks_with_the_same_values():
+    # Products of many candidates and thousands of edge points are taken in blocks
+    # (OpenBLAS would run one whole on threads that then spin for 0.1 s): against
+    # the whole product in NumPy, to the round-off of a 6-term dot product (each
+    # block is the same BLAS kernel on fewer rows and columns; 1e-12 relative to
+    # the terms' size is far above a few ulps of them).
+    from conic_planner.detection.inscribed import _BLOCK_COLUMNS, _BLOCK_ROWS, _forms, _scores
+
+    rng = np.random.default_rng(8)
+    for m, n in [(1, 5000), (50, 2880), (33, 1025), (8, 300), (_BLOCK_ROWS, _BLOCK_COLUMNS)]:
+        rows = rng.normal(size=(m, 6))
+        phi = rng.normal(size=(6, n)) * rng.uniform(1, 100, (6, 1))
+        whole = rows @ phi
+        scale = np.abs(rows) @ np.abs(phi)
+        assert np.all(np.abs(_forms(rows, phi) - whole) <= 1e-12 * scale)
+        least = _forms(rows, phi, least=True)
+        assert least.shape == (m,)
+        assert np.all(np.abs(least - whole.min(axis=1)) <= 1e-12 * scale.max(axis=1))
+        ok = [bool(k % 3) for k in range(m)]
+        got = _scores(rows.ravel().tolist(), phi, ok)
+        want = [max(v, 0.0) if good else 0.0 for v, good in zip(whole.min(axis=1), ok, strict=True)]
+        assert np.allclose(got, want, rtol=0, atol=1e-12 * float(scale.max()))

@@ -399,3 +399,60 @@ def test_detecting_on_demand_changes_nothing_the_policy_sees():
         if a["ellipses"] is not None:
             assert a["ellipses"] == b["ellipses"]
     assert sum(a["ellipses"] is not None for a in lazy.log) == 8  # replan_every = 5
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        SimConfig(policy="cone", steps=30, scenario="scene-b", seed=4),
+        SimConfig(policy="team", hosts=2, steps=20, scenario="scene-a", seed=2),
+        SimConfig(
+            policy="cone", steps=30, scenario="skyline", seed=5, faults="drop=0.2,delay=1,miss=0.1"
+        ),
+        SimConfig(policy="follow", steps=15, scenario="gradient", seed=1, noise=0.0),
+    ],
+    ids=["cone", "team", "faults", "no-noise"],
+)
+def test_the_render_thread_changes_nothing_but_the_times(config):
+    """Frames rendered on the render thread, overlapped with the filter and the
+    policy, give the run of frames rendered in turn: the same log but for the
+    times, and the same frames (the noise's seed is drawn in turn either way)."""
+    threaded = simulate(config, keep_frames=True)
+    in_turn = simulate(config, keep_frames=True, render_thread=False)
+    for a, b in zip(threaded.log, in_turn.log, strict=True):
+        assert {k: v for k, v in a.items() if "_ms" not in k} == {
+            k: v for k, v in b.items() if "_ms" not in k
+        }
+    for (fa, ea, ia), (fb, eb, ib) in zip(threaded.frames, in_turn.frames, strict=True):
+        np.testing.assert_array_equal(fa, fb)
+        assert (ea, ia) == (eb, ib)
+
+
+def test_a_step_rendered_in_turn_takes_the_sum_of_its_parts():
+    """Rendered in turn, a step's time is its parts' sum (render, measurement and
+    detection, filter, policy); on the render thread the render's own time is
+    still logged, and the step counts only the waits for it."""
+    config = SimConfig(policy="cone", steps=12, scenario="scene-b", seed=2)
+    for row in simulate(config, render_thread=False).log:
+        parts = row["render_ms"] + row["detect_ms"] + row["filter_ms"] + row["plan_ms"]
+        assert row["step_ms"] == pytest.approx(parts, rel=1e-12)
+    for row in simulate(config).log:
+        assert row["render_ms"] > 0.0 and row["step_ms"] > row["plan_ms"] > 0.0
+
+
+def test_a_delayed_frame_is_the_one_the_policy_sees():
+    """Under ``delay=2`` the policy's frame is the one rendered two steps before, as
+    its camera is: at step k the frame kept (host 0's current) at step k − 2."""
+    seen = []
+
+    class Reader:
+        def act(self, obs):
+            seen.append(None if obs.frame is None else obs.frame.copy())
+            return np.zeros(3)
+
+    config = SimConfig(policy="hover", steps=8, scenario="scene-b", seed=3, faults="delay=2")
+    run = simulate(config, policy=Reader(), keep_frames=True)
+    assert seen[:2] == [None, None]  # nothing delivered yet
+    for k in range(2, 8):
+        np.testing.assert_array_equal(seen[k], run.frames[k - 2][0])
+    assert not np.array_equal(run.frames[0][0], run.frames[5][0])  # the frames do change

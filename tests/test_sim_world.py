@@ -12,6 +12,8 @@ from conic_planner import Camera, InputError, paper
 from conic_planner.sim import Background, ThreatMotion, preset, render, sphere_conic
 from conic_planner.sim.render import (
     gaussian_noise,
+    noise_seed,
+    render_async,
     sensor_noise,
     sphere_coverage,
     wall_homography,
@@ -236,6 +238,38 @@ def test_sensor_noise_rounds_and_saturates_like_numpy():
     np.testing.assert_array_equal(noisy, expected)
     assert noisy.dtype == np.uint8 and (noisy[:4] == 0).mean() > 0.4  # saturated, not wrapped
     assert sensor_noise(frame, 0.0) is frame
+
+
+def test_a_seed_drawn_ahead_gives_the_noise_of_the_generator():
+    # sensor_noise(seed=noise_seed(rng)) is sensor_noise(rng) from the same state:
+    # the loop draws the seed in turn and adds the noise on its render thread.
+    frame = np.random.default_rng(3).integers(0, 256, (48, 64)).astype(np.uint8)
+    for state in range(5):
+        want = sensor_noise(frame, 7.0, np.random.default_rng(state))
+        got = sensor_noise(frame, 7.0, seed=noise_seed(np.random.default_rng(state)))
+        np.testing.assert_array_equal(got, want)
+    assert not np.array_equal(sensor_noise(frame, 7.0, seed=1), sensor_noise(frame, 7.0, seed=2))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_frame_rendered_on_the_render_thread_is_renders_bit_for_bit(seed):
+    # render_async's two frames against render (noise-free) and sensor_noise on it,
+    # on random poses and walls, on the render thread and at once; the threat near
+    # the line of sight, so that the sphere's blend is in the frame.
+    rng = np.random.default_rng(300 + seed)
+    wall = preset(["scene-a", "scene-b", "skyline", "random"][seed % 4], seed=seed, focal_px=300.0)
+    cam = random_camera_facing_the_wall(rng)
+    threat = cam.position + rng.uniform(40, 200) * cam.R[2] + rng.normal(0, 2, 3)
+    noise = [0.0, 4.0][seed % 2]
+    clean = render(cam, wall, threat, 1.5)
+    noisy = sensor_noise(clean, noise, seed=1234 + seed)
+    for thread in (True, False):
+        job = render_async(cam, wall, threat, 1.5, (256, 256), noise, 1234 + seed, thread=thread)
+        got_clean, got_noisy = job.result()
+        np.testing.assert_array_equal(got_clean, clean)
+        np.testing.assert_array_equal(got_noisy, noisy)
+        assert job.finished and job.result()[0] is got_clean  # done once
+        assert (job.thread_s > 0.0) == thread  # the render thread's time, if it ran there
 
 
 def test_a_clean_frame_rounds_like_numpy_and_blends_the_sphere_over_the_wall():

@@ -196,7 +196,7 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     best, best_t2 = list(grid[k]), scores[k]
     # The pattern search moves the ellipse by a fraction of its size: only the edge
     # points within twice its scale can bound it. The final value is over all.
-    keep = (np.array(_weight_row(best, x0, y0)) @ feats) <= 4.0 * max(best_t2, r0 * r0)
+    keep = _forms(np.array([_weight_row(best, x0, y0)]), feats)[0] <= 4.0 * max(best_t2, r0 * r0)
     phi = np.ascontiguousarray(feats[:, keep])
     steps = [0.5 * r0, 0.5 * r0, 0.25, 0.2]
     for _ in range(MAX_ITERATIONS):
@@ -248,8 +248,38 @@ def _scores(rows: list[float], phi, ok) -> list[float]:
     another, 6 numbers each): the least form over the edge points' features
     ``phi``; 0 for a candidate not ``ok`` (its centre off the region's pixels, where
     the ellipse would sit in a hole, or its aspect past ASPECT_MAX)."""
-    out = (np.array(rows).reshape(-1, 6) @ phi).min(axis=1).tolist()
+    forms = np.array(rows).reshape(-1, 6)
+    if forms.shape[0] * phi.shape[1] <= _BLOCK_ROWS * _BLOCK_COLUMNS:
+        out = (forms @ phi).min(axis=1).tolist()
+    else:
+        out = _forms(forms, phi, least=True).tolist()
     return [max(v, 0.0) if good else 0.0 for v, good in zip(out, ok, strict=True)]  # ≥ 0
+
+
+#: The largest products of candidate rows and edge-point features taken at once.
+#: OpenBLAS runs a product on its threads past M·N·K = 2¹⁸ (a matrix–vector one
+#: past m·n = 9,216), and they then spin for about 0.1 s, on the core the loop's
+#: render thread and its next steps would use: blocks of 32 rows × 1,024 points
+#: stay under both (a long horizon region has thousands of edge points).
+_BLOCK_ROWS, _BLOCK_COLUMNS = 32, 1024
+
+
+def _forms(rows: NDArray[np.float64], phi: NDArray[np.float64], least: bool = False):
+    """``rows @ phi`` (each candidate's form at each edge point), or with ``least``
+    its minimum over the points, in blocks of :data:`_BLOCK_ROWS` ×
+    :data:`_BLOCK_COLUMNS`."""
+    m, n = rows.shape[0], phi.shape[1]
+    blocks = []
+    for i in range(0, m, _BLOCK_ROWS):
+        part = [
+            rows[i : i + _BLOCK_ROWS] @ phi[:, j : j + _BLOCK_COLUMNS]
+            for j in range(0, n, _BLOCK_COLUMNS)
+        ]
+        if least:
+            blocks.append(np.minimum.reduce([b.min(axis=1) for b in part]))
+        else:
+            blocks.append(np.concatenate(part, axis=1))
+    return np.concatenate(blocks)
 
 
 def _region_test(region: NDArray[np.bool_]):

@@ -281,15 +281,18 @@ class Metrics:
         plan_ms_median, plan_ms_p99: Time of the policy's call per step (plan,
             when it re-plans, and the MPC) [ms].
         render_ms_median, detect_ms_median, filter_ms_median: Time of the render
-            (noise included), of the measurement and ``detect_ellipses``, and of
-            the filter update per step [ms]. A frame is detected only when the
-            policy reads its regions (the cone policies: on re-plan steps; see
-            :class:`~conic_planner.sim.policies.Observation`), so the median is
-            that of the steps without detection when most are.
+            (noise included; on whichever thread it ran), of the measurement and
+            ``detect_ellipses``, and of the filter update per step [ms]. A frame is
+            detected only when the policy reads its regions (the cone policies: on
+            re-plan steps; see :class:`~conic_planner.sim.policies.Observation`),
+            so the median is that of the steps without detection when most are.
         step_ms_median, step_ms_mean: Time of the pipeline per step, render +
             detect + filter + plan + MPC [ms] (the metrics' own work is not
             counted): the median, and the mean, re-plan steps included (a run's
-            pipeline takes ``steps × step_ms_mean``).
+            pipeline takes ``steps × step_ms_mean``). With the render thread
+            (:class:`Loop`) it is the step's own time: its work in turn and its
+            waits for the frame, so the render's time, spent beside the filter's
+            and the policy's, is in it only as far as they were waited for.
         no_cone_steps: Steps whose re-plan found no usable cone.
         failed_steps: Steps logged with a reason (fallbacks; host 0's).
         covered_fraction: Share of steps where at least one host has good
@@ -412,6 +415,24 @@ def fill_threat(frame: NDArray[np.uint8], pixel, radius_px: float, margin: float
     patch = out[j0:j1, i0:i1]
     patch[disc] = np.uint8(np.median(patch[ring]))
     return out
+
+
+def _reading(clock: dict) -> float:
+    """The step's time so far in reading its frame [ms]: detection, the wait for the
+    frame and its finish (charged to those, not to the policy that read it)."""
+    return clock["detect_ms"] + clock["wait_ms"] + clock["finish_ms"]
+
+
+def _frames(job, clock: dict) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """``(clean, noisy)`` of a :class:`~conic_planner.sim.render.RenderJob`, the first
+    call's wait and finish added to ``clock`` (``wait_ms``, ``finish_ms``)."""
+    first = not job.finished
+    frames = job.result()
+    if first:
+        clock["wait_ms"] += 1e3 * job.wait_s
+        clock["finish_ms"] += 1e3 * job.finish_s
+        clock["thread_ms"] += 1e3 * job.thread_s
+    return frames
 
 
 @functools.cache
@@ -542,9 +563,20 @@ class Loop:
             list of them (one per host) or an object with ``act_all(observations)``;
             default the config's named policy.
         keep_frames: Keep each step's ``(frame, ellipses, selected index)`` of host 0.
+        render_thread: Render each frame on a thread of its own while the
+            measurement, the filter and the policy run (they do not read it; a
+            frame's first reader, detection or the metrics, waits for it). The
+            results are the same either way (the noise's seed is drawn in turn);
+            False renders in turn, as the pipeline's order reads.
     """
 
-    def __init__(self, config: SimConfig, policy=None, keep_frames: bool = False) -> None:
+    def __init__(
+        self,
+        config: SimConfig,
+        policy=None,
+        keep_frames: bool = False,
+        render_thread: bool = True,
+    ) -> None:
         from .faults import Faults
         from .policies import TeamPolicy, make_policy
 
@@ -595,6 +627,7 @@ class Loop:
         self.hosts = [_Host(i, starts[i], policies[i], self.faults) for i in range(n)]
         self.detector = blob_detector()
         self.keep_frames = keep_frames
+        self.render_thread = as_bool("render_thread", render_thread)
         self.log: list[dict] = []
         self.frames: list = []
         self.k = 0
@@ -619,7 +652,7 @@ class Loop:
         from ..detection import detect_ellipses
         from ..estimation import measurement_from_pixel
         from .policies import Observation
-        from .render import render, sensor_noise
+        from .render import noise_seed, render_async
 
         cfg, faults = self.config, self.faults
         t0 = time.perf_counter()
@@ -630,10 +663,20 @@ class Loop:
             camera = _camera_at(h.p, threat + np.array([1e-3, 0.0, 0.0]))
         R2 = camera.R[2][2]
         lam = (self.wall.distance - camera.position[2]) / R2 if R2 > 0 else 0.0
-        clean = render(camera, self.wall, threat, cfg.threat_radius, IMAGE_SIZE, 0.0)
-        frame = clean
-        if cfg.noise > 0:
-            frame = sensor_noise(clean, cfg.noise, self.rng)
+        # The frame renders (on the render thread) while the measurement, the filter
+        # and the policy, which do not read it, run; its noise seed is drawn here, in
+        # turn with the step's other draws.
+        seed = noise_seed(self.rng) if cfg.noise > 0 else None
+        frame = render_async(
+            camera,
+            self.wall,
+            threat,
+            cfg.threat_radius,
+            IMAGE_SIZE,
+            cfg.noise,
+            seed,
+            thread=self.render_thread,
+        )
         t_detect = time.perf_counter()
         # The measurement: the threat's pixel and range, with noise (§II.B).
         pixel = rho = None
@@ -661,7 +704,7 @@ class Loop:
             record = None
         info: dict = {}
         ellipses: list | Callable[[], list] = []
-        clock = {"detect_ms": 0.0}
+        clock = {"detect_ms": 0.0, "wait_ms": 0.0, "finish_ms": 0.0, "thread_ms": 0.0}
         seen_camera, seen_lam, seen_depth = camera, lam, None
         if record is None:
             info["reason"] = "no frame (" + ", ".join(tags) + "): the filter predicts"
@@ -670,7 +713,9 @@ class Loop:
 
             def detect(seen=seen, pixel=pixel, rho=rho) -> list:
                 """The frame's bright regions, detected when the policy first reads
-                them (its time is the step's ``detect_ms``)."""
+                them (its time is the step's ``detect_ms``; the wait for the frame,
+                if it is still rendering, its ``wait_ms``)."""
+                seen = _frames(seen, clock)[1]
                 t = time.perf_counter()
                 if cfg.mask_threat and pixel is not None:
                     seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
@@ -723,7 +768,8 @@ class Loop:
             h.p.copy(),
             h.v.copy(),
             seen_camera,
-            frame if record is not None else None,
+            # The frame the record holds: a delayed one with its own camera.
+            (lambda job=record[0]: _frames(job, clock)[1]) if record is not None else None,
             ellipses,
             flt.position,
             flt.velocity,
@@ -734,10 +780,10 @@ class Loop:
             (lambda horizon, f=flt: f.predicted(horizon)[1]) if flt.initialised else None,
             seen_depth,
         )
-        clock["render_ms"] = 1e3 * (t_detect - t0)
+        clock["render_ms"] = 1e3 * (t_detect - t0)  # and the render's own, once done
         clock["measure_ms"] = 1e3 * (t_filter - t_detect)
         clock["filter_ms"] = 1e3 * (t_end - t_filter)
-        return obs, frame, clean, camera, clock, tags
+        return obs, frame, camera, clock, tags
 
     def observe(self) -> list:
         """Every host's :class:`~conic_planner.sim.policies.Observation` of this step
@@ -756,8 +802,8 @@ class Loop:
         cfg = self.config
         observations = self.observe()
         threat, sensed = self._sensed
-        clocks = [c for _, _, _, _, c, _ in sensed]
-        detected_before = sum(c["detect_ms"] for c in clocks)
+        clocks = [c for _, _, _, c, _ in sensed]
+        detected_before = sum(_reading(c) for c in clocks)
         t_plan = time.perf_counter()
         plan_ms = []
         accels = []
@@ -770,7 +816,7 @@ class Loop:
                     obs.info["reason"] = f"team failed ({type(exn).__name__}: {exn}): hovering"
         for i, h in enumerate(self.hosts):
             t_i = time.perf_counter()
-            detected_i = clocks[i]["detect_ms"]
+            detected_i = _reading(clocks[i])
             obs = observations[i]
             try:
                 if actions and i in actions:
@@ -787,11 +833,12 @@ class Loop:
                 obs.info["reason"] = f"policy failed ({type(exn).__name__}: {exn}): hovering"
                 a = -h.v / cfg.dt
             accels.append(a)
-            # The policy's time, less the detection its first read of the regions ran.
-            detecting = clocks[i]["detect_ms"] - detected_i
+            # The policy's time, less the detection its first read of the regions ran
+            # (and the wait for that frame, and its finish).
+            detecting = _reading(clocks[i]) - detected_i
             plan_ms.append(1e3 * (time.perf_counter() - t_i) - detecting)
         if team_accels is not None:  # the team's planning, shared out evenly
-            detecting = sum(c["detect_ms"] for c in clocks) - detected_before
+            detecting = sum(_reading(c) for c in clocks) - detected_before
             share = (1e3 * (time.perf_counter() - t_plan) - detecting) / len(self.hosts)
             plan_ms = [share] * len(self.hosts)
         if self.keep_frames:
@@ -808,20 +855,30 @@ class Loop:
             )
         rows = []
         for i, h in enumerate(self.hosts):
-            obs, frame, clean, camera, clock, tags = sensed[i]
-            rows.append(self._measure(h, obs, frame, clean, camera, threat, accels[i], tags))
+            obs, frame, camera, clock, tags = sensed[i]
+            clean, noisy = _frames(frame, clock)  # (the step waits for its frame)
+            rows.append(self._measure(h, obs, noisy, clean, camera, threat, accels[i], tags))
             rows[-1].update(
-                render_ms=clock["render_ms"],
+                render_ms=clock["render_ms"] + clock["thread_ms"] + clock["finish_ms"],
                 detect_ms=clock["measure_ms"] + clock["detect_ms"],
                 filter_ms=clock["filter_ms"],
                 plan_ms=plan_ms[i],
+                # The step's own time: what ran in turn, and the waits for the frame
+                # (it renders while the measurement, the filter and the policy run).
+                step_ms=clock["render_ms"]
+                + clock["finish_ms"]
+                + clock["wait_ms"]
+                + clock["measure_ms"]
+                + clock["detect_ms"]
+                + clock["filter_ms"]
+                + plan_ms[i],
             )
         row = self._row(threat, rows)
         self.log.append(row)
         if self.keep_frames:
             plan = getattr(self.hosts[0].policy, "plan", None)
             obs0 = observations[0]
-            frame0 = sensed[0][1]
+            frame0 = _frames(sensed[0][1], sensed[0][3])[1]
             self.frames.append((frame0, obs0.ellipses, getattr(plan, "index", None)))
         # The hosts (double integrators, their speed held within the limit), the threat.
         for i, h in enumerate(self.hosts):
@@ -871,7 +928,7 @@ class Loop:
             key: float(sum(r[key] for r in rows))
             for key in ("render_ms", "detect_ms", "filter_ms", "plan_ms")
         }
-        step_ms = sum(ms.values())  # the pipeline, not the metrics
+        step_ms = float(sum(r["step_ms"] for r in rows))  # the pipeline, not the metrics
         if len(rows) == 1:
             r = rows[0]
             p, v, a = r["p"], r["v"], r["a"]
@@ -959,7 +1016,13 @@ class Loop:
         return SimResult(self.config, log, metrics, self.frames)
 
 
-def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = False) -> SimResult:
+def simulate(
+    config: SimConfig,
+    policy=None,
+    progress=None,
+    keep_frames: bool = False,
+    render_thread: bool = True,
+) -> SimResult:
     """Run the closed loop of ``config`` (see the module docstring and :class:`Loop`).
 
     Args:
@@ -971,8 +1034,10 @@ def simulate(config: SimConfig, policy=None, progress=None, keep_frames: bool = 
             progress bar).
         keep_frames: Keep each step's ``(frame, ellipses, selected index)`` of host 0
             in :attr:`SimResult.frames` (for videos).
+        render_thread: Render on a thread of its own, overlapped with the filter and
+            the policy (:class:`Loop`; the same results).
     """
-    return Loop(config, policy, keep_frames).run(progress)
+    return Loop(config, policy, keep_frames, render_thread).run(progress)
 
 
 def _metrics(cfg: SimConfig, log: list[dict], counts: dict) -> Metrics:

@@ -40,7 +40,10 @@ class Observation:
         host_position, host_velocity: The host's state [m, m/s] (it self-localises
             perfectly, §II.A).
         camera: The camera of this frame (at the host, turned to the threat).
-        frame: The rendered camera frame (uint8 gray), noise included.
+        frame: The rendered camera frame (uint8 gray), noise included. It may be
+            given as a function of no arguments that returns it: it is then called
+            once, on the first read (the loop renders on a thread of its own, and a
+            policy that reads the frame waits for it).
         ellipses: The bright regions detected in it (a list of
             :class:`~conic_planner.Ellipse`). It may be given as a function of no
             arguments that returns them: it is then called once, on the first
@@ -91,10 +94,25 @@ def _set_ellipses(obs: Observation, value) -> None:
     obs.__dict__["_ellipses"] = value
 
 
-# A property over the dataclass field (set after the class is made, so that the
-# field keeps no default): the loop's detection runs on the first read.
+def _get_frame(obs: Observation):
+    value = obs.__dict__["_frame"]
+    if callable(value):
+        value = obs.__dict__["_frame"] = value()
+    return value
+
+
+def _set_frame(obs: Observation, value) -> None:
+    obs.__dict__["_frame"] = value
+
+
+# Properties over the dataclass fields (set after the class is made, so that the
+# fields keep no default): the loop's detection runs on the first read of the
+# regions, and a frame still rendering is waited for on the first read.
 Observation.ellipses = property(  # type: ignore[method-assign, assignment]
     _get_ellipses, _set_ellipses, doc="The bright regions detected in the frame."
+)
+Observation.frame = property(  # type: ignore[method-assign, assignment]
+    _get_frame, _set_frame, doc="The camera frame (uint8 gray), noise included."
 )
 
 

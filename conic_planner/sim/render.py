@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import time
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import (
     MAX_COORDINATE,
+    as_bool,
     as_generator,
     as_in_range,
     as_int,
@@ -38,9 +41,12 @@ from ..exceptions import InputError
 from .world import Background
 
 __all__ = [
+    "RenderJob",
     "coverage_window",
     "gaussian_noise",
+    "noise_seed",
     "render",
+    "render_async",
     "sensor_noise",
     "sphere_box",
     "sphere_conic",
@@ -244,8 +250,6 @@ def render(
     """The camera frame (uint8 gray, ``size = (W, H)``): the wall, the black sphere
     of ``radius`` [m] at ``threat`` [m] in front of it, and Gaussian noise of
     ``noise_std`` levels (with ``rng``, see :func:`gaussian_noise`)."""
-    import cv2
-
     W, H = _image_size(size)
     Pc, radius = _sphere(camera, threat, radius)
     noise_std = as_in_range("noise_std", noise_std, 0.0, math.inf, InputError, " levels")
@@ -253,19 +257,7 @@ def render(
         as_generator("rng", rng)
     supersample = as_int("supersample", supersample, 1)
     threat_level = as_in_range("threat_level", threat_level, 0.0, 255.0)
-    G = wall_homography(camera, background)
-    k = supersample if _minifies(G, W, H) else 1
-    big = cv2.warpPerspective(
-        background.texture,
-        _supersampling(k) @ G,
-        (W * k, H * k),
-        flags=cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=float(background.fill),
-    )
-    wall = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if k > 1 else big
-    if not _all_visible(camera, background, (W, H)):
-        wall = np.where(_wall_visible(camera, background, (W, H)), wall, background.fill)
+    wall = _warp_wall(*_wall_plan(camera, background, W, H, supersample))
     box = _box_at(camera, Pc, radius, W, H, 2)
     if noise_std > 0:
         # Noise on the exact image, then one rounding: as a sensor quantises.
@@ -274,14 +266,153 @@ def render(
             image[box] = _with_sphere(image[box], camera, Pc, radius, box, threat_level)
         image += gaussian_noise(image.shape, noise_std, rng)
         return _to_uint8(image)
-    # Without noise the wall's samples are rounded to levels as they are, and only
-    # the sphere's box is blended (in double precision): the same levels.
+    return _clean_frame(wall, camera, Pc, radius, box, threat_level)
+
+
+def _wall_plan(camera: Camera, background: Background, W: int, H: int, supersample: int):
+    """The arguments of :func:`_warp_wall`: the texture, the homography to the
+    ``k``× render, its size, the fill, and the visibility mask's inputs (None when
+    every pixel's ray meets the wall ahead)."""
+    G = wall_homography(camera, background)
+    k = supersample if _minifies(G, W, H) else 1
+    hidden = None if _all_visible(camera, background, (W, H)) else (camera, background)
+    return background.texture, _supersampling(k) @ G, W, H, k, float(background.fill), hidden
+
+
+def _warp_wall(texture, G, W: int, H: int, k: int, fill: float, hidden) -> NDArray[np.float32]:
+    """The wall's levels (float32): the texture warped to the ``k``× render,
+    area-averaged to ``W × H``, and ``fill`` where no ray meets the wall ahead
+    (OpenCV's and NumPy's work alone: run on the render thread)."""
+    import cv2
+
+    big = cv2.warpPerspective(
+        texture,
+        G,
+        (W * k, H * k),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=fill,
+    )
+    wall = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if k > 1 else big
+    if hidden is not None:
+        wall = np.where(_wall_visible(*hidden, (W, H)), wall, fill)
+    return wall
+
+
+def _clean_frame(wall, camera, Pc, radius, box, threat_level) -> NDArray[np.uint8]:
+    """The noise-free frame of the wall's levels ``wall``: rounded to levels as they
+    are, and only the sphere's box blended (in double precision): the same levels."""
     frame = _to_uint8(wall)
     if box is not None:
         frame[box] = _to_uint8(
             _with_sphere(wall[box].astype(np.float64), camera, Pc, radius, box, threat_level)
         )
     return frame
+
+
+_POOL: tuple[int, object] | None = None
+
+
+def _render_pool():
+    """The process's render thread (one worker; a forked child makes its own)."""
+    global _POOL
+    if _POOL is None or _POOL[0] != os.getpid():
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="conic-planner-render"))
+    return _POOL[1]
+
+
+class RenderJob:
+    """A frame from :func:`render_async`: the wall's warp and the noise's draws run
+    on the render thread (or at once); :meth:`result` waits for them, then blends the
+    sphere in and adds the noise.
+
+    Attributes (after :meth:`result`): ``wait_s``, how long it waited; ``thread_s``,
+    the render thread's time on the frame (0 when rendered at once); ``finish_s``,
+    the time of the blend and the noise's addition [s].
+    """
+
+    def __init__(self, work, finish, threaded: bool) -> None:
+        self._finish = finish
+        self._value = None
+        self.wait_s = self.thread_s = self.finish_s = 0.0
+        if threaded:
+            self._future = _render_pool().submit(work)
+            # Yield Python's lock: the render thread takes it to its first OpenCV call
+            # now, not when this thread next blocks.
+            time.sleep(0)
+            self._done = None
+        else:
+            self._future, self._done = None, work()
+
+    @property
+    def finished(self) -> bool:
+        """Whether :meth:`result` has run (its times are then set)."""
+        return self._value is not None
+
+    def result(self) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+        """``(clean, noisy)``: the frame without and with the sensor noise (uint8;
+        the same array when there is no noise)."""
+        if self._value is None:
+            if self._done is None:
+                t = time.perf_counter()
+                self._done = self._future.result()
+                self.wait_s = time.perf_counter() - t
+            wall, noise, elapsed = self._done
+            self.thread_s = elapsed if self._future is not None else 0.0
+            t = time.perf_counter()
+            self._value = self._finish(wall, noise)
+            self.finish_s = time.perf_counter() - t
+        return self._value
+
+
+def render_async(
+    camera: Camera,
+    background: Background,
+    threat: NDArray[np.float64],
+    radius: float,
+    size: tuple[int, int] = (256, 256),
+    noise_std: float = 0.0,
+    seed: int | None = None,
+    supersample: int = 2,
+    threat_level: float = 0.0,
+    thread: bool = True,
+) -> RenderJob:
+    """:func:`render`'s noise-free frame and that frame with :func:`sensor_noise`
+    (seeded by ``seed``, see :func:`noise_seed`; None: a fresh unseeded draw),
+    started on the process's render thread so that the caller's work overlaps it
+    (OpenCV's warp and draws run without Python's lock); ``thread=False`` renders at
+    once. The frames are those of :func:`render` and :func:`sensor_noise`, bit for
+    bit."""
+    import cv2
+
+    W, H = _image_size(size)
+    Pc, radius = _sphere(camera, threat, radius)
+    noise_std = as_in_range("noise_std", noise_std, 0.0, math.inf, InputError, " levels")
+    supersample = as_int("supersample", supersample, 1)
+    threat_level = as_in_range("threat_level", threat_level, 0.0, 255.0)
+    threaded = as_bool("thread", thread)
+    if noise_std > 0.0:
+        if seed is None:
+            seed = noise_seed(np.random.default_rng())
+        seed = as_int("seed", seed, 0)
+        if seed >= 2**31:
+            raise InputError(f"seed must be below 2³¹ (OpenCV's seed), got {seed}")
+    plan = _wall_plan(camera, background, W, H, supersample)
+    box = _box_at(camera, Pc, radius, W, H, 2)
+
+    def work():
+        t = time.perf_counter()
+        wall = _warp_wall(*plan)
+        noise = _seeded_draw((H, W), noise_std, seed) if noise_std > 0.0 else None
+        return wall, noise, time.perf_counter() - t
+
+    def finish(wall, noise):
+        clean = _clean_frame(wall, camera, Pc, radius, box, threat_level)
+        return clean, (clean if noise is None else cv2.add(clean, noise, dtype=cv2.CV_8U))
+
+    return RenderJob(work, finish, threaded)
 
 
 @functools.cache
@@ -337,25 +468,43 @@ def gaussian_noise(
     return _draw(shape, std, gen)
 
 
+def noise_seed(rng: np.random.Generator) -> int:
+    """The one draw of ``rng`` that seeds a frame's noise (:func:`gaussian_noise`,
+    :func:`sensor_noise`): an integer in [0, 2³¹ − 1)."""
+    return int(as_generator("rng", rng).integers(0, 2**31 - 1))
+
+
 def _draw(shape: tuple[int, ...], std: float, gen: np.random.Generator) -> NDArray[np.float32]:
     """:func:`gaussian_noise` of validated arguments."""
+    return _seeded_draw(shape, std, noise_seed(gen))
+
+
+def _seeded_draw(shape: tuple[int, ...], std: float, seed: int) -> NDArray[np.float32]:
+    """:func:`_draw` with OpenCV's generator (this thread's) seeded by ``seed``."""
     import cv2
 
     # One flat channel: OpenCV reads a trailing axis of ≤ 4 as channels and a scalar
     # std as (std, 0, 0, 0), which would leave all but the first channel clean.
     out = np.empty(math.prod(shape), np.float32)
-    cv2.setRNGSeed(int(gen.integers(0, 2**31 - 1)))
+    cv2.setRNGSeed(seed)
     if out.size:
         cv2.randn(out, 0.0, std)
     return out.reshape(shape)
 
 
 def sensor_noise(
-    frame: NDArray[np.uint8], std: float, rng: np.random.Generator | None = None
+    frame: NDArray[np.uint8],
+    std: float,
+    rng: np.random.Generator | None = None,
+    seed: int | None = None,
 ) -> NDArray[np.uint8]:
     """``frame`` (uint8) plus :func:`gaussian_noise` of ``std`` levels, rounded to
     the nearest level and saturated to 0–255 (uint8, a new array); ``frame``
-    itself when ``std`` is 0."""
+    itself when ``std`` is 0.
+
+    ``seed`` (from :func:`noise_seed`) seeds the noise instead of a draw of ``rng``:
+    the loop draws it in turn with the run's other draws, and adds the noise on its
+    render thread."""
     import cv2
 
     if not (isinstance(frame, np.ndarray) and frame.dtype == np.uint8):
@@ -364,10 +513,15 @@ def sensor_noise(
     std = as_in_range("the noise's std", std, 0.0, math.inf, InputError, " levels")
     if rng is not None:
         as_generator("rng", rng)
+    if seed is not None:
+        seed = as_int("seed", seed, 0)
+        if seed >= 2**31:
+            raise InputError(f"seed must be below 2³¹ (OpenCV's seed), got {seed}")
     if std == 0.0 or frame.size == 0:
         return frame
-    noise = _draw(frame.shape, std, as_generator("rng", rng, allow_none=True))
-    return cv2.add(frame, noise, dtype=cv2.CV_8U)
+    if seed is None:
+        seed = noise_seed(as_generator("rng", rng, allow_none=True))
+    return cv2.add(frame, _seeded_draw(frame.shape, std, seed), dtype=cv2.CV_8U)
 
 
 #: Texture area (in texture pixels) above which one image pixel is supersampled:
