@@ -14,8 +14,10 @@ Targets (issue #9): ``cone`` ≥ 0.95 after 3 s (the mean over the seeds) on eve
 preset under constant motion and ≥ 0.85 under random and weave; on the random scenarios on average
 ≥ 0.5 above ``follow``; the limits and the stand-off held at every step of every
 run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
-starts on dark background; one step ≤ 3 ms median, and a 60 s run (600 steps) ≤ 2 s
-in the pipeline. Misses are named.
+starts on dark background (where ``follow`` detects the threat in every frame, as on
+the gradient's mid-gray dark half, no rate can be above it: ``cone``'s must be 1 too);
+one step ≤ 3 ms median, and a 60 s run (600 steps) ≤ 2 s in the pipeline. Misses are
+named.
 
 ``cone`` is the loop's default: cones robust to the filter's predicted covariance
 (``robust_cones``, 95 %), each plan's background point held behind the filter's
@@ -245,9 +247,18 @@ def main() -> int:
                 if got < target:
                     mark += "  MISSED: cone"
                     MISSED.append(f"cone on {preset}/{motion}: {got:.2f} < {target}")
-                if not det["follow"][1] and det["cone"][0] <= det["follow"][0]:
-                    mark += "  MISSED: detection"
-                    MISSED.append(f"detection cone ≤ follow on {preset}/{motion}")
+                if not det["follow"][1]:  # follow starts on dark background
+                    if det["follow"][0] < 1.0 and det["cone"][0] <= det["follow"][0]:
+                        mark += "  MISSED: detection"
+                        MISSED.append(f"detection cone ≤ follow on {preset}/{motion}")
+                    elif det["follow"][0] >= 1.0 and det["cone"][0] < 1.0:
+                        mark += "  MISSED: detection"
+                        MISSED.append(f"detection cone < follow = 1 on {preset}/{motion}")
+                    elif det["follow"][0] >= 1.0:
+                        # No rate is above 1: follow found the threat in every frame
+                        # (the gradient's dark half is mid-gray), so "above" cannot
+                        # hold; cone's must be 1 too.
+                        mark += "  (at the ceiling: follow detects every frame)"
                 print(
                     f"  {preset:<10}{motion:<10}"
                     + "".join(f"{m:8.2f} ({w:.2f})" for m, w in cells)
