@@ -510,3 +510,51 @@ def test_a_planner_reuses_its_extended_solvers_with_the_same_results():
                 compared += 1
     assert compared >= 10
     assert len(used._row_solvers._solvers) == 2  # one per layout, reused since
+
+
+def test_the_robust_bound_is_kept_per_cone_and_recomputed_for_a_writable_normal(rng):
+    # A plan asks for (R, ε) of a cone three times (the host's check, the SOCP, the
+    # point's check): the uncertainty keeps it per cone. Kept or not, it is the
+    # bound computed afresh (the README's formula above), and a normal that could
+    # change under it (a writable array) is never kept.
+    from conic_planner.extended import _robust_bound, robust_bound
+
+    s = next(iter(outside_scenarios(41, 1)))
+    planner = Planner(s.camera, s.background_range, WEIGHTS)
+    (cone,) = planner.cones(s.ellipses, s.threat, s.threat_velocity, s.dt)
+    g = ConeGeometry.of(cone)
+    unc = ApexUncertainty(random_covariance(rng, 2.0), 0.95)
+    first = robust_bound(g, unc, cone.normal)
+    assert first == _robust_bound(g, unc, cone.normal)
+    assert robust_bound(g, unc, cone.normal) is first  # kept
+    other = ApexUncertainty(random_covariance(rng, 4.0), 0.95)
+    assert robust_bound(g, other, cone.normal) == _robust_bound(g, other, cone.normal) != first
+    n = np.array(cone.normal)  # writable
+    assert robust_bound(g, unc, n) == first
+    n += [0.2, -0.3, 0.1]  # another direction (−n would give the same bound)
+    n /= np.linalg.norm(n)
+    fresh = _robust_bound(g, unc, n)
+    assert fresh != first and robust_bound(g, unc, n) == fresh
+
+
+def test_the_covariance_checks_are_numpys(rng):
+    # ApexUncertainty tests symmetry entry by entry in scalars: the verdict of
+    # np.allclose(S, Sᵀ, rtol=1e-9, atol=1e-12·max|S|), on covariances made just
+    # symmetric enough and just not (an off-diagonal pair apart by 0.5× and 2× the
+    # tolerance); and Σ^½, from the check's one eigendecomposition, squares to Σ.
+    for _ in range(200):
+        S = random_covariance(rng, rng.uniform(1e-3, 1e3))
+        i, j = sorted(rng.choice(3, 2, replace=False))
+        scale = np.abs(S).max()
+        tol = 1e-12 * scale + 1e-9 * abs(S[j, i])
+        S[i, j] = S[j, i] + rng.choice([-1, 1]) * rng.choice([0.5, 2.0]) * tol
+        want = np.allclose(S, S.T, rtol=1e-9, atol=1e-12 * scale)
+        try:
+            unc = ApexUncertainty(S)
+        except InputError as exn:
+            assert not want and "symmetric" in str(exn)
+            continue
+        assert want
+        root = unc.root
+        np.testing.assert_allclose(root @ root, unc.covariance, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(root, root.T, rtol=0, atol=1e-14 * np.sqrt(scale))
