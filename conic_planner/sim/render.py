@@ -250,13 +250,11 @@ def render(
     """The camera frame (uint8 gray, ``size = (W, H)``): the wall, the black sphere
     of ``radius`` [m] at ``threat`` [m] in front of it, and Gaussian noise of
     ``noise_std`` levels (with ``rng``, see :func:`gaussian_noise`)."""
-    W, H = _image_size(size)
-    Pc, radius = _sphere(camera, threat, radius)
-    noise_std = as_in_range("noise_std", noise_std, 0.0, math.inf, InputError, " levels")
+    W, H, Pc, radius, noise_std, supersample, threat_level = _frame_args(
+        camera, threat, radius, size, noise_std, supersample, threat_level
+    )
     if rng is not None:
         as_generator("rng", rng)
-    supersample = as_int("supersample", supersample, 1)
-    threat_level = as_in_range("threat_level", threat_level, 0.0, 255.0)
     wall = _warp_wall(*_wall_plan(camera, background, W, H, supersample))
     box = _box_at(camera, Pc, radius, W, H, 2)
     if noise_std > 0:
@@ -267,6 +265,17 @@ def render(
         image += gaussian_noise(image.shape, noise_std, rng)
         return _to_uint8(image)
     return _clean_frame(wall, camera, Pc, radius, box, threat_level)
+
+
+def _frame_args(camera, threat, radius, size, noise_std, supersample, threat_level):
+    """:func:`render`'s and :func:`render_async`'s shared arguments, validated:
+    ``(W, H, Pc, radius, noise_std, supersample, threat_level)``."""
+    W, H = _image_size(size)
+    Pc, radius = _sphere(camera, threat, radius)
+    noise_std = as_in_range("noise_std", noise_std, 0.0, math.inf, InputError, " levels")
+    supersample = as_int("supersample", supersample, 1)
+    threat_level = as_in_range("threat_level", threat_level, 0.0, 255.0)
+    return W, H, Pc, radius, noise_std, supersample, threat_level
 
 
 def _wall_plan(camera: Camera, background: Background, W: int, H: int, supersample: int):
@@ -387,11 +396,9 @@ def render_async(
     bit."""
     import cv2
 
-    W, H = _image_size(size)
-    Pc, radius = _sphere(camera, threat, radius)
-    noise_std = as_in_range("noise_std", noise_std, 0.0, math.inf, InputError, " levels")
-    supersample = as_int("supersample", supersample, 1)
-    threat_level = as_in_range("threat_level", threat_level, 0.0, 255.0)
+    W, H, Pc, radius, noise_std, supersample, threat_level = _frame_args(
+        camera, threat, radius, size, noise_std, supersample, threat_level
+    )
     threaded = as_bool("thread", thread)
     if noise_std > 0.0:
         if seed is None:
