@@ -245,8 +245,14 @@ def robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -
         return hit[2]
     bound = _robust_bound(geometry, uncertainty, normal)
     if isinstance(normal, np.ndarray) and not normal.flags.writeable:
+        if len(memo) >= _KEPT_BOUNDS:  # an uncertainty a caller holds across many cones
+            memo.clear()
         memo[key] = (geometry, normal, bound)  # the references keep the ids unique
     return bound
+
+
+#: Cones whose robust bound one ApexUncertainty keeps (a plan's cones, and more).
+_KEPT_BOUNDS = 256
 
 
 def _robust_bound(geometry: ConeGeometry, uncertainty: ApexUncertainty, normal) -> tuple:

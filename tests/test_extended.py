@@ -558,3 +558,17 @@ def test_the_covariance_checks_are_numpys(rng):
         root = unc.root
         np.testing.assert_allclose(root @ root, unc.covariance, rtol=0, atol=1e-12 * scale)
         np.testing.assert_allclose(root, root.T, rtol=0, atol=1e-14 * np.sqrt(scale))
+
+
+def test_an_uncertainty_held_across_many_cones_keeps_few_bounds(rng):
+    # A caller may hold one ApexUncertainty for a long run (robust_margin, the NLP
+    # baselines): it keeps the bounds of at most _KEPT_BOUNDS cones, not of all.
+    from conic_planner.extended import _KEPT_BOUNDS, robust_bound
+
+    s = next(iter(outside_scenarios(43, 1)))
+    planner = Planner(s.camera, s.background_range, WEIGHTS)
+    unc = ApexUncertainty(random_covariance(rng, 1.0))
+    for _ in range(_KEPT_BOUNDS + 40):
+        (cone,) = planner.cones(s.ellipses, s.threat, s.threat_velocity, s.dt)  # new cones
+        robust_bound(ConeGeometry.of(cone), unc, cone.normal)
+        assert len(unc.__dict__["_bounds"]) <= _KEPT_BOUNDS

@@ -249,7 +249,7 @@ def _scores(rows: list[float], phi, ok) -> list[float]:
     ``phi``; 0 for a candidate not ``ok`` (its centre off the region's pixels, where
     the ellipse would sit in a hole, or its aspect past ASPECT_MAX)."""
     forms = np.array(rows).reshape(-1, 6)
-    if forms.shape[0] * phi.shape[1] <= _BLOCK_ROWS * _BLOCK_COLUMNS:
+    if forms.shape[0] <= _BLOCK_ROWS and phi.shape[1] <= _BLOCK_COLUMNS:  # one block
         out = (forms @ phi).min(axis=1).tolist()
     else:
         out = _forms(forms, phi, least=True).tolist()
