@@ -403,9 +403,7 @@ def render_async(
     if noise_std > 0.0:
         if seed is None:
             seed = noise_seed(np.random.default_rng())
-        seed = as_int("seed", seed, 0)
-        if seed >= 2**31:
-            raise InputError(f"seed must be below 2³¹ (OpenCV's seed), got {seed}")
+        seed = _checked_seed(seed)
     plan = _wall_plan(camera, background, W, H, supersample)
     box = _box_at(camera, Pc, radius, W, H, 2)
 
@@ -486,6 +484,14 @@ def _draw(shape: tuple[int, ...], std: float, gen: np.random.Generator) -> NDArr
     return _seeded_draw(shape, std, noise_seed(gen))
 
 
+def _checked_seed(seed) -> int:
+    """``seed`` as a noise seed (a whole number in [0, 2³¹), OpenCV's), or raise."""
+    seed = as_int("seed", seed, 0)
+    if seed >= 2**31:
+        raise InputError(f"seed must be below 2³¹ (OpenCV's seed), got {seed}")
+    return seed
+
+
 def _seeded_draw(shape: tuple[int, ...], std: float, seed: int) -> NDArray[np.float32]:
     """:func:`_draw` with OpenCV's generator (this thread's) seeded by ``seed``."""
     import cv2
@@ -521,9 +527,7 @@ def sensor_noise(
     if rng is not None:
         as_generator("rng", rng)
     if seed is not None:
-        seed = as_int("seed", seed, 0)
-        if seed >= 2**31:
-            raise InputError(f"seed must be below 2³¹ (OpenCV's seed), got {seed}")
+        seed = _checked_seed(seed)
     if std == 0.0 or frame.size == 0:
         return frame
     if seed is None:
