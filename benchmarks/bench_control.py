@@ -24,8 +24,8 @@ import scipy.sparse as sp
 from _timing import median_s, report
 
 from conic_planner import Planner, paper
-from conic_planner.control import TrackingMPC
-from conic_planner.horizon import horizon_problem
+from conic_planner.planning.horizon import horizon_problem
+from conic_planner.tracking.control import TrackingMPC
 
 MISSED: list[str] = []
 
@@ -162,7 +162,7 @@ def robust_horizon_rows(repeat: int) -> None:
     """The same horizon with an uncertain apex (the closed loop's cone-horizon
     default): plan_horizon's own standard form against the same model built in
     cvxpy (``horizon_problem`` with the options) and solved per call. No target."""
-    from conic_planner.extended import ApexUncertainty, ExtendedOptions
+    from conic_planner.planning.extended import ApexUncertainty, ExtendedOptions
 
     ex = paper.EXAMPLES[4]
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, ex.weights)

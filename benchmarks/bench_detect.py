@@ -23,7 +23,7 @@ import numpy as np
 from _timing import median_s, report
 
 from conic_planner import Ellipse, detect_ellipses, paper
-from conic_planner.synthetic import render_ellipses
+from conic_planner.fixtures.synthetic import render_ellipses
 
 PHOTOS = Path(__file__).resolve().parents[1] / "tests" / "data" / "photos"
 

@@ -8,7 +8,7 @@ cone is. ``python benchmarks/bench_options.py``
 2. The robust condition's conservatism. For a point X on a cone's axis and a
    covariance Σ, the largest scale s such that X stays in the cone of every apex
    of the ellipsoid ``{e : eᵀ(s²Σ)⁻¹e ≤ κ²}`` is found twice by bisection: by the
-   bound (:func:`conic_planner.extended.robust_margin` ≥ 0) and by ray casting
+   bound (:func:`conic_planner.planning.extended.robust_margin` ≥ 0) and by ray casting
    through 2,000 apexes on the ellipsoid's surface (the truth, to sampling). The
    ratio bound/truth is ≤ 1 (a sufficient condition) and says how much of the
    admissible uncertainty the bound gives away.
@@ -20,7 +20,7 @@ import numpy as np
 from _timing import median_s
 
 from conic_planner import ApexUncertainty, FlightCost, Planner, scenarios
-from conic_planner.extended import robust_margin
+from conic_planner.planning.extended import robust_margin
 
 WEIGHTS = (0.4, 0.3, 0.2, 0.1)
 

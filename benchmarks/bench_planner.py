@@ -30,8 +30,8 @@ import scipy.sparse as sp
 from _timing import median_s, report
 
 from conic_planner import ConeModel, Ellipse, Planner, paper, scenarios
-from conic_planner.baselines import plan_nlp, solve_cone_nlp
-from conic_planner.solver import clarabel_settings
+from conic_planner.fixtures.baselines import plan_nlp, solve_cone_nlp
+from conic_planner.socp.solvers import clarabel_settings
 
 MISSED: list[str] = []
 

@@ -14,11 +14,21 @@ models are checked then) or :class:`ConeModel` is used.
 
 from importlib import import_module
 
-from . import paper, scenarios
-from .camera import Camera
-from .cone import ConeBatch, EllipticCone
-from .control import MPCPlan, TrackingMPC
-from .costs import (
+from conic_planner.exceptions import (
+    CameraError,
+    ConicPlannerError,
+    EllipseError,
+    GeometryError,
+    ImageError,
+    InputError,
+    ModelError,
+    WeightsError,
+)
+from conic_planner.fixtures import paper, scenarios
+from conic_planner.geometry.camera import Camera
+from conic_planner.geometry.cone import ConeBatch, EllipticCone
+from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.model.costs import (
     CostTerms,
     References,
     Weights,
@@ -30,33 +40,23 @@ from .costs import (
     transverse_speed,
     visibility_cost,
 )
-from .ellipse import Ellipse
-from .estimation import FilterUpdate, ThreatFilter, measurement_from_pixel
-from .exceptions import (
-    CameraError,
-    ConicPlannerError,
-    EllipseError,
-    GeometryError,
-    ImageError,
-    InputError,
-    ModelError,
-    WeightsError,
-)
-from .extended import ApexUncertainty
-from .flight import FlightCost
-from .horizon import HorizonPlan, HorizonResult
-from .planner import DEFAULT_MIN_STANDOFF, Planner
-from .results import ConePlan, PlanResult, select_best
-from .solver import ConeSolver, SolveOutcome
+from conic_planner.model.flight import FlightCost
+from conic_planner.planning.extended import ApexUncertainty
+from conic_planner.planning.horizon import HorizonPlan, HorizonResult
+from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF, Planner
+from conic_planner.planning.results import ConePlan, PlanResult, select_best
+from conic_planner.socp.solvers import ConeSolver, SolveOutcome
+from conic_planner.tracking.control import MPCPlan, TrackingMPC
+from conic_planner.tracking.estimation import FilterUpdate, ThreatFilter, measurement_from_pixel
 
 __version__ = "0.1.0"
 
 #: Public names whose modules load heavy dependencies, imported on first use.
 _LAZY = {
-    "ConeModel": "model",
+    "ConeModel": "model.cvxpy_models",
     "detect_ellipses": "detection",
     "score_map": "detection",
-    "clutter_penalized_intensity": "visibility",
+    "clutter_penalized_intensity": "detection.visibility",
 }
 
 

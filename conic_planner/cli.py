@@ -10,8 +10,12 @@ __all__ = ["main"]
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .exceptions import InputError
-    from .reproduce import detected_scene_ellipses, format_table, reproduce_table4
+    from conic_planner.exceptions import InputError
+    from conic_planner.fixtures.reproduce import (
+        detected_scene_ellipses,
+        format_table,
+        reproduce_table4,
+    )
 
     if args.from_images:
         try:
@@ -44,7 +48,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def paper_scenes():
-    from . import paper
+    from conic_planner.fixtures import paper
 
     return paper.SCENES
 
@@ -124,7 +128,7 @@ def _check_overlay(path_text: str | None) -> int | None:
 def _write_overlay(path_text: str, image, ellipses) -> int | None:
     import cv2
 
-    from .plotting import overlay_ellipses
+    from conic_planner.plotting.overlay import overlay_ellipses
 
     try:
         ok = cv2.imwrite(str(path_text), overlay_ellipses(image, ellipses))
@@ -136,9 +140,9 @@ def _write_overlay(path_text: str, image, ellipses) -> int | None:
 
 
 def _detect_in(args, image) -> tuple[list, int | None]:
-    from .detection import detect_ellipses
-    from .exceptions import InputError
-    from .visibility import clutter_penalized_intensity
+    from conic_planner.detection import detect_ellipses
+    from conic_planner.detection.visibility import clutter_penalized_intensity
+    from conic_planner.exceptions import InputError
 
     metric = clutter_penalized_intensity if args.metric == "clutter" else None
     try:
@@ -182,7 +186,7 @@ def _numbers(text: str, counts: tuple[int, ...], name: str) -> list[float]:
     """``text`` ("1,2,3") as floats, one of ``counts`` of them, or InputError."""
     import math
 
-    from .exceptions import InputError
+    from conic_planner.exceptions import InputError
 
     try:
         values = [float(v) for v in text.split(",")]
@@ -200,7 +204,7 @@ def _camera_from(args):
 
     import numpy as np
 
-    from .camera import Camera
+    from conic_planner.geometry.camera import Camera
 
     f, sx, sy, ox, oy, *skew = _numbers(args.camera, (5, 6), "camera")
     cam = Camera(f, sx, sy, ox, oy, skew[0] if skew else 0.0)
@@ -225,8 +229,8 @@ def _camera_from(args):
 def _plan(args: argparse.Namespace) -> int:
     import json
 
-    from .exceptions import InputError
-    from .planner import Planner
+    from conic_planner.exceptions import InputError
+    from conic_planner.planning.planner import Planner
 
     image, code = _read_image(args.image)
     if code is not None:
@@ -337,9 +341,9 @@ def _simulate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from .exceptions import InputError
-    from .sim import Background, SimConfig, simulate
-    from .sim.loop import metrics_dict
+    from conic_planner.exceptions import InputError
+    from conic_planner.sim import Background, SimConfig, simulate
+    from conic_planner.sim.loop import metrics_dict
 
     try:
         background = None
@@ -422,7 +426,7 @@ def _simulate(args: argparse.Namespace) -> int:
         if args.out is not None:
             (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
             result.write_csv(out / "log.csv")
-            from .sim.figures import timeline_figure, trajectory_figure, write_video
+            from conic_planner.plotting.loop import timeline_figure, trajectory_figure, write_video
 
             trajectory_figure(result, out / "trajectory.png")
             timeline_figure(result, out / "timeline.png")
@@ -438,8 +442,8 @@ def _sweep(args: argparse.Namespace) -> int:
     import tomllib
     from pathlib import Path
 
-    from .exceptions import InputError
-    from .sim import SimConfig, expand, sweep
+    from conic_planner.exceptions import InputError
+    from conic_planner.sim import SimConfig, expand, sweep
 
     path = Path(args.config)
     if not path.is_file():

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from conic_planner import Camera, Ellipse, Planner
-from conic_planner.plotting import plot_geometry
+from conic_planner.plotting.overlay import plot_geometry
 
 
 def main() -> None:

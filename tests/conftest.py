@@ -1,5 +1,5 @@
 """Shared fixtures. Independent reference models live in ``reference.py``, seeded
-scenarios in :mod:`conic_planner.scenarios`."""
+scenarios in :mod:`conic_planner.fixtures.scenarios`."""
 
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from conic_planner import Camera, Ellipse
-from conic_planner.scenarios import Scenario
+from conic_planner.fixtures.scenarios import Scenario
 
 
 def intrinsic_matrix(cam: Camera) -> np.ndarray:

@@ -27,13 +27,13 @@ from conic_planner import (
     Weights,
     paper,
     scenarios,
-    visibility,
 )
-from conic_planner.baselines import axis_start, plan_nlp, solve_cone_nlp
-from conic_planner.detection import prepare_image, score_map
-from conic_planner.extended import robust_margin
-from conic_planner.model import ConeModel, solve_with_cvxpy
-from conic_planner.plotting import cone_surface, overlay_ellipses
+from conic_planner.detection import prepare_image, score_map, visibility
+from conic_planner.fixtures.baselines import axis_start, plan_nlp, solve_cone_nlp
+from conic_planner.fixtures.synthetic import ellipse_coverage, render_ellipses
+from conic_planner.model.cvxpy_models import ConeModel, solve_with_cvxpy
+from conic_planner.planning.extended import robust_margin
+from conic_planner.plotting.overlay import cone_surface, overlay_ellipses
 from conic_planner.sim import (
     coverage_window,
     gaussian_noise,
@@ -47,8 +47,7 @@ from conic_planner.sim import (
     wall_homography,
 )
 from conic_planner.sim.render import sphere_box, wall_depth
-from conic_planner.solver import ConeRows, ConeSolver, RowSolvers, clarabel_settings
-from conic_planner.synthetic import ellipse_coverage, render_ellipses
+from conic_planner.socp.solvers import ConeRows, ConeSolver, RowSolvers, clarabel_settings
 
 CAM = paper.CAMERA
 E = paper.SCENES["B"]

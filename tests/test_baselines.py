@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from conic_planner import Camera, Ellipse, FlightCost, InputError, Planner, paper, scenarios
-from conic_planner.baselines import axis_start, plan_nlp, solve_cone_nlp
+from conic_planner.fixtures.baselines import axis_start, plan_nlp, solve_cone_nlp
 
 # SOCP never worse: Clarabel stops at a 1e-8 relative gap, so its J is within
 # ~1e-8 of the true optimum; the NLP's J is the cost of a point in the cone.

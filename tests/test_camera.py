@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conic_planner import Camera, Ellipse, GeometryError
-from conic_planner.scenarios import random_camera
+from conic_planner.fixtures.scenarios import random_camera
 
 
 @pytest.mark.parametrize("seed", range(10))

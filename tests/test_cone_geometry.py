@@ -17,7 +17,7 @@ from reference import (
 )
 
 from conic_planner import EllipticCone
-from conic_planner.scenarios import random_scenario
+from conic_planner.fixtures.scenarios import random_scenario
 
 N_POSES = 25
 N_POINTS = 400

@@ -11,7 +11,7 @@ import qpsolvers
 import scipy.sparse as sp
 
 from conic_planner import InputError
-from conic_planner.control import OSQP_SETTINGS, TrackingMPC, speed_polytope
+from conic_planner.tracking.control import OSQP_SETTINGS, TrackingMPC, speed_polytope
 
 N, T = 20, 0.1
 

@@ -12,7 +12,7 @@ import pytest
 from reference import inverse_parametric, parametric_points, sample_disc
 
 from conic_planner import DEFAULT_MIN_STANDOFF, Planner, References, paper
-from conic_planner.scenarios import random_scenario
+from conic_planner.fixtures.scenarios import random_scenario
 
 REFS = References()
 

@@ -1,7 +1,7 @@
 """Image → ellipses: sub-pixel accuracy on exact-coverage images, inscribed
 ellipses for non-elliptical regions, the Canny route, and bad input.
 
-Ground truth comes from conic_planner.synthetic, whose exact area coverage is
+Ground truth comes from conic_planner.fixtures.synthetic, whose exact area coverage is
 itself checked here against the closed-form area π a b and a brute-force
 sub-sampling of pixels.
 """
@@ -21,7 +21,7 @@ from conic_planner import (
     paper,
     score_map,
 )
-from conic_planner.synthetic import render_ellipses
+from conic_planner.fixtures.synthetic import render_ellipses
 
 ellipse_from_shape = Ellipse.from_shape
 
@@ -120,7 +120,7 @@ def test_paper_scenes_give_table_3_back():
 
 
 def test_from_images_reproduces_table_4():
-    from conic_planner.reproduce import detected_scene_ellipses, reproduce_table4
+    from conic_planner.fixtures.reproduce import detected_scene_ellipses, reproduce_table4
 
     detected = {s: detected_scene_ellipses(s) for s in paper.SCENES}
     for row in reproduce_table4(lambda ex: detected[ex.scene]):

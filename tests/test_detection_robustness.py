@@ -20,7 +20,7 @@ from hypothesis.extra.numpy import arrays
 
 from conic_planner import Ellipse, clutter_penalized_intensity, detect_ellipses
 from conic_planner.detection import MIN_PASS_FRACTION
-from conic_planner.synthetic import render_ellipses
+from conic_planner.fixtures.synthetic import render_ellipses
 
 PHOTOS = Path(__file__).parent / "data" / "photos"
 

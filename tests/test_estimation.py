@@ -11,8 +11,8 @@ from filterpy.kalman import KalmanFilter
 from scipy import stats
 
 from conic_planner import InputError
-from conic_planner.estimation import ThreatFilter, chi2_quantile_3, measurement_from_pixel
-from conic_planner.scenarios import random_camera
+from conic_planner.fixtures.scenarios import random_camera
+from conic_planner.tracking.estimation import ThreatFilter, chi2_quantile_3, measurement_from_pixel
 
 
 def random_spd(rng, scale):
@@ -84,7 +84,7 @@ def test_the_covariance_check_against_numpy():
     # Cholesky pivots > 0) before NumPy's. Against NumPy's own test on random 3 × 3
     # matrices: positive definite, singular, indefinite, asymmetric by a little and
     # by more than the tolerance; accepted exactly where NumPy's test accepts.
-    from conic_planner.estimation import _covariance, _is_spd
+    from conic_planner.tracking.estimation import _covariance, _is_spd
 
     rng = np.random.default_rng(11)
     verdicts = []

@@ -1,4 +1,4 @@
-"""The options beyond the paper's model (conic_planner.extended, FlightCost), each
+"""The options beyond the paper's model (conic_planner.planning.extended, FlightCost), each
 checked against an independent evaluation: an SOCP written here from the
 formulas with the cone parametrised as ``X = X̂t + v d + M w, ‖w‖ ≤ −v`` (the
 world ellipse from tests/reference.py), sampled points of the parametric cone, and
@@ -21,8 +21,8 @@ from conic_planner import (
     paper,
     scenarios,
 )
-from conic_planner.estimation import chi2_quantile_3
-from conic_planner.extended import ConeGeometry, robust_margin
+from conic_planner.planning.extended import ConeGeometry, robust_margin
+from conic_planner.tracking.estimation import chi2_quantile_3
 
 WEIGHTS = (0.4, 0.3, 0.2, 0.1)
 
@@ -456,7 +456,7 @@ def test_cone_geometry_and_robust_bound_against_numpy(rng):
     # a Cholesky root (any root gives the same norm), on random cones (axis ratios
     # up to 50) and covariances; to 1e-9 relative (the closed forms lose no more
     # than the Gram matrix's condition number, ≤ 50² here, times round-off).
-    from conic_planner.extended import robust_bound
+    from conic_planner.planning.extended import robust_bound
 
     checked = 0
     for s in outside_scenarios(31, 10):
@@ -517,7 +517,7 @@ def test_the_robust_bound_is_kept_per_cone_and_recomputed_for_a_writable_normal(
     # point's check): the uncertainty keeps it per cone. Kept or not, it is the
     # bound computed afresh (the README's formula above), and a normal that could
     # change under it (a writable array) is never kept.
-    from conic_planner.extended import _robust_bound, robust_bound
+    from conic_planner.planning.extended import _robust_bound, robust_bound
 
     s = next(iter(outside_scenarios(41, 1)))
     planner = Planner(s.camera, s.background_range, WEIGHTS)
@@ -563,7 +563,7 @@ def test_the_covariance_checks_are_numpys(rng):
 def test_an_uncertainty_held_across_many_cones_keeps_few_bounds(rng):
     # A caller may hold one ApexUncertainty for a long run (robust_margin, the NLP
     # baselines): it keeps the bounds of at most _KEPT_BOUNDS cones, not of all.
-    from conic_planner.extended import _KEPT_BOUNDS, robust_bound
+    from conic_planner.planning.extended import _KEPT_BOUNDS, robust_bound
 
     s = next(iter(outside_scenarios(43, 1)))
     planner = Planner(s.camera, s.background_range, WEIGHTS)

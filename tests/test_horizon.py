@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from conic_planner import InputError, Planner, paper
-from conic_planner.horizon import DEFAULT_ENTRY_WEIGHT, horizon_problem
-from conic_planner.scenarios import random_scenario
+from conic_planner.fixtures.scenarios import random_scenario
+from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, horizon_problem
 
 
 def independent(planner, cones, host, threat, vt, dt, max_speed):
@@ -371,7 +371,7 @@ def test_horizon_under_options_equals_its_cvxpy_form(kind, seed):
     model written in cvxpy (horizon_problem, the DCP-checked form) and solved by
     cvxpy and Clarabel gives the same objective, and positions of the same cost."""
     from conic_planner import GeometryError
-    from conic_planner.extended import ApexUncertainty, ExtendedOptions
+    from conic_planner.planning.extended import ApexUncertainty, ExtendedOptions
 
     rng = np.random.default_rng(2600 + seed)
     done = 0

@@ -7,7 +7,7 @@ import pytest
 from reference import parametric_points, world_point_of_pixel
 
 from conic_planner import DEFAULT_MIN_STANDOFF, Ellipse, Planner, paper
-from conic_planner.scenarios import random_scenario
+from conic_planner.fixtures.scenarios import random_scenario
 
 
 @pytest.mark.parametrize("seed", range(10))

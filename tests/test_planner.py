@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conic_planner import DEFAULT_MIN_STANDOFF, InputError, Planner, paper
-from conic_planner.scenarios import host_past_threat, random_rotation, random_scenario
+from conic_planner.fixtures.scenarios import host_past_threat, random_rotation, random_scenario
 
 
 @pytest.mark.parametrize("seed", range(20))

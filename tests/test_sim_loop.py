@@ -163,8 +163,8 @@ def test_fill_threat_closes_the_hole_the_threat_carves():
     after fill_threat the moments fit recovers the region's own ellipse (an
     independent rendering with exact coverage); on dark background it adds no region."""
     from conic_planner import Ellipse, detect_ellipses
+    from conic_planner.fixtures.synthetic import render_ellipses
     from conic_planner.sim.loop import fill_threat
-    from conic_planner.synthetic import render_ellipses
 
     truth = Ellipse(120.3, 130.7, 40.0, 25.0, 20.0, 230.0)
     img = render_ellipses((256, 256), [truth], 20.0)

@@ -1,5 +1,5 @@
 """The planner's standard form of each cone SOCP against cvxpy's own solve of the
-readable model (conic_planner.model), on random poses, hosts past the threat and
+readable model (conic_planner.model.cvxpy_models), on random poses, hosts past the threat and
 extreme magnitudes."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from conic_planner import Planner, paper
-from conic_planner.model import solve_with_cvxpy
-from conic_planner.scenarios import host_past_threat, random_scenario
-from conic_planner.solver import ConeSolver
+from conic_planner.fixtures.scenarios import host_past_threat, random_scenario
+from conic_planner.model.cvxpy_models import solve_with_cvxpy
+from conic_planner.socp.solvers import ConeSolver
 
 
 def compare_with_cvxpy(planner, s):

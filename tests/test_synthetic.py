@@ -1,4 +1,4 @@
-"""conic_planner.synthetic: exact per-pixel area coverage, and the paper's scenes
+"""conic_planner.fixtures.synthetic: exact per-pixel area coverage, and the paper's scenes
 rendered with it (the ground truth of the detection tests)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conic_planner import Ellipse, InputError, paper
-from conic_planner.synthetic import ellipse_coverage, render_ellipses
+from conic_planner.fixtures.synthetic import ellipse_coverage, render_ellipses
 
 
 def test_coverage_is_exact():

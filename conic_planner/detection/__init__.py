@@ -3,7 +3,7 @@
 :func:`detect_ellipses` turns an image into the pixel ellipses of eq. (4) that the
 planner takes. The default ``method="moments"``:
 
-1. computes a per-pixel score map (:mod:`conic_planner.visibility`; grayscale
+1. computes a per-pixel score map (:mod:`conic_planner.detection.visibility`; grayscale
    intensity by default) and thresholds it (:mod:`.image`);
 2. labels the connected regions that pass (8-connectivity), dropping those
    smaller than ``min_area`` and keeping the best ``max_regions`` (:mod:`.regions`);
@@ -29,14 +29,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import as_bool, as_choice, as_in_range, as_int, as_positive, as_scalar
-from ..ellipse import Ellipse
-from ..exceptions import InputError
-from .canny import detect_canny
-from .image import Metric, detection_score, prepare_image, score_map
-from .inscribed import inscribed_ellipse, shrink_to_pass
-from .moments import is_region_ellipse, moment_fit
-from .regions import label_regions, region_intensity
+from conic_planner.detection.canny import detect_canny
+from conic_planner.detection.image import Metric, detection_score, prepare_image, score_map
+from conic_planner.detection.inscribed import inscribed_ellipse, shrink_to_pass
+from conic_planner.detection.moments import is_region_ellipse, moment_fit
+from conic_planner.detection.regions import label_regions, region_intensity
+from conic_planner.exceptions import InputError
+from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.validation import as_bool, as_choice, as_in_range, as_int, as_positive, as_scalar
 
 __all__ = ["MIN_PASS_FRACTION", "detect_ellipses", "prepare_image", "score_map"]
 
@@ -76,7 +76,7 @@ def detect_ellipses(
             gray by BT.601 luma under the default metric).
         threshold: Score a pixel needs to count as good background (0–255 scale
             for the shipped metrics). Default 128, mid-gray.
-        metric: Per-pixel score map (see :mod:`conic_planner.visibility`); default
+        metric: Per-pixel score map (see :mod:`conic_planner.detection.visibility`); default
             grayscale intensity, the paper's metric.
         method: ``"moments"`` (sub-pixel, inscribed; default) or ``"canny"`` (the
             paper's edges + ellipse fit).

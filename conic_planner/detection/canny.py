@@ -7,9 +7,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..ellipse import Ellipse
-from ..exceptions import EllipseError
-from .regions import pass_fraction, region_intensity
+from conic_planner.detection.regions import pass_fraction, region_intensity
+from conic_planner.exceptions import EllipseError
+from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = ["MIN_CHAIN", "detect_canny"]
 

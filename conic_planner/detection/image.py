@@ -7,8 +7,8 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..exceptions import ImageError, InputError
-from ..visibility import intensity
+from conic_planner.detection.visibility import intensity
+from conic_planner.exceptions import ImageError, InputError
 
 __all__ = ["Metric", "detection_score", "prepare_image", "score_map"]
 
@@ -71,7 +71,7 @@ def score_map(
     Args:
         image: See :func:`prepare_image`.
         metric: ``metric(image_0_255) -> (H, W) scores``; by default
-            :func:`conic_planner.visibility.intensity` (grayscale, 0–255).
+            :func:`conic_planner.detection.visibility.intensity` (grayscale, 0–255).
         color_order: ``"rgb"`` or ``"bgr"`` for colour images.
     """
     fn = intensity if metric is None else metric

@@ -35,9 +35,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..ellipse import Ellipse
-from ..exceptions import EllipseError
-from .regions import pass_fraction
+from conic_planner.detection.regions import pass_fraction
+from conic_planner.exceptions import EllipseError
+from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "ASPECT_MAX",

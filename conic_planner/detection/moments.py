@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..ellipse import Ellipse, _from_shape_values
-from ..exceptions import EllipseError
-from .regions import Region
+from conic_planner.detection.regions import Region
+from conic_planner.exceptions import EllipseError
+from conic_planner.geometry.ellipse import Ellipse, _from_shape_values
 
 __all__ = ["SHARP_EDGE_RESIDUAL", "MomentFit", "is_region_ellipse", "moment_fit"]
 

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..ellipse import Ellipse
+from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "Region",

@@ -6,9 +6,17 @@ seeded motion models (evasive included), the camera's rendered view, the policie
 ``conic_planner.sim`` is not imported by ``import conic_planner``.
 """
 
-from .faults import Faults
-from .loop import LOG_COLUMNS, Loop, Metrics, SimConfig, SimResult, log_columns, simulate
-from .policies import (
+from conic_planner.sim.faults import Faults
+from conic_planner.sim.loop import (
+    LOG_COLUMNS,
+    Loop,
+    Metrics,
+    SimConfig,
+    SimResult,
+    log_columns,
+    simulate,
+)
+from conic_planner.sim.policies import (
     ANCHORS,
     ConePolicy,
     FollowPolicy,
@@ -17,7 +25,7 @@ from .policies import (
     TeamPolicy,
     make_policy,
 )
-from .render import (
+from conic_planner.sim.render import (
     RenderJob,
     coverage_window,
     gaussian_noise,
@@ -29,8 +37,8 @@ from .render import (
     sphere_coverage,
     wall_homography,
 )
-from .sweep import expand, run_one, sweep
-from .world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
+from conic_planner.sim.sweep import expand, run_one, sweep
+from conic_planner.sim.world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
 
 __all__ = [
     "ANCHORS",
@@ -74,7 +82,7 @@ __all__ = [
 def __getattr__(name: str):
     # TrackingEnv needs gymnasium (the optional extra "gym"): imported on first use.
     if name == "TrackingEnv":
-        from .env import TrackingEnv
+        from conic_planner.sim.env import TrackingEnv
 
         return TrackingEnv
     raise AttributeError(f"module 'conic_planner.sim' has no attribute {name!r}")

@@ -34,10 +34,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from .._validation import as_in_range
-from ..exceptions import InputError
-from .loop import IMAGE_SIZE, Loop, SimConfig
-from .policies import HoverPolicy
+from conic_planner.exceptions import InputError
+from conic_planner.sim.loop import IMAGE_SIZE, Loop, SimConfig
+from conic_planner.sim.policies import HoverPolicy
+from conic_planner.validation import as_in_range
 
 __all__ = ["TrackingEnv"]
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_in_range, as_int
-from ..exceptions import InputError
+from conic_planner.exceptions import InputError
+from conic_planner.validation import as_in_range, as_int
 
 __all__ = ["OUTLIER_SIGMAS", "Faults"]
 

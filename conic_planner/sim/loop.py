@@ -18,9 +18,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import as_bool, as_choice, as_in_range, as_int, as_positive, as_vector
-from ..exceptions import InputError
-from .world import MOTIONS, Background, ThreatMotion, preset
+from conic_planner.exceptions import InputError
+from conic_planner.sim.world import MOTIONS, Background, ThreatMotion, preset
+from conic_planner.validation import as_bool, as_choice, as_in_range, as_int, as_positive, as_vector
 
 __all__ = [
     "HOST_COLUMNS",
@@ -141,7 +141,7 @@ class SimConfig:
         threshold: The detection threshold, and the "good background" level.
         min_standoff: σ [m] of the planner.
         robustness: The cone policies' robustness term, ``"axial"`` (eq. (10)) or
-            ``"cross_section"`` (:mod:`conic_planner.extended`).
+            ``"cross_section"`` (:mod:`conic_planner.planning.extended`).
         flight_cost: ``(lateral, climb, descend)`` of the cone policies' proximity
             term (world −Y up), or None for eq. (9).
         robust_cones: Whether the cone policies plan cones robust to the filter's
@@ -226,9 +226,9 @@ class SimConfig:
         as_in_range("config.noise", self.noise, 0.0, 255.0)
         as_in_range("config.threshold", self.threshold, 0.0, 255.0)
         as_in_range("config.min_standoff", self.min_standoff, 0.0, 1e6)
-        from ..costs import Weights
-        from ..extended import ROBUSTNESS
-        from ..flight import FlightCost
+        from conic_planner.model.costs import Weights
+        from conic_planner.model.flight import FlightCost
+        from conic_planner.planning.extended import ROBUSTNESS
 
         Weights.coerce(self.weights)
         if self.robustness not in ROBUSTNESS:
@@ -239,7 +239,7 @@ class SimConfig:
         as_bool("config.robust_cones", self.robust_cones)
         as_bool("config.mask_threat", self.mask_threat)
         as_bool("config.region_ranges", self.region_ranges)
-        from .policies import ANCHORS
+        from conic_planner.sim.policies import ANCHORS
 
         as_choice("config.anchor", self.anchor, ANCHORS)
         as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
@@ -247,7 +247,7 @@ class SimConfig:
         if n > 8:
             raise InputError(f"config.hosts must be at most 8, got {n}")
         as_in_range("config.separation", self.separation, 0.0, 1e4, InputError, " m")
-        from .faults import Faults
+        from conic_planner.sim.faults import Faults
 
         Faults.coerce(self.faults)
         return self
@@ -438,7 +438,7 @@ def _frames(job, clock: dict) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
 @functools.cache
 def _gimbal():
     """The loop's camera (intrinsics; its pose is set per frame)."""
-    from ..camera import Camera
+    from conic_planner.geometry.camera import Camera
 
     return Camera(1.0, FOCAL_PX, FOCAL_PX, (IMAGE_SIZE[0] - 1) / 2, (IMAGE_SIZE[1] - 1) / 2)
 
@@ -450,7 +450,7 @@ def _camera_at(position, target):
 def _contrast(camera, threat, radius, clean: NDArray, centre, radius_px: float) -> float:
     """Weber contrast of the threat in ``clean`` against an annulus around it
     (1.5–2.5 silhouette radii, off the silhouette), computed in the annulus' box."""
-    from .render import coverage_window
+    from conic_planner.sim.render import coverage_window
 
     H, W = clean.shape
     reach = 2.5 * radius_px + 4.0
@@ -516,7 +516,7 @@ class _Host:
     def __init__(self, index: int, start, policy, faults) -> None:
         from collections import deque
 
-        from ..estimation import ThreatFilter
+        from conic_planner.tracking.estimation import ThreatFilter
 
         self.index = index
         self.p = np.array(start, dtype=float)
@@ -577,8 +577,8 @@ class Loop:
         keep_frames: bool = False,
         render_thread: bool = True,
     ) -> None:
-        from .faults import Faults
-        from .policies import TeamPolicy, make_policy
+        from conic_planner.sim.faults import Faults
+        from conic_planner.sim.policies import TeamPolicy, make_policy
 
         if not isinstance(config, SimConfig):
             raise InputError(f"config must be a SimConfig, got {type(config).__name__}")
@@ -649,10 +649,10 @@ class Loop:
     def _sense(self, h: _Host, threat):
         """Host ``h``'s pipeline up to the filter: ``(observation, frame, clean,
         camera, ms, tags)``."""
-        from ..detection import detect_ellipses
-        from ..estimation import measurement_from_pixel
-        from .policies import Observation
-        from .render import noise_seed, render_async
+        from conic_planner.detection import detect_ellipses
+        from conic_planner.sim.policies import Observation
+        from conic_planner.sim.render import noise_seed, render_async
+        from conic_planner.tracking.estimation import measurement_from_pixel
 
         cfg, faults = self.config, self.faults
         t0 = time.perf_counter()
@@ -686,7 +686,7 @@ class Loop:
         tags = []
         depth = None
         if cfg.region_ranges:
-            from .render import wall_depth
+            from conic_planner.sim.render import wall_depth
 
             depth = wall_depth(camera, self.wall, IMAGE_SIZE)
         record = (frame, camera, pixel, rho, lam, depth)

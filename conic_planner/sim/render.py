@@ -27,7 +27,10 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import (
+from conic_planner.exceptions import InputError
+from conic_planner.geometry.camera import Camera
+from conic_planner.sim.world import Background
+from conic_planner.validation import (
     MAX_COORDINATE,
     as_bool,
     as_generator,
@@ -36,9 +39,6 @@ from .._validation import (
     as_positive,
     as_vector,
 )
-from ..camera import Camera
-from ..exceptions import InputError
-from .world import Background
 
 __all__ = [
     "RenderJob",

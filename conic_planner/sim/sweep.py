@@ -13,8 +13,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import asdict, replace
 
-from ..exceptions import InputError
-from .loop import SimConfig, simulate
+from conic_planner.exceptions import InputError
+from conic_planner.sim.loop import SimConfig, simulate
 
 __all__ = ["expand", "run_one", "sweep"]
 

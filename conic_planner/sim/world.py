@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import (
+from conic_planner.exceptions import InputError
+from conic_planner.validation import (
     MAX_COORDINATE,
     as_in_range,
     as_positive,
     as_scalar,
     as_vector,
 )
-from ..exceptions import InputError
 
 __all__ = [
     "MOTIONS",
@@ -65,8 +65,8 @@ class Background:
         """The wall textured by ``image`` (uint8 0–255 or float 0–1, gray or colour
         in RGB order), ``width`` metres wide, centred at ``center`` (X, Y) [m], at
         ``Z = distance`` [m]."""
-        from ..detection.image import prepare_image
-        from ..visibility import grayscale
+        from conic_planner.detection.image import prepare_image
+        from conic_planner.detection.visibility import grayscale
 
         texture = np.ascontiguousarray(grayscale(prepare_image(image)), dtype=np.float32)
         texture.setflags(write=False)
@@ -140,7 +140,7 @@ def _paper_scene(name: str, distance: float, focal_px: float) -> Background:
     """Scene A, B or C on the wall, sized so that a camera of focal length
     ``focal_px`` [pixels] and principal point (127.5, 127.5) at the origin looking
     along +Z sees Fig. 5 (for the paper's camera, Table 2, focal_px = 50)."""
-    from .. import paper
+    from conic_planner.fixtures import paper
 
     image = paper.scene_image(name)
     s = distance / focal_px  # metres per pixel at depth λ
@@ -219,7 +219,7 @@ def preset(
 
 
 def _seed(seed) -> int:
-    from .._validation import as_int
+    from conic_planner.validation import as_int
 
     return as_int("seed", seed, 0)
 

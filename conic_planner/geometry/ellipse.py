@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import MAX_PIXEL, as_int, as_points, as_positive, as_scalar
-from .exceptions import EllipseError
+from conic_planner.exceptions import EllipseError
+from conic_planner.validation import MAX_PIXEL, as_int, as_points, as_positive, as_scalar
 
 __all__ = ["Ellipse"]
 

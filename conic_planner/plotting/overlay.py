@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .ellipse import Ellipse
+from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "CONE_COLORS",
@@ -36,8 +36,8 @@ def overlay_ellipses(
     OpenCV's ellipse angle θ turns the first axis to ``(cos θ, sin θ)`` in pixel
     coordinates; eq. (4)'s ``a`` axis is ``(cos γ, −sin γ)``, so θ = −γ.
     """
-    from .cone import check_ellipses
-    from .exceptions import ImageError
+    from conic_planner.exceptions import ImageError
+    from conic_planner.geometry.cone import check_ellipses
 
     ellipses = check_ellipses(ellipses)
     img = np.asarray(image) if isinstance(image, np.ndarray) else None
@@ -84,9 +84,9 @@ def draw_ellipses(
 
 def cone_surface(cone, v_min: float = -0.08, n_u: int = 60, n_v: int = 8):
     """Grid points ``(X, Y, Z)`` of the cone's surface ``‖u‖ = 1`` for v ∈ [v_min, 0]."""
-    from ._validation import as_int, as_scalar
-    from .cone import EllipticCone
-    from .exceptions import InputError
+    from conic_planner.exceptions import InputError
+    from conic_planner.geometry.cone import EllipticCone
+    from conic_planner.validation import as_int, as_scalar
 
     if not isinstance(cone, EllipticCone):
         raise InputError(f"cone must be a conic_planner.EllipticCone, got {type(cone).__name__}")

@@ -33,8 +33,11 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._kernels import axis_parameter
-from ._validation import (
+from conic_planner.exceptions import CameraError, GeometryError, InputError
+from conic_planner.geometry.camera import Camera
+from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.geometry.kernels import axis_parameter
+from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_RANGE,
     MIN_RANGE,
@@ -43,9 +46,6 @@ from ._validation import (
     as_vector,
     is_numeric,
 )
-from .camera import Camera
-from .ellipse import Ellipse
-from .exceptions import CameraError, GeometryError, InputError
 
 __all__ = ["ConeBatch", "EllipticCone", "check_between", "check_ellipses"]
 

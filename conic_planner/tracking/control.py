@@ -42,7 +42,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import (
+from conic_planner.exceptions import InputError
+from conic_planner.validation import (
     MAX_COORDINATE,
     as_bool,
     as_in_range,
@@ -51,7 +52,6 @@ from ._validation import (
     as_positive,
     as_vector,
 )
-from .exceptions import InputError
 
 __all__ = ["IPM_SETTINGS", "OSQP_SETTINGS", "MPCPlan", "TrackingMPC", "speed_polytope"]
 
@@ -170,7 +170,7 @@ class MPCPlan:
 
 
 class TrackingMPC:
-    """The tracking QP of :mod:`conic_planner.control`, set up once, solved by OSQP
+    """The tracking QP of :mod:`conic_planner.tracking.control`, set up once, solved by OSQP
     (Clarabel where OSQP reaches its iteration limit, :meth:`solve`).
 
     Args:
@@ -525,7 +525,7 @@ class TrackingMPC:
         import clarabel
         import scipy.sparse as sp
 
-        from .solver import CLARABEL_STATUS, clarabel_settings
+        from conic_planner.socp.solvers import CLARABEL_STATUS, clarabel_settings
 
         n_eq = 6 * self.horizon
         upper, lower = np.isfinite(hi[n_eq:]), np.isfinite(lo[n_eq:])

@@ -31,7 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import (
+from conic_planner.exceptions import InputError
+from conic_planner.geometry.camera import Camera
+from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_DT,
     as_in_range,
@@ -40,8 +42,6 @@ from ._validation import (
     as_vector,
     is_numeric,
 )
-from .camera import Camera
-from .exceptions import InputError
 
 __all__ = ["FilterUpdate", "ThreatFilter", "chi2_quantile_3", "measurement_from_pixel"]
 

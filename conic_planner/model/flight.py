@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import as_in_range, as_vector
-from .exceptions import InputError
+from conic_planner.exceptions import InputError
+from conic_planner.validation import as_in_range, as_vector
 
 __all__ = ["FlightCost"]
 

@@ -1,7 +1,7 @@
 """The convex model of one cone: eqs. (8)–(13) as a DPP-compliant cvxpy problem.
 
 For a cone with apex ``X̂t``, SOC matrix ``H``, optical axis ``n``, axial
-gradient ``c = n / D`` and stand-off σ (see :mod:`conic_planner.cone`), the problem is
+gradient ``c = n / D`` and stand-off σ (see :mod:`conic_planner.geometry.cone`), the problem is
 
 .. math::
 
@@ -17,14 +17,14 @@ with ``v(X) = cᵀ(X − X̂t) ≤ 0`` (so ``|v| = −v`` and eq. (10) is linear
 proximity term (9) is an SOC; the rate ratio of eq. (11) is written
 ``inv_pos(1 − r/λ)`` with ``r ≥ ‖X − Xt‖``, convex and non-decreasing in r. Where
 ``w3 ‖vt‖ sin φ = 0`` the rate term is left out of the model altogether
-(:func:`~conic_planner.costs.rate_term_present`), so its domain
+(:func:`~conic_planner.model.costs.rate_term_present`), so its domain
 ``‖X − Xt‖ < λ`` does not constrain the solution. The stand-off row keeps
 ``‖X − X̂t‖ ≥ |nᵀ(X − X̂t)| ≥ σ``.
 
 This is the readable model: cvxpy checks it (``is_dcp(dpp=True)``) when the
 first :class:`~conic_planner.Planner` is built, and :meth:`Planner.model` returns
 it to print or solve. The planner's own solves go through the same problem
-written directly in Clarabel's standard form (:mod:`conic_planner.solver`); the
+written directly in Clarabel's standard form (:mod:`conic_planner.socp.solvers`); the
 tests check that both give the same optimum. When printed, cvxpy names the SOC
 forms of ``norm`` and ``inv_pos`` ``PnormApprox``/``PowerApprox``: these are exact
 second-order-cone representations, not approximations of the model.
@@ -35,11 +35,11 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from ._validation import as_bool, as_in_range, as_vector
-from .cone import EllipticCone
-from .costs import References, Weights, transverse_speed
-from .exceptions import InputError, ModelError, WeightsError
-from .solver import SolveOutcome
+from conic_planner.exceptions import InputError, ModelError, WeightsError
+from conic_planner.geometry.cone import EllipticCone
+from conic_planner.model.costs import References, Weights, transverse_speed
+from conic_planner.socp.solvers import SolveOutcome
+from conic_planner.validation import as_bool, as_in_range, as_vector
 
 __all__ = ["ConeModel", "check_models", "solve_with_cvxpy"]
 

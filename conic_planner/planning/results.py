@@ -14,9 +14,9 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from .cone import EllipticCone
-from .costs import CostTerms
-from .exceptions import InputError
+from conic_planner.exceptions import InputError
+from conic_planner.geometry.cone import EllipticCone
+from conic_planner.model.costs import CostTerms
 
 __all__ = ["ConePlan", "PlanResult", "select_best"]
 
@@ -41,7 +41,7 @@ class ConePlan:
         inside: Whether the host was already inside this cone (§III.E). Then the
             plan is the nearest point of the cone's axis ray and no SOCP is solved.
         method: ``"socp"`` (solved by Clarabel), ``"axis"`` (the §III.E rule), or
-            ``"nlp-slsqp"``/``"nlp-trust-constr"`` (:mod:`conic_planner.baselines`).
+            ``"nlp-slsqp"``/``"nlp-trust-constr"`` (:mod:`conic_planner.fixtures.baselines`).
         wall_time: Wall time attributable to this cone [s]: its Clarabel calls plus an
             equal share of the plan's batched work (cones, data, checks).
         clarabel_time: Time spent inside Clarabel, data update and solve [s] (0
@@ -59,7 +59,7 @@ class ConePlan:
             range (``"no_background_range"``) or one whose plane is not beyond the
             threat (``"infeasible"``), see ``Planner.plan(background_ranges=)``.
         robust_margin: With ``threat_covariance``: the robust condition's slack at
-            the position [m] (:func:`conic_planner.extended.robust_margin`), ≥ 0
+            the position [m] (:func:`conic_planner.planning.extended.robust_margin`), ≥ 0
             when every apex of the confidence ellipsoid keeps X in its cone; None
             otherwise.
         threat: Xt [m] and ``threat_velocity`` vt [m/s] the plan was made for (for
@@ -134,7 +134,7 @@ class ConePlan:
         perspective between re-plans: the host answers a turn of the threat at
         once, not at the next plan.
         """
-        from .horizon import _held_reference, _newer_estimate, _times
+        from conic_planner.planning.horizon import _held_reference, _newer_estimate, _times
 
         if not self.found or self.threat is None:
             raise InputError(f"this cone has no plan to follow (status {self.status!r})")
@@ -154,7 +154,7 @@ class ConePlan:
     @cached_property
     def _coordinates(self) -> tuple[NDArray[np.float64], float]:
         """``(X_ell(u*), v*)`` of :attr:`position` in its cone, eq. (7)."""
-        from .horizon import _background_point
+        from conic_planner.planning.horizon import _background_point
 
         return _background_point(self.cone, self.position)
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import InputError
+from conic_planner.exceptions import InputError
 
 #: Largest accepted coordinate of a world point (host, threat, camera) [m]: about
 #: the Earth's radius. The tests plan with hosts and threats up to this far out.

@@ -1,7 +1,7 @@
 """The four cost terms of §III.D, their normalisation (eq. (13)) and total (eq. (8)).
 
 These are plain NumPy evaluations, used to report and verify a plan. The convex
-model that minimises them is in :mod:`conic_planner.model`.
+model that minimises them is in :mod:`conic_planner.model.cvxpy_models`.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._kernels import cost_term_values, cross_speed
-from ._validation import MAX_COORDINATE, MAX_SPEED, as_positive, as_scalar, as_vector
-from .cone import EllipticCone
-from .exceptions import InputError, WeightsError
+from conic_planner.exceptions import InputError, WeightsError
+from conic_planner.geometry.cone import EllipticCone
+from conic_planner.geometry.kernels import cost_term_values, cross_speed
+from conic_planner.validation import MAX_COORDINATE, MAX_SPEED, as_positive, as_scalar, as_vector
 
 __all__ = [
     "CostTerms",

@@ -13,8 +13,8 @@ import math
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .cone import ConeBatch
-    from .costs import References, Weights
+    from conic_planner.geometry.cone import ConeBatch
+    from conic_planner.model.costs import References, Weights
 
 __all__ = [
     "axis_parameter",
@@ -93,7 +93,7 @@ def cone_problem_data(
     length: float | None = None,
 ) -> tuple[list[float], list[float], list[float], float, float, float]:
     """Clarabel's data for cone ``k`` of ``batch`` (the rows of
-    :mod:`conic_planner.solver`): ``(q, A_data, b, L, scale,
+    :mod:`conic_planner.socp.solvers`): ``(q, A_data, b, L, scale,
     offset)``, with ``A_data`` the non-zeros of A in CSC order (the module
     docstring's rows), L the length of ``X = X̂t + L·Y``, ``scale`` what q was
     divided by and ``offset`` the model's constant ``w2 + w4 (I_ref − I)/I_ref``.

@@ -36,7 +36,7 @@ the world ellipse's 3×2 matrix:
 
 :func:`solve_extended` writes the model in Clarabel's standard form (one solver
 per layout of rows and cones, which the options decide, updated in place from
-cone to cone: :class:`~conic_planner.solver.RowSolvers`), :func:`extended_terms`
+cone to cone: :class:`~conic_planner.socp.solvers.RowSolvers`), :func:`extended_terms`
 evaluates the cost in NumPy, and :func:`extended_problem` gives the same model as
 a cvxpy problem (checked DCP) to print or solve.
 """
@@ -51,12 +51,18 @@ import clarabel
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_in_range, as_points
-from .cone import EllipticCone
-from .costs import CostTerms, References, Weights
-from .exceptions import InputError
-from .flight import FlightCost
-from .solver import CLARABEL_STATUS, ConeRows, RowSolvers, SolveOutcome, outcome_of
+from conic_planner.exceptions import InputError
+from conic_planner.geometry.cone import EllipticCone
+from conic_planner.model.costs import CostTerms, References, Weights
+from conic_planner.model.flight import FlightCost
+from conic_planner.socp.solvers import (
+    CLARABEL_STATUS,
+    ConeRows,
+    RowSolvers,
+    SolveOutcome,
+    outcome_of,
+)
+from conic_planner.validation import as_in_range, as_points
 
 __all__ = [
     "ROBUSTNESS",
@@ -137,7 +143,7 @@ class ApexUncertainty:
     @property
     def kappa(self) -> float:
         """κ = √(χ²₃ quantile of :attr:`confidence`)."""
-        from .estimation import chi2_quantile_3
+        from conic_planner.tracking.estimation import chi2_quantile_3
 
         return math.sqrt(chi2_quantile_3(self.confidence))
 
@@ -275,7 +281,7 @@ def robust_margin(
 ) -> float:
     """``margin(X) − D R (1 + t) t/(t − ε)`` [m]: ≥ 0 where the robust condition
     holds (−inf where ``t ≤ ε``: X is not beyond the confidence ellipsoid)."""
-    from ._validation import MAX_COORDINATE, as_vector
+    from conic_planner.validation import MAX_COORDINATE, as_vector
 
     X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
     return robust_margin_of(cone, uncertainty, geometry)(X)
@@ -517,7 +523,7 @@ def solve_extended(
         solvers = RowSolvers(settings)
     elif not isinstance(solvers, RowSolvers):
         raise InputError(
-            f"solvers must be a conic_planner.solver.RowSolvers, got {type(solvers).__name__}"
+            f"solvers must be a conic_planner.socp.solvers.RowSolvers, got {type(solvers).__name__}"
         )
     t0 = time.perf_counter()
     try:
@@ -554,7 +560,7 @@ def extended_problem(
     DCP), to print, inspect or solve; its variable is ``problem.variables()[0]``."""
     import cvxpy as cp
 
-    from .exceptions import ModelError
+    from conic_planner.exceptions import ModelError
 
     geometry = ConeGeometry.of(cone)
     D = geometry.D
@@ -604,7 +610,7 @@ def region_ranges(ellipses, background_ranges) -> list[float | None]:
     ellipse, or a depth image (metres) from which λ_i is the median of the finite
     positive depths whose pixel centres lie inside ellipse i (the depth at its
     centre pixel when none does). None where a region has no valid depth."""
-    from ._validation import MAX_RANGE, MIN_RANGE, is_numeric
+    from conic_planner.validation import MAX_RANGE, MIN_RANGE, is_numeric
 
     if not is_numeric(background_ranges):
         raise InputError(
@@ -655,8 +661,8 @@ def region_batches(camera, ellipses, ranges, apexes, apex_names) -> list:
     ``(status, message)`` when it has none: ``"no_background_range"`` for a region
     without a valid depth (``ranges[i]`` None), ``"infeasible"`` for one whose plane
     is not beyond an apex."""
-    from .cone import ConeBatch
-    from .exceptions import GeometryError
+    from conic_planner.exceptions import GeometryError
+    from conic_planner.geometry.cone import ConeBatch
 
     out: list = []
     for i, (e, lam) in enumerate(zip(ellipses, ranges, strict=True)):

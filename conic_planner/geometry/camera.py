@@ -22,7 +22,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import (
+from conic_planner.exceptions import CameraError
+from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_FOCAL_PX,
     MAX_PIXEL,
@@ -35,7 +36,6 @@ from ._validation import (
     as_scalar,
     as_vector,
 )
-from .exceptions import CameraError
 
 __all__ = ["Camera"]
 
@@ -211,7 +211,7 @@ class Camera:
             CameraError: for a ``position`` that is not three finite numbers of
                 magnitude ≤ 10⁷ m.
         """
-        from .exceptions import GeometryError
+        from conic_planner.exceptions import GeometryError
 
         target = as_vector("target", target, 3, GeometryError, MAX_COORDINATE)
         up = as_vector("up", up, 3, GeometryError)

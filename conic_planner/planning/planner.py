@@ -24,14 +24,37 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._kernels import (
+from conic_planner.exceptions import CameraError, GeometryError, InputError, WeightsError
+from conic_planner.geometry.camera import Camera
+from conic_planner.geometry.cone import ConeBatch, EllipticCone, check_between, check_ellipses
+from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.geometry.kernels import (
     axis_parameter,
     cone_problem_data,
     cost_term_values,
     cross_speed,
     soc_margin,
 )
-from ._validation import (
+from conic_planner.model.costs import (
+    CostTerms,
+    References,
+    Weights,
+    cost_terms,
+    rate_term_present,
+    transverse_speed,
+    weighted_total,
+)
+from conic_planner.model.flight import FlightCost
+from conic_planner.planning.extended import (
+    ROBUSTNESS,
+    ApexUncertainty,
+    ExtendedOptions,
+    region_batches,
+    region_ranges,
+)
+from conic_planner.planning.results import ConePlan, PlanResult, select_best
+from conic_planner.socp.solvers import ConeSolver, RowSolvers, SolveOutcome
+from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_DT,
     MAX_RANGE,
@@ -44,29 +67,6 @@ from ._validation import (
     as_scalar,
     as_vector,
 )
-from .camera import Camera
-from .cone import ConeBatch, EllipticCone, check_between, check_ellipses
-from .costs import (
-    CostTerms,
-    References,
-    Weights,
-    cost_terms,
-    rate_term_present,
-    transverse_speed,
-    weighted_total,
-)
-from .ellipse import Ellipse
-from .exceptions import CameraError, GeometryError, InputError, WeightsError
-from .extended import (
-    ROBUSTNESS,
-    ApexUncertainty,
-    ExtendedOptions,
-    region_batches,
-    region_ranges,
-)
-from .flight import FlightCost
-from .results import ConePlan, PlanResult, select_best
-from .solver import ConeSolver, RowSolvers, SolveOutcome
 
 __all__ = ["DEFAULT_MIN_STANDOFF", "Planner"]
 
@@ -93,10 +93,10 @@ class Planner:
         min_standoff: σ [m], ≥ 0: every plan keeps ``‖X − X̂t‖ ≥ σ`` from the
             predicted threat (default :data:`DEFAULT_MIN_STANDOFF`, 5 m).
         clarabel_settings: Optional Clarabel settings (see
-            :func:`conic_planner.solver.clarabel_settings`).
+            :func:`conic_planner.socp.solvers.clarabel_settings`).
         robustness: ``"axial"`` (eq. (10), the default) or ``"cross_section"``: the
             clearance ``c(X) = σ_min(M)(−v − ‖v u‖)`` [m] of X inside its cone's
-            cross-section (:mod:`conic_planner.extended`), for eccentric regions.
+            cross-section (:mod:`conic_planner.planning.extended`), for eccentric regions.
         flight_cost: A :class:`~conic_planner.FlightCost` (or ``(lateral, climb,
             descend)``) replacing eq. (9)'s distance; None is eq. (9).
 
@@ -144,7 +144,9 @@ class Planner:
         self.min_standoff = as_in_range(
             "min_standoff", min_standoff, 0.0, MAX_COORDINATE, GeometryError, " m"
         )
-        from .model import check_models  # cvxpy: imported with the first Planner
+        from conic_planner.model.cvxpy_models import (
+            check_models,  # cvxpy: imported with the first Planner
+        )
 
         check_models()
         self._solvers = {flag: ConeSolver(flag, clarabel_settings) for flag in (False, True)}
@@ -206,9 +208,9 @@ class Planner:
         Each call returns an independent ``cvxpy.Problem``. The rate term is
         present only where ``w3 ‖vt‖ sin φ > 0`` (eq. (11)). Under the planner's
         options (or a ``threat_covariance``) it is the model of
-        :mod:`conic_planner.extended`, in the variable X [m].
+        :mod:`conic_planner.planning.extended`, in the variable X [m].
         """
-        from .model import ConeModel
+        from conic_planner.model.cvxpy_models import ConeModel
 
         _check_cone(cone)
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
@@ -217,7 +219,7 @@ class Planner:
         options = self._options(threat_covariance, confidence)
         with_rate = self.rate_term_present(cone, velocity)
         if not options.default:
-            from .extended import extended_problem
+            from conic_planner.planning.extended import extended_problem
 
             transverse = transverse_speed(cone.normal, velocity)
             return extended_problem(
@@ -250,7 +252,7 @@ class Planner:
         if options.default:
             terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
         else:
-            from .extended import extended_terms
+            from conic_planner.planning.extended import extended_terms
 
             X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
             host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
@@ -299,7 +301,7 @@ class Planner:
                 predicted threat, ``"infeasible"``. Not with ``background_range``.
             threat_covariance: Σ, the 3×3 covariance of X̂t [m²]: each plan then
                 lies in the cone of every apex in the confidence ellipsoid
-                ``{X̂t + e : eᵀΣ⁻¹e ≤ κ²}`` (:mod:`conic_planner.extended`); a cone
+                ``{X̂t + e : eᵀΣ⁻¹e ≤ κ²}`` (:mod:`conic_planner.planning.extended`); a cone
                 with no such position is ``"infeasible"``.
             confidence: The ellipsoid's probability, in (0, 1); κ² its χ²₃ quantile.
 
@@ -362,7 +364,7 @@ class Planner:
     ):
         """Plan ``steps`` positions per region that enter its cone as soon as the
         speed limit allows and keep the perspective while the threat moves
-        (:mod:`conic_planner.horizon`: one SOCP per region).
+        (:mod:`conic_planner.planning.horizon`: one SOCP per region).
 
         Args:
             ellipses: Bright regions in the current image (pixels, eq. (4)).
@@ -376,7 +378,7 @@ class Planner:
             camera: The camera of this frame; default the planner's.
             background_range: λ of this frame [m]; default the planner's.
             entry_weight: The slack's price w_e (default
-                :data:`~conic_planner.horizon.DEFAULT_ENTRY_WEIGHT`).
+                :data:`~conic_planner.planning.horizon.DEFAULT_ENTRY_WEIGHT`).
             background_ranges: Per-region λ_i, as in :meth:`plan`.
             threat_covariance: Σ [m²] of the threat's position, applied at every
                 step (each step's robust condition is softened by its slack, like
@@ -387,13 +389,13 @@ class Planner:
         Under any option beyond the paper's model each region's horizon SOCP is
         written in Clarabel's standard form for its options and solved by a fresh
         Clarabel solver (the default path updates one in place);
-        :func:`~conic_planner.horizon.horizon_problem` is the same model in cvxpy,
+        :func:`~conic_planner.planning.horizon.horizon_problem` is the same model in cvxpy,
         checked DCP once per structure.
 
         Returns:
-            A :class:`~conic_planner.horizon.HorizonResult`; failures are statuses.
+            A :class:`~conic_planner.planning.horizon.HorizonResult`; failures are statuses.
         """
-        from .horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
+        from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
 
         t_start = time.perf_counter()
         options = self._options(threat_covariance, confidence)
@@ -434,7 +436,7 @@ class Planner:
 
     def _horizon_solver(self, steps: int, with_rate: bool):
         """This planner's Clarabel solver for a horizon structure (made on first use)."""
-        from .horizon import HorizonSolver
+        from conic_planner.planning.horizon import HorizonSolver
 
         key = (steps, with_rate)
         if key not in self._horizon:
@@ -496,7 +498,7 @@ class Planner:
         _, terms = self.evaluate(X, cone, host, threat, threat_velocity)
         robust = None
         if options.uncertainty is not None:
-            from .extended import robust_margin
+            from conic_planner.planning.extended import robust_margin
 
             robust = robust_margin(X, cone, options.uncertainty)
         method = method or ("axis" if inside else "socp")
@@ -550,7 +552,7 @@ class Planner:
 
     def _plan_extended(self, cones, host, threat, velocity, options) -> tuple[ConePlan, ...]:
         """Every cone's plan under options beyond the paper's model
-        (:mod:`conic_planner.extended`)."""
+        (:mod:`conic_planner.planning.extended`)."""
         return tuple(
             self._extended_cone(cone, host, threat, velocity, options, index=i)
             for i, cone in enumerate(cones)
@@ -562,7 +564,12 @@ class Planner:
         """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
         the same stand-off and robust condition) for a host already inside (the
         robust set's inside, with an uncertain apex)."""
-        from .extended import ConeGeometry, extended_terms, robust_margin_of, solve_extended
+        from conic_planner.planning.extended import (
+            ConeGeometry,
+            extended_terms,
+            robust_margin_of,
+            solve_extended,
+        )
 
         t0 = time.perf_counter()
         unc = options.uncertainty
@@ -625,7 +632,7 @@ class Planner:
     def _solve_cone(
         self, solver, batch, i, host_t, threat_t, transverse, with_rate
     ) -> SolveOutcome:
-        """Cone ``i``'s SOCP through Clarabel (see :mod:`conic_planner.solver`).
+        """Cone ``i``'s SOCP through Clarabel (see :mod:`conic_planner.socp.solvers`).
 
         Lengths are scaled by ``L = ‖Xh − X̂t‖``. A host far from a cone whose
         optimum lies near its apex leaves that optimum at ``‖Y‖ ≪ 1``, where

@@ -23,9 +23,9 @@ plan enters its cone as soon as the speed limit allows and stays in it. The
 stand-off stays hard.
 
 The problem is written in Clarabel's standard form (centred on the host, lengths
-scaled by ``L``), like the single-cone model of :mod:`conic_planner.solver`, and
+scaled by ``L``), like the single-cone model of :mod:`conic_planner.socp.solvers`, and
 under the planner's options (the flight cost, the cross-section clearance, an
-uncertain apex) like :func:`conic_planner.extended.solve_extended`;
+uncertain apex) like :func:`conic_planner.planning.extended.solve_extended`;
 :func:`horizon_problem` writes the same problem in cvxpy, which checks it (DCP)
 the first time each structure is solved and which the tests solve as the
 reference.
@@ -40,9 +40,9 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .cone import ConeBatch, EllipticCone
-from .costs import References, Weights
-from .exceptions import InputError, ModelError
+from conic_planner.exceptions import InputError, ModelError
+from conic_planner.geometry.cone import ConeBatch, EllipticCone
+from conic_planner.model.costs import References, Weights
 
 __all__ = ["DEFAULT_ENTRY_WEIGHT", "HorizonPlan", "HorizonResult", "horizon_problem"]
 
@@ -117,7 +117,7 @@ class HorizonPlan:
         its apex becomes ``threat + (kΔT − elapsed) · threat_velocity``, the new
         estimate's prediction for that step. ``X_0`` stays the host.
         """
-        from ._validation import as_in_range
+        from conic_planner.validation import as_in_range
 
         if not self.found:
             raise InputError(f"this horizon plan has no positions (status {self.status!r})")
@@ -189,7 +189,7 @@ class HorizonResult:
 
 def _times(times) -> NDArray[np.float64]:
     """``times`` [s] as a finite 1-D array ≥ 0, or :class:`InputError`."""
-    from ._validation import as_points
+    from conic_planner.validation import as_points
 
     if type(times) is np.ndarray and times.ndim == 1 and times.dtype.kind == "f":
         t = times.astype(float)  # the loop's case: one finite, non-negative check
@@ -213,7 +213,7 @@ def _newer_estimate(threat, threat_velocity):
     """``(threat, threat_velocity)`` validated (3-vectors [m], [m/s]) for a plan's
     ``reference`` to re-anchor on, or None when neither is given (the plan's own
     estimate); :class:`InputError` for one without the other."""
-    from ._validation import MAX_COORDINATE, as_vector
+    from conic_planner.validation import MAX_COORDINATE, as_vector
 
     if threat is None and threat_velocity is None:
         return None
@@ -351,7 +351,7 @@ class HorizonSolver:
     """
 
     def __init__(self, steps: int, with_rate: bool, settings=None):
-        from .solver import clarabel_settings
+        from conic_planner.socp.solvers import clarabel_settings
 
         self.steps, self.with_rate = steps, with_rate
         if settings is None:
@@ -366,7 +366,7 @@ class HorizonSolver:
         import clarabel
         import scipy.sparse as sp
 
-        from .solver import CLARABEL_STATUS
+        from conic_planner.socp.solvers import CLARABEL_STATUS
 
         m, n = self.shape
         if self._mask is None or np.any(A[~self._mask]):
@@ -427,8 +427,8 @@ def check_horizon_model(steps: int, with_rate: bool) -> None:
 
 
 def _unit_cones(steps):
-    from .camera import Camera
-    from .ellipse import Ellipse
+    from conic_planner.geometry.camera import Camera
+    from conic_planner.geometry.ellipse import Ellipse
 
     cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
     e = Ellipse(128, 128, 20, 10, 0, 255)
@@ -458,7 +458,7 @@ def horizon_problem(
     ``max_speed_dt`` is ``v_max ΔT`` [m]. The reference route of
     :meth:`Planner.plan_horizon` (the tests solve it and compare), and the form
     cvxpy checks for DCP. With ``options``
-    (:class:`~conic_planner.extended.ExtendedOptions`) each step's move is priced
+    (:class:`~conic_planner.planning.extended.ExtendedOptions`) each step's move is priced
     by the flight cost, its robustness is the cross-section clearance, and with an
     uncertain apex each step must also meet the robust condition, softened by the
     same slack: ``(margin_k(X_k) + s_k)/D_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
@@ -498,7 +498,7 @@ def horizon_problem(
             lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
             distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
         if cross or unc is not None:
-            from .extended import ConeGeometry, robust_bound
+            from conic_planner.planning.extended import ConeGeometry, robust_bound
 
             geometry = ConeGeometry.of(c)
             margin = -(c.normal @ y) - cp.norm(c.soc_matrix @ y)  # the cone's margin [m]
@@ -532,8 +532,8 @@ def numpy_horizon_cost(
 ) -> float:
     """The horizon objective at ``positions`` (NumPy): the plan's reported cost,
     each step's terms by the planner's own scalar evaluation of eq. (13)."""
-    from ._kernels import cost_term_values, cross_speed
-    from .costs import present_terms, total_of
+    from conic_planner.geometry.kernels import cost_term_values, cross_speed
+    from conic_planner.model.costs import present_terms, total_of
 
     N = len(cones)
     speed = cross_speed(cones[0].normal, threat_velocity)
@@ -576,9 +576,9 @@ def solve_horizon(
     """Every region's horizon SOCP (see the module docstring); inputs validated by
     :meth:`Planner.plan_horizon`. ``regions[i]`` holds region i's cones of steps
     1 … N, or ``(status, message)`` for a region without a plan."""
-    from ._kernels import cross_speed
-    from .costs import rate_term_present
-    from .results import select_best_of
+    from conic_planner.geometry.kernels import cross_speed
+    from conic_planner.model.costs import rate_term_present
+    from conic_planner.planning.results import select_best_of
 
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
     plans = []
@@ -727,9 +727,9 @@ def _extended_rows(
     ellipsoid reaches the background plane (ε_k ≥ 1: no cone holds every apex)."""
     import clarabel
 
-    from .costs import rate_term_present
-    from .extended import ConeGeometry, robust_bound
-    from .solver import ConeRows
+    from conic_planner.model.costs import rate_term_present
+    from conic_planner.planning.extended import ConeGeometry, robust_bound
+    from conic_planner.socp.solvers import ConeRows
 
     N = len(cones)
     n_vec = cones[0].normal
@@ -873,9 +873,9 @@ def _solve_extended_horizon(
     import clarabel
     import scipy.sparse as sp
 
-    from .costs import weighted_total
-    from .extended import ConeGeometry, extended_terms, robust_margin
-    from .solver import CLARABEL_STATUS, clarabel_settings
+    from conic_planner.model.costs import weighted_total
+    from conic_planner.planning.extended import ConeGeometry, extended_terms, robust_margin
+    from conic_planner.socp.solvers import CLARABEL_STATUS, clarabel_settings
 
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
     common = dict(cones=cones, dt=dt, threat=threat, threat_velocity=velocity, host=host)

@@ -37,7 +37,7 @@ def trajectory_figure(result, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plotting import CONE_COLORS, set_equal_3d
+    from conic_planner.plotting.overlay import CONE_COLORS, set_equal_3d
 
     threat = _columns(result.log, "threat_x", "threat_y", "threat_z")
     fig = plt.figure(figsize=(7, 6))
@@ -88,7 +88,7 @@ def write_video(result, path, fps: float = 10.0) -> None:
     cone's in green, the others in red), by ``cv2.VideoWriter``."""
     import cv2
 
-    from ..plotting import overlay_ellipses
+    from conic_planner.plotting.overlay import overlay_ellipses
 
     if not result.frames:
         raise OSError("the run kept no frames (simulate(..., keep_frames=True))")

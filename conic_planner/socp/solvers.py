@@ -1,6 +1,6 @@
 """The solver path: each cone's SOCP in Clarabel's standard form, written out.
 
-The model of :mod:`conic_planner.model` (checked by cvxpy) is written here
+The model of :mod:`conic_planner.model.cvxpy_models` (checked by cvxpy) is written here
 directly as Clarabel's
 
 .. math::
@@ -40,8 +40,8 @@ import clarabel
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_bool, is_numeric
-from .exceptions import InputError
+from conic_planner.exceptions import InputError
+from conic_planner.validation import as_bool, is_numeric
 
 __all__ = [
     "CLARABEL_STATUS",
@@ -165,7 +165,7 @@ _LAYOUTS = {flag: _layout(flag) for flag in (False, True)}
 
 class ConeRows:
     """Clarabel's ``b − A x ∈ K`` assembled one cone at a time, dense: for the
-    models whose rows depend on their options (:func:`conic_planner.extended.
+    models whose rows depend on their options (:func:`conic_planner.planning.extended.
     solve_extended`, the horizon under options). Each row is given as ``(c, k)``,
     the affine function ``k + cᵀx``."""
 
@@ -212,7 +212,7 @@ class RowSolvers:
     def __init__(self, settings: clarabel.DefaultSettings | None = None) -> None:
         if settings is not None and not isinstance(settings, clarabel.DefaultSettings):
             raise InputError(
-                "settings must be clarabel.DefaultSettings (see conic_planner.solver."
+                "settings must be clarabel.DefaultSettings (see conic_planner.socp.solvers."
                 f"clarabel_settings), got {type(settings).__name__}"
             )
         self.settings = settings if settings is not None else clarabel_settings()
@@ -250,7 +250,7 @@ class RowSolvers:
 
 
 class ConeSolver:
-    """One Clarabel solver for the cone SOCP of :mod:`conic_planner.solver`.
+    """One Clarabel solver for the cone SOCP of :mod:`conic_planner.socp.solvers`.
 
     Set up on the first :meth:`solve`, then updated in place (``update(q=, A=,
     b=)``: the sparsity pattern is fixed). Not thread-safe: give each thread its
@@ -265,7 +265,7 @@ class ConeSolver:
         self.with_rate = as_bool("with_rate", with_rate)
         if settings is not None and not isinstance(settings, clarabel.DefaultSettings):
             raise InputError(
-                "settings must be clarabel.DefaultSettings (see conic_planner.solver."
+                "settings must be clarabel.DefaultSettings (see conic_planner.socp.solvers."
                 f"clarabel_settings), got {type(settings).__name__}"
             )
         self.settings = settings if settings is not None else clarabel_settings()

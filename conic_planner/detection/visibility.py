@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import as_in_range, as_int
-from .exceptions import ImageError, InputError
+from conic_planner.exceptions import ImageError, InputError
+from conic_planner.validation import as_in_range, as_int
 
 __all__ = ["clutter_penalized_intensity", "grayscale", "intensity"]
 
