@@ -162,7 +162,8 @@ def robust_horizon_rows(repeat: int) -> None:
     """The same horizon with an uncertain apex (the closed loop's cone-horizon
     default): plan_horizon's own standard form against the same model built in
     cvxpy (``horizon_problem`` with the options) and solved per call. No target."""
-    from conic_planner.planning.extended import ApexUncertainty, ExtendedOptions
+    from conic_planner.model.options import ExtendedOptions
+    from conic_planner.model.uncertainty import ApexUncertainty
 
     ex = paper.EXAMPLES[4]
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE, ex.weights)

@@ -20,7 +20,7 @@ import numpy as np
 from _timing import median_s
 
 from conic_planner import ApexUncertainty, FlightCost, Planner, scenarios
-from conic_planner.planning.extended import robust_margin
+from conic_planner.model.uncertainty import robust_margin
 
 WEIGHTS = (0.4, 0.3, 0.2, 0.1)
 

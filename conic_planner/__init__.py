@@ -41,10 +41,15 @@ from conic_planner.model.costs import (
     visibility_cost,
 )
 from conic_planner.model.flight import FlightCost
-from conic_planner.planning.extended import ApexUncertainty
-from conic_planner.planning.horizon import HorizonPlan, HorizonResult
+from conic_planner.model.uncertainty import ApexUncertainty
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF, Planner
-from conic_planner.planning.results import ConePlan, PlanResult, select_best
+from conic_planner.planning.results import (
+    ConePlan,
+    HorizonPlan,
+    HorizonResult,
+    PlanResult,
+    select_best,
+)
 from conic_planner.socp.solvers import ConeSolver, SolveOutcome
 from conic_planner.tracking.control import MPCPlan, TrackingMPC
 from conic_planner.tracking.estimation import FilterUpdate, ThreatFilter, measurement_from_pixel

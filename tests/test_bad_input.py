@@ -32,7 +32,7 @@ from conic_planner.detection import prepare_image, score_map, visibility
 from conic_planner.fixtures.baselines import axis_start, plan_nlp, solve_cone_nlp
 from conic_planner.fixtures.synthetic import ellipse_coverage, render_ellipses
 from conic_planner.model.cvxpy_models import ConeModel, solve_with_cvxpy
-from conic_planner.planning.extended import robust_margin
+from conic_planner.model.uncertainty import robust_margin
 from conic_planner.plotting.overlay import cone_surface, overlay_ellipses
 from conic_planner.sim import (
     coverage_window,

@@ -12,7 +12,8 @@ from scipy import stats
 
 from conic_planner import InputError
 from conic_planner.fixtures.scenarios import random_camera
-from conic_planner.tracking.estimation import ThreatFilter, chi2_quantile_3, measurement_from_pixel
+from conic_planner.model.uncertainty import chi2_quantile_3
+from conic_planner.tracking.estimation import ThreatFilter, measurement_from_pixel
 
 
 def random_spd(rng, scale):

@@ -21,8 +21,8 @@ from conic_planner import (
     paper,
     scenarios,
 )
-from conic_planner.planning.extended import ConeGeometry, robust_margin
-from conic_planner.tracking.estimation import chi2_quantile_3
+from conic_planner.geometry.cone import ConeGeometry
+from conic_planner.model.uncertainty import chi2_quantile_3, robust_margin
 
 WEIGHTS = (0.4, 0.3, 0.2, 0.1)
 
@@ -456,7 +456,7 @@ def test_cone_geometry_and_robust_bound_against_numpy(rng):
     # a Cholesky root (any root gives the same norm), on random cones (axis ratios
     # up to 50) and covariances; to 1e-9 relative (the closed forms lose no more
     # than the Gram matrix's condition number, ≤ 50² here, times round-off).
-    from conic_planner.planning.extended import robust_bound
+    from conic_planner.model.uncertainty import robust_bound
 
     checked = 0
     for s in outside_scenarios(31, 10):
@@ -509,7 +509,7 @@ def test_a_planner_reuses_its_extended_solvers_with_the_same_results():
                 assert got.cost == pytest.approx(want.cost, rel=0, abs=1e-6)
                 compared += 1
     assert compared >= 10
-    assert len(used._row_solvers._solvers) == 2  # one per layout, reused since
+    assert len(used.solvers.rows) == 2  # one per layout, reused since
 
 
 def test_the_robust_bound_is_kept_per_cone_and_recomputed_for_a_writable_normal(rng):
@@ -517,7 +517,7 @@ def test_the_robust_bound_is_kept_per_cone_and_recomputed_for_a_writable_normal(
     # point's check): the uncertainty keeps it per cone. Kept or not, it is the
     # bound computed afresh (the README's formula above), and a normal that could
     # change under it (a writable array) is never kept.
-    from conic_planner.planning.extended import _robust_bound, robust_bound
+    from conic_planner.model.uncertainty import compute_robust_bound, robust_bound
 
     s = next(iter(outside_scenarios(41, 1)))
     planner = Planner(s.camera, s.background_range, WEIGHTS)
@@ -525,15 +525,17 @@ def test_the_robust_bound_is_kept_per_cone_and_recomputed_for_a_writable_normal(
     g = ConeGeometry.of(cone)
     unc = ApexUncertainty(random_covariance(rng, 2.0), 0.95)
     first = robust_bound(g, unc, cone.normal)
-    assert first == _robust_bound(g, unc, cone.normal)
+    assert first == compute_robust_bound(g, unc, cone.normal)
     assert robust_bound(g, unc, cone.normal) is first  # kept
     other = ApexUncertainty(random_covariance(rng, 4.0), 0.95)
-    assert robust_bound(g, other, cone.normal) == _robust_bound(g, other, cone.normal) != first
+    assert (
+        robust_bound(g, other, cone.normal) == compute_robust_bound(g, other, cone.normal) != first
+    )
     n = np.array(cone.normal)  # writable
     assert robust_bound(g, unc, n) == first
     n += [0.2, -0.3, 0.1]  # another direction (−n would give the same bound)
     n /= np.linalg.norm(n)
-    fresh = _robust_bound(g, unc, n)
+    fresh = compute_robust_bound(g, unc, n)
     assert fresh != first and robust_bound(g, unc, n) == fresh
 
 
@@ -562,13 +564,13 @@ def test_the_covariance_checks_are_numpys(rng):
 
 def test_an_uncertainty_held_across_many_cones_keeps_few_bounds(rng):
     # A caller may hold one ApexUncertainty for a long run (robust_margin, the NLP
-    # baselines): it keeps the bounds of at most _KEPT_BOUNDS cones, not of all.
-    from conic_planner.planning.extended import _KEPT_BOUNDS, robust_bound
+    # baselines): it keeps the bounds of at most KEPT_BOUNDS cones, not of all.
+    from conic_planner.model.uncertainty import KEPT_BOUNDS, robust_bound
 
     s = next(iter(outside_scenarios(43, 1)))
     planner = Planner(s.camera, s.background_range, WEIGHTS)
     unc = ApexUncertainty(random_covariance(rng, 1.0))
-    for _ in range(_KEPT_BOUNDS + 40):
+    for _ in range(KEPT_BOUNDS + 40):
         (cone,) = planner.cones(s.ellipses, s.threat, s.threat_velocity, s.dt)  # new cones
         robust_bound(ConeGeometry.of(cone), unc, cone.normal)
-        assert len(unc.__dict__["_bounds"]) <= _KEPT_BOUNDS
+        assert unc.kept_bounds <= KEPT_BOUNDS

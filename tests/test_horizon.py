@@ -371,7 +371,8 @@ def test_horizon_under_options_equals_its_cvxpy_form(kind, seed):
     model written in cvxpy (horizon_problem, the DCP-checked form) and solved by
     cvxpy and Clarabel gives the same objective, and positions of the same cost."""
     from conic_planner import GeometryError
-    from conic_planner.planning.extended import ApexUncertainty, ExtendedOptions
+    from conic_planner.model.options import ExtendedOptions
+    from conic_planner.model.uncertainty import ApexUncertainty
 
     rng = np.random.default_rng(2600 + seed)
     done = 0

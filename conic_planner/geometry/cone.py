@@ -408,3 +408,45 @@ class EllipticCone:
     def nearest_axis_point(self, X: ArrayLike, min_standoff: float = 0.0) -> NDArray[np.float64]:
         """Nearest point to ``X`` on the axis ray ``{X̂t + v d : v ≤ −σ/D}`` (§III.E) [m]."""
         return self.apex + self.nearest_axis_parameter(X, min_standoff) * self.axis
+
+
+@dataclass(frozen=True)
+class ConeGeometry:
+    """Per-cone quantities of the options (from the cone alone).
+
+    Attributes:
+        D: The apex's distance to the background plane [m].
+        b_min: σ_min(M), the world ellipse's semi-minor axis [m].
+        pinv: M⁺ (2 × 3) [1/m]: a plane point's ellipse coordinates ``u = M⁺(P − p0)``.
+        tan_u: T = (‖M⁺d_⊥‖ + 1)/D [1/m], the largest ``‖M⁺Y_⊥‖/h`` in the cone.
+    """
+
+    D: float
+    b_min: float
+    pinv: NDArray[np.float64]
+    tan_u: float
+
+    @classmethod
+    def of(cls, cone: EllipticCone) -> ConeGeometry:
+        """The cone's geometry (computed once per cone: cones are immutable)."""
+        cached = cone.__dict__.get("_extended_geometry")
+        if cached is None:
+            cached = cls._compute(cone)
+            cone.__dict__["_extended_geometry"] = cached
+        return cached
+
+    @classmethod
+    def _compute(cls, cone: EllipticCone) -> ConeGeometry:
+        M = cone.directrix
+        n = cone.normal
+        d = cone.center - cone.apex
+        D = float(n @ d)
+        # M (3 × 2) has full column rank (a world ellipse's two axes), so with the
+        # 2 × 2 Gram matrix G = MᵀM: M⁺ = G⁻¹Mᵀ and σ_min(M)² = λ_min(G) = det G / λ_max(G),
+        # in closed form (λ_min as det/λ_max: no cancellation for a narrow ellipse).
+        (g00, g01), (_, g11) = (M.T @ M).tolist()
+        det = g00 * g11 - g01 * g01
+        pinv = np.array([[g11, -g01], [-g01, g00]]) @ M.T / det
+        b_min = math.sqrt(max(det, 0.0) / (0.5 * (g00 + g11) + math.hypot(0.5 * (g00 - g11), g01)))
+        d_perp = d - (n @ d) * n
+        return cls(D, b_min, pinv, (float(np.linalg.norm(pinv @ d_perp)) + 1.0) / D)

@@ -15,13 +15,14 @@ from numpy.typing import ArrayLike
 
 from conic_planner.exceptions import InputError, WeightsError
 from conic_planner.geometry.cone import EllipticCone
-from conic_planner.geometry.kernels import cost_term_values, cross_speed
+from conic_planner.geometry.kernels import cross_speed
 from conic_planner.validation import MAX_COORDINATE, MAX_SPEED, as_positive, as_scalar, as_vector
 
 __all__ = [
     "CostTerms",
     "References",
     "Weights",
+    "cost_term_values",
     "cost_terms",
     "present_terms",
     "proximity_cost",
@@ -253,3 +254,34 @@ def cost_terms(
         refs,
     )
     return CostTerms(*terms)
+
+
+def cost_term_values(
+    X: tuple[float, float, float],
+    host: tuple[float, float, float],
+    threat: tuple[float, float, float],
+    axial: float,
+    equivalent_radius: float,
+    intensity: float,
+    background_range: float,
+    transverse_speed: float,
+    refs: References,
+) -> tuple[float, float, float, float]:
+    """The normalised terms of eq. (13) of position ``X`` in a cone with axial
+    parameter ``axial`` (v of eq. (7), ≤ 0), ``√(ab)`` and intensity: (proximity,
+    robustness, rate, visibility).
+
+    The rate term is ``+inf`` outside its domain ``‖X − Xt‖ < λ`` (and 0
+    wherever ``transverse_speed`` is 0). Inputs are trusted floats: this is the
+    scalar evaluation behind :func:`cost_terms` and the planner's hot path.
+    """
+    dx, dy, dz = X[0] - host[0], X[1] - host[1], X[2] - host[2]
+    proximity = math.sqrt(dx * dx + dy * dy + dz * dz) / refs.d_ref
+    robustness = (refs.r_ref - abs(axial) * equivalent_radius) / refs.r_ref
+    if transverse_speed == 0.0:
+        rate = 0.0
+    else:
+        dx, dy, dz = X[0] - threat[0], X[1] - threat[1], X[2] - threat[2]
+        gap = background_range - math.sqrt(dx * dx + dy * dy + dz * dz)
+        rate = background_range / gap * transverse_speed / refs.v_ref if gap > 0 else math.inf
+    return proximity, robustness, rate, (refs.I_ref - intensity) / refs.I_ref

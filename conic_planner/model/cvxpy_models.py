@@ -34,10 +34,13 @@ from __future__ import annotations
 
 import cvxpy as cp
 import numpy as np
+from numpy.typing import ArrayLike
 
 from conic_planner.exceptions import InputError, ModelError, WeightsError
-from conic_planner.geometry.cone import EllipticCone
+from conic_planner.geometry.cone import ConeGeometry, EllipticCone
 from conic_planner.model.costs import References, Weights, transverse_speed
+from conic_planner.model.options import ExtendedOptions
+from conic_planner.model.uncertainty import robust_bound
 from conic_planner.socp.solvers import SolveOutcome
 from conic_planner.validation import as_bool, as_in_range, as_vector
 
@@ -218,3 +221,61 @@ def solve_with_cvxpy(problem: cp.Problem) -> SolveOutcome:
         iterations=int(stats.num_iters or 0),
         clarabel_time=float(stats.solve_time or 0.0),
     )
+
+
+def extended_problem(
+    cone: EllipticCone,
+    host: ArrayLike,
+    threat: ArrayLike,
+    transverse: float,
+    weights: Weights,
+    refs: References,
+    min_standoff: float,
+    options: ExtendedOptions,
+    with_rate: bool,
+):
+    """The model of :func:`solve_extended` as a cvxpy problem in X [m] (checked
+    DCP), to print, inspect or solve; its variable is ``problem.variables()[0]``."""
+    import cvxpy as cp
+
+    geometry = ConeGeometry.of(cone)
+    D = geometry.D
+    a, n, H = cone.apex, cone.normal, cone.soc_matrix
+    X = cp.Variable(3, name="X")
+    Y = X - a
+    move = X - np.asarray(host, float)
+    fc = options.flight_cost
+    cons = [n @ Y <= -min_standoff]
+    if fc is None or fc.isotropic:
+        distance = cp.norm(move)
+    else:
+        up = np.asarray(fc.up)
+        z = cp.Variable(name="z")  # the vertical epigraph
+        cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
+        lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
+        distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
+    margin = -(n @ Y) - cp.norm(H @ Y)  # concave: the cone's margin [m]
+    if options.robustness == "cross_section":
+        robust = (refs.r_ref - geometry.b_min * margin / D) / refs.r_ref
+    else:
+        robust = (refs.r_ref + cone.equivalent_radius * (n @ Y) / D) / refs.r_ref
+    cons.append(cp.norm(H @ Y) <= -(n @ Y))
+    unc = options.uncertainty
+    if unc is not None:
+        R, eps = robust_bound(geometry, unc, n)
+        t = -(n @ Y) / D
+        rhs = R * (t + 1.0 + eps)
+        if eps > 0.0:
+            rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
+        cons.append(margin / D >= rhs)
+    cost = weights.proximity * distance / refs.d_ref + weights.robustness * robust
+    if with_rate:
+        r = cp.Variable(name="r")
+        cons.append(cp.norm(X - np.asarray(threat, float)) <= r)
+        lam = cone.background_range
+        cost = cost + weights.rate * transverse / refs.v_ref * cp.inv_pos(1.0 - r / lam)
+    cost = cost + weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
+    problem = cp.Problem(cp.Minimize(cost), cons)
+    if not problem.is_dcp():
+        raise ModelError("the extended cone model is not DCP (a bug in conic_planner)")
+    return problem

@@ -28,32 +28,24 @@ from conic_planner.exceptions import CameraError, GeometryError, InputError, Wei
 from conic_planner.geometry.camera import Camera
 from conic_planner.geometry.cone import ConeBatch, EllipticCone, check_between, check_ellipses
 from conic_planner.geometry.ellipse import Ellipse
-from conic_planner.geometry.kernels import (
-    axis_parameter,
-    cone_problem_data,
-    cost_term_values,
-    cross_speed,
-    soc_margin,
-)
+from conic_planner.geometry.kernels import axis_parameter, cross_speed, soc_margin
+from conic_planner.geometry.regions import region_batches, region_ranges
 from conic_planner.model.costs import (
     CostTerms,
     References,
     Weights,
+    cost_term_values,
     cost_terms,
     rate_term_present,
     transverse_speed,
     weighted_total,
 )
 from conic_planner.model.flight import FlightCost
-from conic_planner.planning.extended import (
-    ROBUSTNESS,
-    ApexUncertainty,
-    ExtendedOptions,
-    region_batches,
-    region_ranges,
-)
+from conic_planner.model.options import ROBUSTNESS, ExtendedOptions
+from conic_planner.model.uncertainty import ApexUncertainty
 from conic_planner.planning.results import ConePlan, PlanResult, select_best
-from conic_planner.socp.solvers import ConeSolver, RowSolvers, SolveOutcome
+from conic_planner.socp.rows import cone_problem_data
+from conic_planner.socp.solvers import SolveOutcome, SolverSet
 from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_DT,
@@ -149,11 +141,8 @@ class Planner:
         )
 
         check_models()
-        self._solvers = {flag: ConeSolver(flag, clarabel_settings) for flag in (False, True)}
-        # The extended models' solvers (options beyond the paper's), one per layout.
-        self._row_solvers = RowSolvers(self._solvers[False].settings)
-        self._clarabel_settings = clarabel_settings
-        self._horizon: dict = {}
+        #: This planner's Clarabel solvers (:class:`~conic_planner.socp.solvers.SolverSet`).
+        self.solvers = SolverSet(clarabel_settings)
 
     # -- stage 2: the convex model --------------------------------------------------
 
@@ -219,7 +208,7 @@ class Planner:
         options = self._options(threat_covariance, confidence)
         with_rate = self.rate_term_present(cone, velocity)
         if not options.default:
-            from conic_planner.planning.extended import extended_problem
+            from conic_planner.model.cvxpy_models import extended_problem
 
             transverse = transverse_speed(cone.normal, velocity)
             return extended_problem(
@@ -252,7 +241,7 @@ class Planner:
         if options.default:
             terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
         else:
-            from conic_planner.planning.extended import extended_terms
+            from conic_planner.model.options import extended_terms
 
             X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
             host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
@@ -434,15 +423,6 @@ class Planner:
             self, regions, host, threat, velocity, dt, steps, max_speed, w_e, t_start, options
         )
 
-    def _horizon_solver(self, steps: int, with_rate: bool):
-        """This planner's Clarabel solver for a horizon structure (made on first use)."""
-        from conic_planner.planning.horizon import HorizonSolver
-
-        key = (steps, with_rate)
-        if key not in self._horizon:
-            self._horizon[key] = HorizonSolver(steps, with_rate, self._clarabel_settings)
-        return self._horizon[key]
-
     def axis_plan(
         self,
         index: int,
@@ -498,7 +478,7 @@ class Planner:
         _, terms = self.evaluate(X, cone, host, threat, threat_velocity)
         robust = None
         if options.uncertainty is not None:
-            from conic_planner.planning.extended import robust_margin
+            from conic_planner.model.uncertainty import robust_margin
 
             robust = robust_margin(X, cone, options.uncertainty)
         method = method or ("axis" if inside else "socp")
@@ -564,12 +544,10 @@ class Planner:
         """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
         the same stand-off and robust condition) for a host already inside (the
         robust set's inside, with an uncertain apex)."""
-        from conic_planner.planning.extended import (
-            ConeGeometry,
-            extended_terms,
-            robust_margin_of,
-            solve_extended,
-        )
+        from conic_planner.geometry.cone import ConeGeometry
+        from conic_planner.model.options import extended_terms
+        from conic_planner.model.uncertainty import robust_margin_of
+        from conic_planner.planning.extended import solve_extended
 
         t0 = time.perf_counter()
         unc = options.uncertainty
@@ -581,7 +559,7 @@ class Planner:
             inside = float(cone.margin(host)) >= 0.0
             if inside and robust_at is not None:
                 inside = robust_at(host) >= 0.0
-        settings = self._solvers[False].settings
+        settings = self.solvers.settings
         outcome = solve_extended(
             cone,
             host,
@@ -595,7 +573,7 @@ class Planner:
             settings,
             on_axis=inside,
             geometry=geometry,
-            solvers=self._row_solvers,
+            solvers=self.solvers.rows,
         )
         outcome = _into_cone(outcome, cone, self.min_standoff)
         terms = cost = margin = robust = X = None
@@ -697,7 +675,7 @@ class Planner:
         host_t, threat_t = tuple(host.tolist()), tuple(threat.tolist())
         transverse = cross_speed(n, velocity)  # ‖vt‖ sin φ, eq. (11)
         with_rate = rate_term_present(self.weights, transverse)
-        solver = self._solvers[with_rate]
+        solver = self.solvers.cone[with_rate]
         yh = (host_t[0] - a0, host_t[1] - a1, host_t[2] - a2)
         v_standoff = -sigma / D
         found = []

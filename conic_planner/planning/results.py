@@ -12,13 +12,28 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.cone import EllipticCone
 from conic_planner.model.costs import CostTerms
+from conic_planner.planning.reference import (
+    as_times,
+    background_point,
+    cone_reference,
+    held_reference,
+    newer_estimate,
+)
+from conic_planner.validation import as_in_range
 
-__all__ = ["ConePlan", "PlanResult", "select_best"]
+__all__ = [
+    "ConePlan",
+    "HorizonPlan",
+    "HorizonResult",
+    "PlanResult",
+    "select_best",
+    "select_best_of",
+]
 
 
 @dataclass(frozen=True)
@@ -134,14 +149,12 @@ class ConePlan:
         perspective between re-plans: the host answers a turn of the threat at
         once, not at the next plan.
         """
-        from conic_planner.planning.horizon import _held_reference, _newer_estimate, _times
-
         if not self.found or self.threat is None:
             raise InputError(f"this cone has no plan to follow (status {self.status!r})")
-        t = _times(times)
-        held = _newer_estimate(threat, threat_velocity)
+        t = as_times(times)
+        held = newer_estimate(threat, threat_velocity)
         apex, velocity = (self.threat, self.threat_velocity) if held is None else held
-        return _held_reference(*self._coordinates, apex, velocity, t)
+        return held_reference(*self._coordinates, apex, velocity, t)
 
     @property
     def background_point(self) -> NDArray[np.float64]:
@@ -154,9 +167,7 @@ class ConePlan:
     @cached_property
     def _coordinates(self) -> tuple[NDArray[np.float64], float]:
         """``(X_ell(u*), v*)`` of :attr:`position` in its cone, eq. (7)."""
-        from conic_planner.planning.horizon import _background_point
-
-        return _background_point(self.cone, self.position)
+        return background_point(self.cone, self.position)
 
     @property
     def verified(self) -> bool:
@@ -224,3 +235,135 @@ def select_best(plans: Sequence[ConePlan]) -> tuple[int | None, str, str]:
     if plans is None or not all(isinstance(p, ConePlan) for p in plans):
         raise InputError("plans must be a sequence of conic_planner.ConePlan")
     return select_best_of(plans)
+
+
+@dataclass(frozen=True)
+class HorizonPlan:
+    """The horizon plan for one background region.
+
+    Attributes:
+        index: 0-based position of the ellipse in the input list.
+        status: ``"optimal"``, ``"unbounded"``, or a failure (as :class:`ConePlan`).
+        positions: (steps, 3) X_1 … X_N [m], one per ΔT (None unless optimal).
+        cost: The objective above at the positions, evaluated in NumPy.
+        entry_step: The first step k (1-based) whose position lies in its cone
+            (``cone_k.margin ≥ −margin_tolerance``), or None if none does.
+        slacks: (steps,) s_k [m], how far each position is from its cone (0 inside).
+        cones: cone_1 … cone_N of this region (eq. (12), apex X̂t,k).
+        dt: ΔT [s].
+        threat: Xt [m] and ``threat_velocity`` vt [m/s], for :meth:`reference`.
+        host: X_0 [m].
+        clarabel_time: Time inside Clarabel [s]; ``iterations`` its iterations.
+        message: Why there is no plan ("" when optimal).
+    """
+
+    index: int
+    status: str
+    cones: tuple[EllipticCone, ...] = field(repr=False)
+    dt: float
+    threat: NDArray[np.float64] = field(repr=False)
+    threat_velocity: NDArray[np.float64] = field(repr=False)
+    host: NDArray[np.float64] = field(repr=False)
+    positions: NDArray[np.float64] | None = None
+    cost: float | None = None
+    entry_step: int | None = None
+    slacks: NDArray[np.float64] | None = None
+    clarabel_time: float = 0.0
+    iterations: int = 0
+    message: str = ""
+
+    @property
+    def found(self) -> bool:
+        """True when the region has a plan (``status == "optimal"``)."""
+        return self.status == "optimal"
+
+    def reference(
+        self,
+        times: ArrayLike,
+        threat: ArrayLike | None = None,
+        threat_velocity: ArrayLike | None = None,
+        elapsed: float = 0.0,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(positions, velocities)`` (n, 3) of the plan at ``times`` [s], counted
+        from ``elapsed`` seconds after the plan was made (default 0: from then).
+
+        Within the horizon the plan is followed piecewise linearly through
+        ``X_0 = host, X_1, …, X_N`` at ``0, ΔT, …, NΔT`` after planning (the
+        velocity is each segment's); beyond it the last position's cone
+        coordinates (u*, v*) are kept while the apex moves with the threat, as
+        :meth:`ConePlan.reference`.
+
+        With ``threat`` and ``threat_velocity`` (a newer estimate of the threat's
+        position [m] and velocity [m/s], holding at ``elapsed``, e.g. the filter's
+        at this step), every step is re-anchored on it, as
+        :meth:`ConePlan.reference` re-anchors its one position: ``X_k`` keeps its
+        background point ``X_ell(u_k)`` and ``v_k`` (eq. (7)) in ``cone_k`` while
+        its apex becomes ``threat + (kΔT − elapsed) · threat_velocity``, the new
+        estimate's prediction for that step. ``X_0`` stays the host.
+        """
+        if not self.found:
+            raise InputError(f"this horizon plan has no positions (status {self.status!r})")
+        t = as_times(times)
+        elapsed = as_in_range("elapsed", elapsed, 0.0, np.inf, InputError, " s (since planning)")
+        held = newer_estimate(threat, threat_velocity)
+        tau = t + elapsed  # since planning
+        N = len(self.positions)
+        knots = np.arange(N + 1) * self.dt
+        if held is None:
+            path = np.vstack([self.host, self.positions])
+        else:
+            x_ell, v = self._coordinates
+            apex = held[0][None, :] + (knots[1:] - elapsed)[:, None] * held[1][None, :]
+            path = np.vstack([self.host, apex + v[:, None] * (x_ell - apex)])
+        pos = np.empty((len(t), 3))
+        vel = np.empty((len(t), 3))
+        within = tau <= knots[-1]
+        seg = np.clip(np.searchsorted(knots, tau[within], side="right") - 1, 0, N - 1)
+        frac = (tau[within] - knots[seg]) / self.dt
+        pos[within] = path[seg] + frac[:, None] * (path[seg + 1] - path[seg])
+        vel[within] = (path[seg + 1] - path[seg]) / self.dt
+        if np.any(~within):
+            if held is None:
+                p, w = cone_reference(
+                    self.cones[-1],
+                    self.positions[-1],
+                    self.threat,
+                    self.threat_velocity,
+                    tau[~within],
+                )
+            else:
+                x_ell, v = self._coordinates
+                p, w = held_reference(x_ell[-1], v[-1], *held, tau[~within] - elapsed)
+            pos[~within], vel[~within] = p, w
+        return pos, vel
+
+    @cached_property
+    def _coordinates(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(X_ell(u_k), v_k)`` of every step's position in its cone, eq. (7):
+        (steps, 3) and (steps,)."""
+        pairs = [background_point(c, x) for c, x in zip(self.cones, self.positions, strict=True)]
+        return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+
+@dataclass(frozen=True)
+class HorizonResult:
+    """Every region's horizon plan and the cheapest.
+
+    Attributes:
+        plans: One :class:`HorizonPlan` per ellipse, in input order.
+        best_index: Index of the cheapest optimal plan, or None.
+        status: ``"optimal"``, ``"no_ellipses"`` or ``"no_usable_cone"``.
+        message: Why there is no best plan ("" when there is one).
+        wall_time: Wall time of the call [s].
+    """
+
+    plans: tuple[HorizonPlan, ...]
+    best_index: int | None
+    status: str
+    message: str
+    wall_time: float
+
+    @property
+    def best(self) -> HorizonPlan | None:
+        """The selected plan, or None."""
+        return None if self.best_index is None else self.plans[self.best_index]

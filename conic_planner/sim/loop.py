@@ -228,7 +228,7 @@ class SimConfig:
         as_in_range("config.min_standoff", self.min_standoff, 0.0, 1e6)
         from conic_planner.model.costs import Weights
         from conic_planner.model.flight import FlightCost
-        from conic_planner.planning.extended import ROBUSTNESS
+        from conic_planner.model.options import ROBUSTNESS
 
         Weights.coerce(self.weights)
         if self.robustness not in ROBUSTNESS:

@@ -41,16 +41,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
+from conic_planner.socp.rows import CONE_LAYOUTS, ConeRows, horizon_layout
 from conic_planner.validation import as_bool, is_numeric
 
 __all__ = [
     "CLARABEL_STATUS",
-    "ConeRows",
     "ConeSolver",
+    "HorizonSolver",
     "RowSolvers",
     "SolveOutcome",
+    "SolverSet",
     "clarabel_settings",
     "outcome_of",
+    "solve_once",
 ]
 
 #: Clarabel's status names mapped onto conic_planner's statuses.
@@ -135,67 +138,6 @@ class SolveOutcome:
 # -- the standard form ----------------------------------------------------------------
 
 
-def _layout(with_rate: bool):
-    """``(m, n, rows, cols, cones)``: the size, the fixed non-zero pattern of A in
-    CSC order and Clarabel's cones, for the model with or without the rate term."""
-    n, m = (6, 15) if with_rate else (4, 8)
-    mask = np.zeros((m, n), bool)
-    mask[0, 0:3] = True  # stand-off
-    mask[1, 3] = True  # t
-    mask[2:5, 0:3] = np.eye(3, dtype=bool)  # Y − Yh
-    mask[5, 0:3] = True  # −nᵀY
-    mask[6:8, 0:3] = True  # H Y
-    cones = [
-        clarabel.NonnegativeConeT(1),
-        clarabel.SecondOrderConeT(4),
-        clarabel.SecondOrderConeT(3),
-    ]
-    if with_rate:
-        mask[8, 4] = True  # r
-        mask[9:12, 0:3] = np.eye(3, dtype=bool)  # Y − Yt
-        mask[12, 4:6] = True  # ρ + 1 − κ r
-        mask[14, 4:6] = True  # ρ − 1 + κ r
-        cones += [clarabel.SecondOrderConeT(4), clarabel.SecondOrderConeT(3)]
-    cols, rows = np.nonzero(mask.T)  # column-major: CSC order
-    return m, n, rows, cols, cones
-
-
-_LAYOUTS = {flag: _layout(flag) for flag in (False, True)}
-
-
-class ConeRows:
-    """Clarabel's ``b − A x ∈ K`` assembled one cone at a time, dense: for the
-    models whose rows depend on their options (:func:`conic_planner.planning.extended.
-    solve_extended`, the horizon under options). Each row is given as ``(c, k)``,
-    the affine function ``k + cᵀx``."""
-
-    def __init__(self, nvar: int) -> None:
-        self.n = nvar
-        self.c: list = []  # each row's c (an array or a list of n floats)
-        self.b: list[float] = []
-        self.cones: list = []
-        self.layout: list[tuple[str, int]] = []  # (kind, size) of each cone
-
-    def add(self, kind, rows: list[tuple[np.ndarray, float]]) -> None:
-        """Append ``rows`` (each ``(c, k)``: ``k + cᵀx``, c an array or a list of
-        :attr:`n` floats), which lie in one cone of ``kind`` (e.g.
-        ``clarabel.SecondOrderConeT``) of their count."""
-        for c, k in rows:
-            self.c.append(c)
-            self.b.append(k)
-        self.cones.append(kind(len(rows)))
-        self.layout.append((kind.__name__, len(rows)))
-
-    def matrix(self) -> NDArray[np.float64]:
-        """A (m × n, dense): row i is −cᵢ."""
-        return np.negative(np.array(self.c, dtype=float))
-
-    def dense_data(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(A_data, b)``: every entry of A in column-major (CSC) order, zeros
-        included, so that models of one :attr:`layout` share A's pattern."""
-        return self.matrix().ravel(order="F"), np.array(self.b, dtype=float)
-
-
 class RowSolvers:
     """Clarabel solvers of :class:`ConeRows` models, one per layout (variable count
     and cones), each set up on first use and then updated in place
@@ -217,6 +159,10 @@ class RowSolvers:
             )
         self.settings = settings if settings is not None else clarabel_settings()
         self._solvers: dict = {}
+
+    def __len__(self) -> int:
+        """How many solvers are set up: one per layout solved so far."""
+        return len(self._solvers)
 
     def solve(self, rows: ConeRows, q: ArrayLike):
         """Clarabel's solution of ``min qᵀx`` s.t. ``rows`` (raises what Clarabel
@@ -269,7 +215,7 @@ class ConeSolver:
                 f"clarabel_settings), got {type(settings).__name__}"
             )
         self.settings = settings if settings is not None else clarabel_settings()
-        m, n, rows, cols, cones = _LAYOUTS[self.with_rate]
+        m, n, rows, cols, cones = CONE_LAYOUTS[self.with_rate]
         self.shape = (m, n)
         self._rows, self._cols, self._cones = rows, cols, cones
         self._solver = None
@@ -351,3 +297,110 @@ def outcome_of(
         iterations=sol.iterations,
         clarabel_time=elapsed,
     )
+
+
+class HorizonSolver:
+    """One Clarabel solver for the horizon SOCP of a given structure (steps, rate
+    term), set up once and updated in place. Not thread-safe.
+
+    Its default settings are the planner's with iterative refinement off: on this
+    larger problem refinement costs a third of Clarabel's time, and the tests
+    (tests/test_horizon.py) hold the same bounds without it.
+    """
+
+    def __init__(self, steps: int, with_rate: bool, settings=None):
+        self.steps, self.with_rate = steps, with_rate
+        if settings is None:
+            settings = clarabel_settings(iterative_refinement_enable=False)
+        self.settings = settings
+        nb, nonneg, _, per_soc = horizon_layout(steps, with_rate)
+        self.shape = (nonneg + per_soc * steps, nb * steps)
+        self._mask = None
+        self._solver = None
+
+    def solve(self, q, A, b):
+        import clarabel
+        import scipy.sparse as sp
+
+        m, n = self.shape
+        if self._mask is None or np.any(A[~self._mask]):
+            # A new non-zero (the first call, or a zero of the data that was not
+            # structural): widen the pattern and set Clarabel up again.
+            self._mask = (A != 0.0) | (self._mask if self._mask is not None else False)
+            self._cols, self._rows = np.nonzero(self._mask.T)
+            self._solver = None
+        rows, cols = self._rows, self._cols
+        data = A[rows, cols]
+        t0 = time.perf_counter()
+        try:
+            if self._solver is None:
+                _, nonneg, socs, _ = horizon_layout(self.steps, self.with_rate)
+                cones = [clarabel.NonnegativeConeT(nonneg)]
+                cones += [clarabel.SecondOrderConeT(d) for _ in range(self.steps) for d in socs]
+                Asp = sp.csc_matrix((data, (rows, cols)), shape=(m, n))
+                self._solver = clarabel.DefaultSolver(
+                    sp.csc_matrix((n, n)), q, Asp, b, cones, self.settings
+                )
+            else:
+                self._solver.update(q=q, A=data, b=b)
+            sol = self._solver.solve()
+        except Exception as exn:  # reported, never raised
+            self._solver = None
+            return "solver_error", None, 0, time.perf_counter() - t0, f"Clarabel raised {exn}"
+        elapsed = time.perf_counter() - t0
+        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+        x = np.array(sol.x) if status == "optimal" else None
+        return status, x, int(sol.iterations), elapsed, "" if x is not None else str(sol.status)
+
+
+class SolverSet:
+    """Every Clarabel solver of one :class:`~conic_planner.Planner`, each set up on
+    first use and then updated in place: the paper's cone SOCP with and without
+    the rate term (:class:`ConeSolver`), the models under options
+    (:class:`RowSolvers`, one per layout) and the horizon SOCPs
+    (:class:`HorizonSolver`, one per number of steps and rate term). Not
+    thread-safe.
+
+    Args:
+        settings: Clarabel settings for every solver (default
+            :func:`clarabel_settings`; the horizon's default turns iterative
+            refinement off, see :class:`HorizonSolver`).
+    """
+
+    def __init__(self, settings: clarabel.DefaultSettings | None = None) -> None:
+        self.cone = {flag: ConeSolver(flag, settings) for flag in (False, True)}
+        self.settings = self.cone[False].settings
+        self.rows = RowSolvers(self.settings)
+        self._given = settings
+        self._horizon: dict[tuple[int, bool], HorizonSolver] = {}
+
+    def horizon(self, steps: int, with_rate: bool) -> HorizonSolver:
+        """The horizon solver of ``steps`` steps, with or without the rate term."""
+        key = (steps, with_rate)
+        if key not in self._horizon:
+            self._horizon[key] = HorizonSolver(steps, with_rate, self._given)
+        return self._horizon[key]
+
+
+def solve_once(q, A, b, cones, settings: clarabel.DefaultSettings):
+    """``min qᵀx`` s.t. ``b − A x ∈ cones`` (A dense) through a Clarabel solver set up
+    for this problem alone (models whose rows change shape from call to call).
+
+    Returns ``(solution, status, message, seconds)``: Clarabel's solution (None if it
+    raised), the planner's status name, why there is no solution ("" when
+    optimal) and the time inside Clarabel. Failures are statuses, never raises.
+    """
+    import scipy.sparse as sp  # only when a solver is set up
+
+    n = len(q)
+    t0 = time.perf_counter()
+    try:
+        solver = clarabel.DefaultSolver(
+            sp.csc_matrix((n, n)), q, sp.csc_matrix(A), b, cones, settings
+        )
+        sol = solver.solve()
+    except Exception as exn:  # reported, never raised
+        return None, "solver_error", f"Clarabel raised {exn}", time.perf_counter() - t0
+    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    message = "" if status == "optimal" else f"Clarabel status {sol.status}"
+    return sol, status, message, time.perf_counter() - t0

@@ -24,7 +24,6 @@ order_by_dim=False)``.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -33,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.camera import Camera
+from conic_planner.model.uncertainty import chi2_quantile_3
 from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_DT,
@@ -43,48 +43,12 @@ from conic_planner.validation import (
     is_numeric,
 )
 
-__all__ = ["FilterUpdate", "ThreatFilter", "chi2_quantile_3", "measurement_from_pixel"]
+__all__ = ["FilterUpdate", "ThreatFilter", "measurement_from_pixel"]
 
 _I3, _I6 = np.eye(3), np.eye(6)
 _H = np.hstack([_I3, np.zeros((3, 3))])  # the filter's measurement matrix [I 0]
 for _fixed in (_I3, _I6, _H):
     _fixed.setflags(write=False)
-
-
-def _chi2_cdf_3(x: float) -> float:
-    """The chi-square CDF with 3 degrees of freedom, in closed form."""
-    if x <= 0.0:
-        return 0.0
-    return math.erf(math.sqrt(x / 2.0)) - math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
-
-
-def chi2_quantile_3(probability: float) -> float:
-    """The ``probability`` quantile of the chi-square distribution with 3 degrees of
-    freedom (bisection on the closed-form CDF, to 10⁻¹² relative).
-
-    >>> round(chi2_quantile_3(0.95), 4)
-    7.8147
-    """
-    p = as_in_range("probability", probability, 0.0, 1.0)
-    if not 0.0 < p < 1.0:
-        raise InputError(f"probability must lie strictly between 0 and 1, got {p:g}")
-    return _chi2_quantile_3(p)
-
-
-@functools.lru_cache(maxsize=64)
-def _chi2_quantile_3(p: float) -> float:
-    """:func:`chi2_quantile_3` of a validated probability (kept: the loop asks for
-    the same confidence at every re-plan)."""
-    lo, hi = 0.0, 10.0
-    while _chi2_cdf_3(hi) < p:
-        hi *= 2.0
-    while hi - lo > 1e-12 * hi:
-        mid = 0.5 * (lo + hi)
-        if _chi2_cdf_3(mid) < p:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
 
 
 #: A covariance is symmetric when ``|aᵢⱼ − aⱼᵢ| ≤ SYM_ATOL·max|a| + SYM_RTOL·|aⱼᵢ|``
