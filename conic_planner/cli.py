@@ -343,7 +343,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
     from conic_planner.exceptions import InputError
     from conic_planner.sim import Background, SimConfig, simulate
-    from conic_planner.sim.loop import metrics_dict
+    from conic_planner.sim.metrics import metrics_dict
 
     try:
         background = None

@@ -11,7 +11,7 @@ import pytest
 
 from conic_planner import InputError
 from conic_planner.sim import LOG_COLUMNS, SimConfig, preset, simulate
-from conic_planner.sim.loop import FOCAL_PX
+from conic_planner.sim.config import FOCAL_PX
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +164,7 @@ def test_fill_threat_closes_the_hole_the_threat_carves():
     independent rendering with exact coverage); on dark background it adds no region."""
     from conic_planner import Ellipse, detect_ellipses
     from conic_planner.fixtures.synthetic import render_ellipses
-    from conic_planner.sim.loop import fill_threat
+    from conic_planner.sim.frames import fill_threat
 
     truth = Ellipse(120.3, 130.7, 40.0, 25.0, 20.0, 230.0)
     img = render_ellipses((256, 256), [truth], 20.0)

@@ -12,7 +12,8 @@ import pytest
 
 from conic_planner import InputError
 from conic_planner.sim import Faults, SimConfig, ThreatMotion, log_columns, preset, simulate
-from conic_planner.sim.loop import FOCAL_PX, separate
+from conic_planner.sim.config import FOCAL_PX
+from conic_planner.tracking.separation import separate
 
 
 def texture_behind(wall, origin, through):
@@ -206,7 +207,7 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
     """With switch_cost = 0 the team of one host flies exactly the cone policy's
     path (the assignment of one host is its cheapest cone); with the default
     damping it changes region less often (TeamPolicy.switches)."""
-    from conic_planner.sim.loop import _cone_options
+    from conic_planner.sim.config import cone_options
     from conic_planner.sim.policies import TeamPolicy
 
     # Random scenario 40 of bench_closed_loop.py, where the cone policy's plans
@@ -218,7 +219,7 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
         threat_velocity=(-2.8997276438132222, -0.9203876254493086, 1.486394526887908),
         steps=80,
     )
-    options = _cone_options(cfg)  # what the loop gives its cone policies
+    options = cone_options(cfg)  # what the loop gives its cone policies
     cone = simulate(cfg)
     switches = {}
     for switch_cost in (0.0, 0.05):

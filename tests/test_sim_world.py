@@ -187,13 +187,13 @@ def test_wall_depth_against_ray_casting():
     """wall_depth: each sampled pixel's ray, cast independently (backproject to unit
     depth, intersect Z = distance), hits the wall at that depth along the axis."""
     from conic_planner.sim import preset
-    from conic_planner.sim.loop import _camera_at
+    from conic_planner.sim.frames import camera_at
     from conic_planner.sim.render import wall_depth
 
     rng = np.random.default_rng(12)
     wall = preset("scene-b", focal_px=200.0)
     for _ in range(20):
-        cam = _camera_at(rng.normal(0, 20, 3), np.array([0.0, 0.0, 60.0]) + rng.normal(0, 15, 3))
+        cam = camera_at(rng.normal(0, 20, 3), np.array([0.0, 0.0, 60.0]) + rng.normal(0, 15, 3))
         depth = wall_depth(cam, wall, (256, 256))
         for _ in range(20):
             i, j = rng.integers(0, 256, 2)

@@ -24,7 +24,7 @@ import numpy as np
 
 from conic_planner.detection.regions import Region
 from conic_planner.exceptions import EllipseError
-from conic_planner.geometry.ellipse import Ellipse, _from_shape_values
+from conic_planner.geometry.ellipse import Ellipse, ellipse_from_shape_values
 
 __all__ = ["SHARP_EDGE_RESIDUAL", "MomentFit", "is_region_ellipse", "moment_fit"]
 
@@ -149,7 +149,7 @@ def moment_fit(reg: Region) -> MomentFit | None:
     if not (cxx > 0.0 and cxx * cyy - cxy * cxy > 1e-6 * cxx * cyy):
         return None  # singular: a line or a point
     try:
-        e = _from_shape_values(
+        e = ellipse_from_shape_values(
             m["m10"] / m["m00"], m["m01"] / m["m00"], 4.0 * cxx, 4.0 * cxy, 4.0 * cyy, 0.0
         )
     except EllipseError:

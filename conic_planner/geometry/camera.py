@@ -22,7 +22,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from conic_planner.exceptions import CameraError
+from conic_planner.exceptions import CameraError, GeometryError
 from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_FOCAL_PX,
@@ -211,8 +211,6 @@ class Camera:
             CameraError: for a ``position`` that is not three finite numbers of
                 magnitude ≤ 10⁷ m.
         """
-        from conic_planner.exceptions import GeometryError
-
         target = as_vector("target", target, 3, GeometryError, MAX_COORDINATE)
         up = as_vector("up", up, 3, GeometryError)
         if position is None:

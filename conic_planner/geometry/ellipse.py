@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from conic_planner.exceptions import EllipseError
 from conic_planner.validation import MAX_PIXEL, as_int, as_points, as_positive, as_scalar
 
-__all__ = ["Ellipse"]
+__all__ = ["Ellipse", "ellipse_from_shape_values"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,9 @@ class Ellipse:
         if abs(q - q2) > 1e-9 * (abs(p) + abs(r)):
             raise EllipseError(f"the shape matrix must be symmetric, got {S.tolist()}")
         xc, yc = c.tolist()
-        e = _from_shape_values(xc, yc, p, q, r, as_scalar("intensity", intensity, EllipseError))
+        e = ellipse_from_shape_values(
+            xc, yc, p, q, r, as_scalar("intensity", intensity, EllipseError)
+        )
         if e is None:
             raise EllipseError(f"the shape matrix must be positive definite, got {S.tolist()}")
         return e
@@ -243,7 +245,7 @@ def _image_shape(shape) -> tuple[int, int]:
     return as_int("shape H", H, 0, EllipseError), as_int("shape W", W, 0, EllipseError)
 
 
-def _from_shape_values(
+def ellipse_from_shape_values(
     xc: float, yc: float, p: float, q: float, r: float, intensity: float
 ) -> Ellipse | None:
     """:meth:`Ellipse.from_shape` on finite floats: the ellipse of centre ``(xc, yc)``

@@ -38,10 +38,24 @@ import time
 import numpy as np
 
 from conic_planner.exceptions import ModelError
-from conic_planner.geometry.cone import ConeBatch
-from conic_planner.model.costs import References, Weights
+from conic_planner.geometry.camera import Camera
+from conic_planner.geometry.cone import ConeBatch, ConeGeometry
+from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.geometry.kernels import cross_speed
+from conic_planner.model.costs import (
+    References,
+    Weights,
+    cost_term_values,
+    present_terms,
+    rate_term_present,
+    total_of,
+    weighted_total,
+)
+from conic_planner.model.options import extended_terms
+from conic_planner.model.uncertainty import robust_bound, robust_margin
 from conic_planner.planning.results import HorizonPlan, HorizonResult, select_best_of
 from conic_planner.socp.rows import extended_horizon_rows, horizon_layout, horizon_rows
+from conic_planner.socp.solvers import clarabel_settings, solve_once
 
 __all__ = ["DEFAULT_ENTRY_WEIGHT", "horizon_problem", "solve_horizon"]
 
@@ -83,9 +97,6 @@ def check_horizon_model(steps: int, with_rate: bool) -> None:
 
 
 def _unit_cones(steps):
-    from conic_planner.geometry.camera import Camera
-    from conic_planner.geometry.ellipse import Ellipse
-
     cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
     e = Ellipse(128, 128, 20, 10, 0, 255)
     return [
@@ -154,9 +165,6 @@ def horizon_problem(
             lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
             distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
         if cross or unc is not None:
-            from conic_planner.geometry.cone import ConeGeometry
-            from conic_planner.model.uncertainty import robust_bound
-
             geometry = ConeGeometry.of(c)
             margin = -(c.normal @ y) - cp.norm(c.soc_matrix @ y)  # the cone's margin [m]
         if cross:
@@ -189,9 +197,6 @@ def numpy_horizon_cost(
 ) -> float:
     """The horizon objective at ``positions`` (NumPy): the plan's reported cost,
     each step's terms by the planner's own scalar evaluation of eq. (13)."""
-    from conic_planner.geometry.kernels import cross_speed
-    from conic_planner.model.costs import cost_term_values, present_terms, total_of
-
     N = len(cones)
     speed = cross_speed(cones[0].normal, threat_velocity)
     apexes = np.array([c.apex for c in cones])
@@ -233,9 +238,6 @@ def solve_horizon(
     """Every region's horizon SOCP (see the module docstring); inputs validated by
     :meth:`Planner.plan_horizon`. ``regions[i]`` holds region i's cones of steps
     1 … N, or ``(status, message)`` for a region without a plan."""
-    from conic_planner.geometry.kernels import cross_speed
-    from conic_planner.model.costs import rate_term_present
-
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
     plans = []
     speed = with_rate = None
@@ -379,12 +381,6 @@ def _solve_extended_horizon(
     region, since the rows depend on the options and the cones); the cost
     re-evaluated in NumPy. The cvxpy form is checked DCP once per
     structure."""
-    from conic_planner.geometry.cone import ConeGeometry
-    from conic_planner.model.costs import weighted_total
-    from conic_planner.model.options import extended_terms
-    from conic_planner.model.uncertainty import robust_margin
-    from conic_planner.socp.solvers import clarabel_settings, solve_once
-
     weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
     common = dict(cones=cones, dt=dt, threat=threat, threat_velocity=velocity, host=host)
     built = extended_horizon_rows(

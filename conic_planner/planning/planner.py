@@ -26,7 +26,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import CameraError, GeometryError, InputError, WeightsError
 from conic_planner.geometry.camera import Camera
-from conic_planner.geometry.cone import ConeBatch, EllipticCone, check_between, check_ellipses
+from conic_planner.geometry.cone import (
+    ConeBatch,
+    ConeGeometry,
+    EllipticCone,
+    check_between,
+    check_ellipses,
+)
 from conic_planner.geometry.ellipse import Ellipse
 from conic_planner.geometry.kernels import axis_parameter, cross_speed, soc_margin
 from conic_planner.geometry.regions import region_batches, region_ranges
@@ -41,8 +47,10 @@ from conic_planner.model.costs import (
     weighted_total,
 )
 from conic_planner.model.flight import FlightCost
-from conic_planner.model.options import ROBUSTNESS, ExtendedOptions
-from conic_planner.model.uncertainty import ApexUncertainty
+from conic_planner.model.options import ROBUSTNESS, ExtendedOptions, extended_terms
+from conic_planner.model.uncertainty import ApexUncertainty, robust_margin, robust_margin_of
+from conic_planner.planning.extended import solve_extended
+from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
 from conic_planner.planning.results import ConePlan, PlanResult, select_best
 from conic_planner.socp.rows import cone_problem_data
 from conic_planner.socp.solvers import SolveOutcome, SolverSet
@@ -241,8 +249,6 @@ class Planner:
         if options.default:
             terms = cost_terms(X, cone, host, threat, threat_velocity, self.refs)
         else:
-            from conic_planner.model.options import extended_terms
-
             X = as_vector("X", X, 3, InputError, MAX_COORDINATE)
             host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
             threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
@@ -384,8 +390,6 @@ class Planner:
         Returns:
             A :class:`~conic_planner.planning.horizon.HorizonResult`; failures are statuses.
         """
-        from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
-
         t_start = time.perf_counter()
         options = self._options(threat_covariance, confidence)
         if background_ranges is not None and background_range is not None:
@@ -478,8 +482,6 @@ class Planner:
         _, terms = self.evaluate(X, cone, host, threat, threat_velocity)
         robust = None
         if options.uncertainty is not None:
-            from conic_planner.model.uncertainty import robust_margin
-
             robust = robust_margin(X, cone, options.uncertainty)
         method = method or ("axis" if inside else "socp")
         margin = float(cone.margin(X))
@@ -544,11 +546,6 @@ class Planner:
         """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
         the same stand-off and robust condition) for a host already inside (the
         robust set's inside, with an uncertain apex)."""
-        from conic_planner.geometry.cone import ConeGeometry
-        from conic_planner.model.options import extended_terms
-        from conic_planner.model.uncertainty import robust_margin_of
-        from conic_planner.planning.extended import solve_extended
-
         t0 = time.perf_counter()
         unc = options.uncertainty
         geometry = ConeGeometry.of(cone)

@@ -6,16 +6,10 @@ seeded motion models (evasive included), the camera's rendered view, the policie
 ``conic_planner.sim`` is not imported by ``import conic_planner``.
 """
 
+from conic_planner.sim.config import SimConfig
 from conic_planner.sim.faults import Faults
-from conic_planner.sim.loop import (
-    LOG_COLUMNS,
-    Loop,
-    Metrics,
-    SimConfig,
-    SimResult,
-    log_columns,
-    simulate,
-)
+from conic_planner.sim.loop import Loop, simulate
+from conic_planner.sim.metrics import LOG_COLUMNS, Metrics, SimResult, log_columns
 from conic_planner.sim.policies import (
     ANCHORS,
     ConePolicy,

@@ -35,7 +35,8 @@ import numpy as np
 from gymnasium import spaces
 
 from conic_planner.exceptions import InputError
-from conic_planner.sim.loop import IMAGE_SIZE, Loop, SimConfig
+from conic_planner.sim.config import IMAGE_SIZE, SimConfig
+from conic_planner.sim.loop import Loop
 from conic_planner.sim.policies import HoverPolicy
 from conic_planner.validation import as_in_range
 

@@ -15,7 +15,12 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from conic_planner.exceptions import InputError
+from conic_planner.fixtures import paper
+from conic_planner.planning.planner import Planner
 from conic_planner.planning.results import ConePlan
+from conic_planner.tracking.control import TrackingMPC
+from conic_planner.validation import as_choice, as_in_range, as_int
 
 __all__ = [
     "ANCHORS",
@@ -132,8 +137,6 @@ class _Tracker:
     """Shared by the policies that track a reference with :class:`TrackingMPC`."""
 
     def __init__(self, max_speed: float, max_accel: float, dt: float, horizon: int = 20):
-        from conic_planner.tracking.control import TrackingMPC
-
         self.mpc = TrackingMPC(dt, horizon, max_speed, max_accel)
         self.horizon = horizon
 
@@ -234,8 +237,6 @@ class ConePolicy(_Tracker):
         region_ranges: bool = False,
         anchor: str = "estimate",
     ):
-        from conic_planner.validation import as_choice
-
         super().__init__(max_speed, max_accel, dt)
         self.anchor = as_choice("anchor", anchor, ANCHORS)
         self.confidence = confidence
@@ -246,8 +247,6 @@ class ConePolicy(_Tracker):
         self.horizon_steps = horizon_steps
         self.min_standoff = min_standoff
         self.max_speed = max_speed
-        from conic_planner.fixtures import paper
-        from conic_planner.planning.planner import Planner
 
         # Built here, not in the loop: the first Planner of a process imports cvxpy
         # and checks its models. The camera and λ are passed per call.
@@ -372,8 +371,6 @@ class TeamPolicy:
     UNPLANNED = 1e6
 
     def __init__(self, hosts, max_speed, max_accel, dt, switch_cost: float = 0.05, **options):
-        from conic_planner.validation import as_in_range, as_int
-
         n = as_int("hosts", hosts, 1)
         self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1e3)
         self.members = [ConePolicy(max_speed, max_accel, dt, **options) for _ in range(n)]
@@ -461,8 +458,6 @@ class TeamPolicy:
 def make_policy(name: str, max_speed: float, max_accel: float, dt: float, **options) -> Policy:
     """A policy by name: ``hover``, ``follow``, ``cone`` or ``cone-horizon`` (one
     host's; ``team`` is :class:`TeamPolicy`, for all hosts at once)."""
-    from conic_planner.exceptions import InputError
-
     if name == "hover":
         return HoverPolicy()
     if name == "follow":

@@ -14,7 +14,8 @@ from collections.abc import Iterable
 from dataclasses import asdict, replace
 
 from conic_planner.exceptions import InputError
-from conic_planner.sim.loop import SimConfig, simulate
+from conic_planner.sim.config import SimConfig
+from conic_planner.sim.loop import simulate
 
 __all__ = ["expand", "run_one", "sweep"]
 

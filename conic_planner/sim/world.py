@@ -16,9 +16,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
+from conic_planner.fixtures import paper
 from conic_planner.validation import (
     MAX_COORDINATE,
     as_in_range,
+    as_int,
     as_positive,
     as_scalar,
     as_vector,
@@ -140,8 +142,6 @@ def _paper_scene(name: str, distance: float, focal_px: float) -> Background:
     """Scene A, B or C on the wall, sized so that a camera of focal length
     ``focal_px`` [pixels] and principal point (127.5, 127.5) at the origin looking
     along +Z sees Fig. 5 (for the paper's camera, Table 2, focal_px = 50)."""
-    from conic_planner.fixtures import paper
-
     image = paper.scene_image(name)
     s = distance / focal_px  # metres per pixel at depth λ
     return Background.from_image(image, 256 * s, (0.0, 0.0), distance)
@@ -219,8 +219,6 @@ def preset(
 
 
 def _seed(seed) -> int:
-    from conic_planner.validation import as_int
-
     return as_int("seed", seed, 0)
 
 

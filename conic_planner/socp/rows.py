@@ -11,15 +11,14 @@ scene. The variables and rows of each model are listed where it is built.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import clarabel
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from conic_planner.geometry.cone import ConeBatch
-    from conic_planner.model.costs import References, Weights
+from conic_planner.geometry.cone import ConeBatch, ConeGeometry
+from conic_planner.model.costs import References, Weights, rate_term_present
+from conic_planner.model.uncertainty import robust_bound
 
 __all__ = [
     "CONE_LAYOUTS",
@@ -260,12 +259,6 @@ def extended_horizon_rows(
     ``‖H_k(Y_k − A_k)‖``, the rate's r_k and ρ_k, the robust condition's
     reciprocal ψ_k ≥ 1/(t_k − ε_k). A message instead, when a step's confidence
     ellipsoid reaches the background plane (ε_k ≥ 1: no cone holds every apex)."""
-    import clarabel
-
-    from conic_planner.geometry.cone import ConeGeometry
-    from conic_planner.model.costs import rate_term_present
-    from conic_planner.model.uncertainty import robust_bound
-    from conic_planner.socp.solvers import ConeRows
 
     N = len(cones)
     n_vec = cones[0].normal

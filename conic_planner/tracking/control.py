@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
+from conic_planner.socp.solvers import CLARABEL_STATUS, clarabel_settings
 from conic_planner.validation import (
     MAX_COORDINATE,
     as_bool,
@@ -524,8 +525,6 @@ class TrackingMPC:
         in its nonnegative cone. Failures are statuses."""
         import clarabel
         import scipy.sparse as sp
-
-        from conic_planner.socp.solvers import CLARABEL_STATUS, clarabel_settings
 
         n_eq = 6 * self.horizon
         upper, lower = np.isfinite(hi[n_eq:]), np.isfinite(lo[n_eq:])

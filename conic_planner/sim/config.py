@@ -1,0 +1,185 @@
+"""A closed-loop run's configuration: :class:`SimConfig`, validated once into the
+typed values the loop uses, and the simulated camera it flies."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from conic_planner.exceptions import InputError
+from conic_planner.model.costs import Weights
+from conic_planner.model.flight import FlightCost
+from conic_planner.model.options import ROBUSTNESS
+from conic_planner.sim.faults import Faults
+from conic_planner.sim.policies import ANCHORS
+from conic_planner.sim.world import MOTIONS, Background, preset
+from conic_planner.validation import (
+    as_bool,
+    as_choice,
+    as_in_range,
+    as_int,
+    as_positive,
+    as_vector,
+)
+
+__all__ = ["FOCAL_PX", "IMAGE_SIZE", "POLICIES", "SimConfig", "cone_options"]
+
+
+#: The simulated camera's focal length in pixels and image size: a 256² frame
+#: with a 65° field of view. The presets are sized to it.
+FOCAL_PX = 200.0
+
+
+IMAGE_SIZE = (256, 256)
+
+
+#: The policies a :class:`SimConfig` names.
+POLICIES = ("hover", "follow", "cone", "cone-horizon", "team")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """One closed-loop run.
+
+    Attributes:
+        scenario: A preset wall (:data:`~conic_planner.sim.PRESETS`), or None with
+            ``background`` given.
+        background: A :class:`Background`, or None for the preset.
+        host: The host's start [m]; threat, threat_velocity: the threat's [m, m/s].
+        threat_radius: The black sphere's radius [m].
+        motion: ``constant``, ``random`` or ``weave``.
+        max_speed, max_accel: The host's per-axis limits [m/s, m/s²].
+        dt: The step [s]; steps: how many.
+        seed: Seeds the world (random presets, motion, noise).
+        policy: ``hover``, ``follow``, ``cone`` or ``cone-horizon``.
+        weights: w1..w4 of eq. (8) for the cone policies.
+        noise: Gaussian sensor noise [gray levels].
+        replan_every: Re-plan every this many steps (the MPC runs every step).
+        threshold: The detection threshold, and the "good background" level.
+        min_standoff: σ [m] of the planner.
+        robustness: The cone policies' robustness term, ``"axial"`` (eq. (10)) or
+            ``"cross_section"`` (:mod:`conic_planner.planning.extended`).
+        flight_cost: ``(lateral, climb, descend)`` of the cone policies' proximity
+            term (world −Y up), or None for eq. (9).
+        robust_cones: Whether the cone policies plan cones robust to the filter's
+            predicted covariance of X̂t (``threat_covariance`` of
+            :meth:`~conic_planner.Planner.plan`), at ``confidence``; default True.
+            False flies the paper's nominal cones, whose optimum lies on the
+            cone's surface (proximity pulls to the nearest point), where the
+            filter's lag, λ and the wall's tilt leave the threat just off its
+            region (README, "Closed loop").
+        mask_threat: Whether detection sees the frame with the threat's disc filled
+            from its surroundings (:func:`fill_threat`), so that the threat does
+            not carve a hole in the region behind it. The metrics always use the
+            frame as rendered.
+        hosts: How many hosts fly (each with its camera, detection, filter,
+            planner and MPC), 1 to 8. Host i starts at
+            ``host + (i − (N−1)/2)·2·separation`` along world X.
+        separation: The distance [m] the hosts keep from each other (a control
+            barrier filter on their accelerations, :func:`separate`).
+        region_ranges: Whether the cone policies give each region its own λ_i: the
+            median, inside its ellipse, of the depth image the loop renders beside
+            the frame (``background_ranges`` of :meth:`Planner.plan`).
+        anchor: What the cone policies' MPC tracks between re-plans (``cone`` and
+            ``cone-horizon``): ``"estimate"`` (default) holds each plan's background
+            point behind the filter's latest estimate of the threat, every step;
+            ``"plan"`` follows the plan's reference as planned
+            (:class:`~conic_planner.sim.ConePolicy`).
+        faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
+            of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
+            None for none.
+
+    ``policy`` may also be ``team`` (:class:`~conic_planner.sim.policies.TeamPolicy`:
+    the hosts share out the bright regions) and ``motion`` ``evasive``.
+    """
+
+    scenario: str | None = "scene-b"
+    background: Background | None = field(default=None, repr=False)
+    host: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    threat: tuple[float, float, float] = (0.0, 0.0, 50.0)
+    threat_velocity: tuple[float, float, float] = (0.0, -2.0, 1.0)
+    threat_radius: float = 1.5
+    motion: str = "constant"
+    max_speed: float = 8.0
+    max_accel: float = 4.0
+    dt: float = 0.1
+    steps: int = 300
+    seed: int = 0
+    policy: str = "cone"
+    weights: tuple[float, float, float, float] = (0.25, 0.25, 0.25, 0.25)
+    noise: float = 4.0
+    replan_every: int = 5
+    threshold: float = 128.0
+    min_standoff: float = 5.0
+    robustness: str = "axial"
+    flight_cost: tuple[float, float, float] | None = None
+    robust_cones: bool = True
+    confidence: float = 0.95
+    mask_threat: bool = True
+    hosts: int = 1
+    separation: float = 10.0
+    faults: object = None
+    region_ranges: bool = False
+    anchor: str = "estimate"
+
+    def validated(self) -> SimConfig:
+        """The config with every field checked (an :class:`InputError` names the
+        field that is wrong)."""
+        if self.background is None and self.scenario is None:
+            raise InputError("config: give a scenario (a preset name) or a background")
+        if self.background is not None and not isinstance(self.background, Background):
+            raise InputError("config.background must be a conic_planner.sim.Background")
+        if self.motion not in MOTIONS:
+            raise InputError(f"config.motion must be one of {MOTIONS}, got {self.motion!r}")
+        if self.policy not in POLICIES:
+            raise InputError(f"config.policy must be one of {POLICIES}, got {self.policy!r}")
+        for name in ("host", "threat", "threat_velocity"):
+            as_vector(f"config.{name}", getattr(self, name), 3)
+        for name in ("threat_radius", "max_speed", "max_accel", "dt"):
+            as_positive(f"config.{name}", getattr(self, name))
+        as_int("config.steps", self.steps, 1)
+        as_int("config.seed", self.seed, 0)
+        as_int("config.replan_every", self.replan_every, 1)
+        as_in_range("config.noise", self.noise, 0.0, 255.0)
+        as_in_range("config.threshold", self.threshold, 0.0, 255.0)
+        as_in_range("config.min_standoff", self.min_standoff, 0.0, 1e6)
+
+        Weights.coerce(self.weights)
+        if self.robustness not in ROBUSTNESS:
+            raise InputError(
+                f"config.robustness must be one of {ROBUSTNESS}, got {self.robustness!r}"
+            )
+        FlightCost.coerce(self.flight_cost)
+        as_bool("config.robust_cones", self.robust_cones)
+        as_bool("config.mask_threat", self.mask_threat)
+        as_bool("config.region_ranges", self.region_ranges)
+
+        as_choice("config.anchor", self.anchor, ANCHORS)
+        as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
+        n = as_int("config.hosts", self.hosts, 1)
+        if n > 8:
+            raise InputError(f"config.hosts must be at most 8, got {n}")
+        as_in_range("config.separation", self.separation, 0.0, 1e4, InputError, " m")
+
+        Faults.coerce(self.faults)
+        return self
+
+    def wall(self) -> Background:
+        """The wall of this run."""
+        if self.background is not None:
+            return self.background
+        return preset(self.scenario, self.seed, focal_px=FOCAL_PX)
+
+
+def cone_options(cfg: SimConfig) -> dict:
+    """The :class:`~conic_planner.sim.policies.ConePolicy` options of ``cfg`` (its
+    cone and team policies' members)."""
+    return {
+        "weights": cfg.weights,
+        "replan_every": cfg.replan_every,
+        "min_standoff": cfg.min_standoff,
+        "robustness": cfg.robustness,
+        "flight_cost": cfg.flight_cost,
+        "confidence": cfg.confidence if cfg.robust_cones else None,
+        "region_ranges": cfg.region_ranges,
+        "anchor": cfg.anchor,
+    }
