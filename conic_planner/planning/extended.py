@@ -45,6 +45,7 @@ model as a cvxpy problem (checked DCP) to print or solve.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import clarabel
 import numpy as np
@@ -52,9 +53,12 @@ from numpy.typing import NDArray
 
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.cone import ConeGeometry, EllipticCone
-from conic_planner.model.costs import References, Weights
-from conic_planner.model.options import EQ9, ExtendedOptions
-from conic_planner.model.uncertainty import ROBUST_SAFETY, robust_bound
+from conic_planner.geometry.kernels import cross_speed
+from conic_planner.model.costs import References, Weights, rate_term_present, weighted_total
+from conic_planner.model.options import EQ9, ExtendedOptions, extended_terms
+from conic_planner.model.uncertainty import ROBUST_SAFETY, robust_bound, robust_margin_of
+from conic_planner.planning.plans import into_cone, make_plan
+from conic_planner.planning.results import ConePlan
 from conic_planner.socp.solvers import (
     CLARABEL_STATUS,
     ConeRows,
@@ -63,7 +67,7 @@ from conic_planner.socp.solvers import (
     outcome_of,
 )
 
-__all__ = ["solve_extended"]
+__all__ = ["plan_extended_cone", "solve_extended"]
 
 
 def solve_extended(
@@ -261,3 +265,68 @@ def solve_extended(
             + (" (≥ 1: the robust set is empty)" if R >= 1.0 else "")
         )
     return outcome_of(sol, time.perf_counter() - t0, a, L, scale, offset, infeasible)
+
+
+def plan_extended_cone(
+    planner, cone, host, threat, velocity, options, inside=None, index=0
+) -> ConePlan:
+    """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
+    the same stand-off and robust condition) for a host already inside (the
+    robust set's inside, with an uncertain apex)."""
+    t0 = time.perf_counter()
+    unc = options.uncertainty
+    geometry = ConeGeometry.of(cone)
+    transverse = cross_speed(cone.normal, velocity)
+    with_rate = rate_term_present(planner.weights, transverse)
+    robust_at = robust_margin_of(cone, unc, geometry) if unc is not None else None
+    if inside is None:
+        inside = float(cone.margin(host)) >= 0.0
+        if inside and robust_at is not None:
+            inside = robust_at(host) >= 0.0
+    settings = planner.solvers.settings
+    outcome = solve_extended(
+        cone,
+        host,
+        threat,
+        transverse,
+        planner.weights,
+        planner.refs,
+        planner.min_standoff,
+        options,
+        with_rate,
+        settings,
+        on_axis=inside,
+        geometry=geometry,
+        solvers=planner.solvers.rows,
+    )
+    outcome = into_cone(outcome, cone, planner.min_standoff)
+    terms = cost = margin = robust = X = None
+    if outcome.X is not None:
+        terms = extended_terms(
+            outcome.X, cone, host, threat, transverse, planner.refs, options, geometry
+        )
+        cost = weighted_total(planner.weights, terms)
+        margin = float(cone.margin(outcome.X))
+        X = tuple(outcome.X.tolist())
+        if robust_at is not None:
+            robust = robust_at(outcome.X)
+            if robust < -float(cone.margin_tolerance(outcome.X)):
+                message = f"Clarabel's point misses the robust condition by {-robust:.2g} m"
+                outcome = replace(outcome, status="inaccurate", X=None, message=message)
+                X = None
+    share = time.perf_counter() - t0 - outcome.clarabel_time
+    return make_plan(
+        index,
+        cone,
+        X,
+        terms,
+        cost,
+        margin,
+        inside,
+        "axis" if inside else "socp",
+        outcome,
+        share,
+        threat,
+        velocity,
+        robust_margin=robust,
+    )

@@ -16,7 +16,6 @@ compiled depends on them, so a loop keeps one Planner.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -28,19 +27,16 @@ from conic_planner.exceptions import CameraError, GeometryError, InputError, Wei
 from conic_planner.geometry.camera import Camera
 from conic_planner.geometry.cone import (
     ConeBatch,
-    ConeGeometry,
     EllipticCone,
     check_between,
     check_ellipses,
 )
 from conic_planner.geometry.ellipse import Ellipse
-from conic_planner.geometry.kernels import axis_parameter, cross_speed, soc_margin
 from conic_planner.geometry.regions import region_batches, region_ranges
 from conic_planner.model.costs import (
     CostTerms,
     References,
     Weights,
-    cost_term_values,
     cost_terms,
     rate_term_present,
     transverse_speed,
@@ -48,11 +44,12 @@ from conic_planner.model.costs import (
 )
 from conic_planner.model.flight import FlightCost
 from conic_planner.model.options import ROBUSTNESS, ExtendedOptions, extended_terms
-from conic_planner.model.uncertainty import ApexUncertainty, robust_margin, robust_margin_of
-from conic_planner.planning.extended import solve_extended
+from conic_planner.model.uncertainty import ApexUncertainty, robust_margin
+from conic_planner.planning.batch import plan_batch
+from conic_planner.planning.extended import plan_extended_cone
 from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
+from conic_planner.planning.plans import make_plan
 from conic_planner.planning.results import ConePlan, PlanResult, select_best
-from conic_planner.socp.rows import cone_problem_data
 from conic_planner.socp.solvers import SolveOutcome, SolverSet
 from conic_planner.validation import (
     MAX_COORDINATE,
@@ -316,7 +313,7 @@ class Planner:
             threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
             batch = ConeBatch.build(cam, ellipses, lam, apex, PREDICTED)
             if options.default:
-                plans = self._plan_batch(batch, host, threat, velocity, t_start)
+                plans = plan_batch(self, batch, host, threat, velocity, t_start)
             else:
                 plans = self._plan_extended(batch.cones, host, threat, velocity, options)
         else:
@@ -449,7 +446,7 @@ class Planner:
         if not options.default:
             threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
             velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
-            return self._extended_cone(cone, host, threat, velocity, options, True, index)
+            return plan_extended_cone(self, cone, host, threat, velocity, options, True, index)
         X = cone.nearest_axis_point(host, self.min_standoff)
         return self.finish(index, cone, X, host, threat, threat_velocity, inside=True)
 
@@ -488,7 +485,7 @@ class Planner:
         cost = weighted_total(self.weights, terms)
         threat = as_vector("threat", threat, 3, InputError, MAX_COORDINATE)
         velocity = as_vector("threat_velocity", threat_velocity, 3, InputError, MAX_SPEED)
-        plan = _make_plan(
+        plan = make_plan(
             index,
             cone,
             tuple(X.tolist()),
@@ -526,7 +523,7 @@ class Planner:
                 continue
             (batch,) = region
             if options.default:
-                (plan,) = self._plan_batch(batch, host, threat, velocity, time.perf_counter())
+                (plan,) = plan_batch(self, batch, host, threat, velocity, time.perf_counter())
             else:
                 (plan,) = self._plan_extended(batch.cones, host, threat, velocity, options)
             plans.append(replace(plan, index=i))
@@ -536,108 +533,9 @@ class Planner:
         """Every cone's plan under options beyond the paper's model
         (:mod:`conic_planner.planning.extended`)."""
         return tuple(
-            self._extended_cone(cone, host, threat, velocity, options, index=i)
+            plan_extended_cone(self, cone, host, threat, velocity, options, index=i)
             for i, cone in enumerate(cones)
         )
-
-    def _extended_cone(
-        self, cone, host, threat, velocity, options, inside=None, index=0
-    ) -> ConePlan:
-        """One cone's plan under ``options``: an SOCP, or §III.E's axis rule (held to
-        the same stand-off and robust condition) for a host already inside (the
-        robust set's inside, with an uncertain apex)."""
-        t0 = time.perf_counter()
-        unc = options.uncertainty
-        geometry = ConeGeometry.of(cone)
-        transverse = cross_speed(cone.normal, velocity)
-        with_rate = rate_term_present(self.weights, transverse)
-        robust_at = robust_margin_of(cone, unc, geometry) if unc is not None else None
-        if inside is None:
-            inside = float(cone.margin(host)) >= 0.0
-            if inside and robust_at is not None:
-                inside = robust_at(host) >= 0.0
-        settings = self.solvers.settings
-        outcome = solve_extended(
-            cone,
-            host,
-            threat,
-            transverse,
-            self.weights,
-            self.refs,
-            self.min_standoff,
-            options,
-            with_rate,
-            settings,
-            on_axis=inside,
-            geometry=geometry,
-            solvers=self.solvers.rows,
-        )
-        outcome = _into_cone(outcome, cone, self.min_standoff)
-        terms = cost = margin = robust = X = None
-        if outcome.X is not None:
-            terms = extended_terms(
-                outcome.X, cone, host, threat, transverse, self.refs, options, geometry
-            )
-            cost = weighted_total(self.weights, terms)
-            margin = float(cone.margin(outcome.X))
-            X = tuple(outcome.X.tolist())
-            if robust_at is not None:
-                robust = robust_at(outcome.X)
-                if robust < -float(cone.margin_tolerance(outcome.X)):
-                    message = f"Clarabel's point misses the robust condition by {-robust:.2g} m"
-                    outcome = replace(outcome, status="inaccurate", X=None, message=message)
-                    X = None
-        share = time.perf_counter() - t0 - outcome.clarabel_time
-        return _make_plan(
-            index,
-            cone,
-            X,
-            terms,
-            cost,
-            margin,
-            inside,
-            "axis" if inside else "socp",
-            outcome,
-            share,
-            threat,
-            velocity,
-            robust_margin=robust,
-        )
-
-    def _solve_cone(
-        self, solver, batch, i, host_t, threat_t, transverse, with_rate
-    ) -> SolveOutcome:
-        """Cone ``i``'s SOCP through Clarabel (see :mod:`conic_planner.socp.solvers`).
-
-        Lengths are scaled by ``L = ‖Xh − X̂t‖``. A host far from a cone whose
-        optimum lies near its apex leaves that optimum at ``‖Y‖ ≪ 1``, where
-        Clarabel's tolerance of 10⁻⁸ in Y is coarse in metres: when the point then
-        misses its cone by more than :func:`_into_cone` repairs, the cone is
-        solved once more with L the optimum's own distance from the apex.
-        """
-
-        def solve(solver, length=None):
-            q, A, b, L, scale, offset = cone_problem_data(
-                batch,
-                i,
-                host_t,
-                threat_t,
-                transverse,
-                self.weights,
-                self.refs,
-                self.min_standoff,
-                with_rate,
-                length,
-            )
-            return solver.solve(q, A, b, batch.apex, L, scale, offset)
-
-        first = solve(solver)
-        outcome = _into_cone(first, batch.cones[i], self.min_standoff)
-        if outcome.status == "inaccurate" and first.X is not None:
-            length = float(np.linalg.norm(first.X - batch.cones[i].apex))
-            again = _into_cone(solve(solver, length), batch.cones[i], self.min_standoff)
-            outcome = replace(again, clarabel_time=again.clarabel_time + first.clarabel_time)
-        return outcome
 
     def _frame(self, camera, background_range) -> tuple[Camera, float]:
         cam = self.camera if camera is None else _check_camera(camera)
@@ -655,200 +553,6 @@ class Planner:
             )
         check_between(cam, threat, lam, "threat")
         return threat, velocity, dt, threat + dt * velocity
-
-    def _plan_batch(self, batch, host, threat, velocity, t_start) -> tuple[ConePlan, ...]:
-        """Every cone's plan: §III.E for the cones that hold the host, one SOCP for
-        each of the others; then each position's cost and cone margin.
-
-        Scalar arithmetic throughout (3-vectors and 2x3 matrices): NumPy's
-        per-call cost would exceed the work."""
-        k = len(batch)
-        if k == 0:
-            return ()
-        apex, n, D = batch.apex, batch.normal, batch.plane_distance
-        a0, a1, a2 = apex
-        n0, n1, n2 = n
-        sigma, lam, refs = self.min_standoff, batch.background_range, self.refs
-        host_t, threat_t = tuple(host.tolist()), tuple(threat.tolist())
-        transverse = cross_speed(n, velocity)  # ‖vt‖ sin φ, eq. (11)
-        with_rate = rate_term_present(self.weights, transverse)
-        solver = self.solvers.cone[with_rate]
-        yh = (host_t[0] - a0, host_t[1] - a1, host_t[2] - a2)
-        v_standoff = -sigma / D
-        found = []
-        for i in range(k):
-            H = batch.soc_rows[i]
-            inside = soc_margin(H, n, yh) >= 0.0
-            outcome = None
-            if inside:
-                # §III.E: the nearest axis point, v ≤ −σ/D (the stand-off).
-                d0, d1, d2 = batch.axes[i]
-                v = axis_parameter(batch.axes[i], yh, v_standoff)
-                X = (a0 + v * d0, a1 + v * d1, a2 + v * d2)
-            else:
-                outcome = self._solve_cone(
-                    solver, batch, i, host_t, threat_t, transverse, with_rate
-                )
-                X = None if outcome.X is None else tuple(outcome.X.tolist())
-            found.append((i, inside, X, outcome))
-        share = (time.perf_counter() - t_start) / k
-        plans = []
-        for i, inside, X, outcome in found:
-            cone = batch.cones[i]
-            terms = cost = margin = None
-            if X is not None:
-                Y = (X[0] - a0, X[1] - a1, X[2] - a2)
-                terms = cost_term_values(
-                    X,
-                    host_t,
-                    threat_t,
-                    (n0 * Y[0] + n1 * Y[1] + n2 * Y[2]) / D,
-                    batch.equivalent_radii[i],
-                    batch.intensities[i],
-                    lam,
-                    transverse,
-                    refs,
-                )
-                cost = weighted_total(self.weights, terms)
-                margin = soc_margin(batch.soc_rows[i], n, Y)
-            method = "axis" if inside else "socp"
-            plans.append(
-                _make_plan(
-                    i,
-                    cone,
-                    X,
-                    terms,
-                    cost,
-                    margin,
-                    inside,
-                    method,
-                    outcome,
-                    share,
-                    threat,
-                    velocity,
-                )
-            )
-        return tuple(plans)
-
-
-def _into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) -> SolveOutcome:
-    """The solver's point, moved onto its cone and its stand-off when it lies just
-    outside them.
-
-    Clarabel meets its constraints to a relative tolerance (10⁻⁸ in scaled
-    variables), so an optimum on the cone's surface or on the stand-off plane can
-    miss it by that much times ``‖H‖``: millimetres on a narrow cone a kilometre
-    away. With ``X = X̂t + v (p0 + M u − X̂t)`` (eq. (7)) a miss of the cone is
-    ``‖u‖ = 1 + κ``; the point is moved to ``u/‖u‖`` at the same v, which keeps
-    ``nᵀ(X − X̂t)`` (``nᵀM = 0``). A miss of the stand-off is then mended by
-    scaling ``X − X̂t`` about the apex (the cone is a cone, so it stays inside).
-    Both moves are made only when they are below 10⁻⁶ of the distance to the apex;
-    a larger miss is reported as ``"inaccurate"``.
-    """
-    if outcome.X is None:
-        return outcome
-    a = cone.apex.tolist()
-    Y = [x - c for x, c in zip(outcome.X.tolist(), a, strict=True)]
-    n = cone.normal.tolist()
-    H = cone.soc_matrix.ravel().tolist()
-    nY = n[0] * Y[0] + n[1] * Y[1] + n[2] * Y[2]
-    w0 = H[0] * Y[0] + H[1] * Y[1] + H[2] * Y[2]
-    w1 = H[3] * Y[0] + H[4] * Y[1] + H[5] * Y[2]
-    wn = math.sqrt(w0 * w0 + w1 * w1)
-    if -nY - wn >= 0.0 and -nY >= min_standoff:
-        return outcome  # the usual case: in its cone and past the stand-off
-    if nY >= 0.0:
-        return _inaccurate(outcome, "Clarabel's point lies on the far side of the apex")
-    if -nY - wn < 0.0:
-        u_norm = wn / -nY  # ‖u‖, from H Y = D v u and nᵀY = D v
-        if u_norm - 1.0 > 1e-6:
-            return _inaccurate(
-                outcome, f"Clarabel's point lies outside its cone by ‖u‖ − 1 = {u_norm - 1:.2g}"
-            )
-        D = cone.plane_distance
-        v = nY / D
-        keep = (1.0 - 1e-12) / u_norm
-        du0, du1 = w0 / (D * v) * (1.0 - keep), w1 / (D * v) * (1.0 - keep)
-        M = cone.directrix.tolist()
-        Y = [Y[r] - v * (M[r][0] * du0 + M[r][1] * du1) for r in range(3)]
-    if -nY < min_standoff:
-        stretch = min_standoff / -nY
-        if stretch - 1.0 > 1e-6:
-            return _inaccurate(
-                outcome, f"Clarabel's point misses the stand-off by {stretch - 1:.2g}"
-            )
-        Y = [y * stretch * (1.0 + 1e-12) for y in Y]
-    return replace(outcome, X=np.array([a[0] + Y[0], a[1] + Y[1], a[2] + Y[2]]))
-
-
-def _inaccurate(outcome: SolveOutcome, message: str) -> SolveOutcome:
-    return replace(outcome, status="inaccurate", X=None, message=message)
-
-
-def _make_plan(
-    index,
-    cone,
-    X,
-    terms,
-    cost,
-    margin,
-    inside,
-    method,
-    outcome,
-    share,
-    threat,
-    velocity,
-    robust_margin=None,
-) -> ConePlan:
-    """A :class:`ConePlan` from a position (or None), its terms, cost and margin (and
-    its robust margin, under a threat covariance)."""
-    solved = {"threat": threat, "threat_velocity": velocity}
-    if robust_margin is not None:
-        solved["robust_margin"] = robust_margin
-    if outcome is not None:
-        solved |= {
-            "clarabel_time": outcome.clarabel_time,
-            "iterations": outcome.iterations,
-            "duality_gap": outcome.duality_gap,
-            "primal_residual": outcome.primal_residual,
-            "dual_residual": outcome.dual_residual,
-        }
-    wall = share + (outcome.clarabel_time if outcome is not None else 0.0)
-    if X is None:
-        status = outcome.status if outcome is not None else "solver_error"
-        if status == "unbounded":
-            message = (
-                "the cost is unbounded below on this cone: the robustness pull (w2) "
-                "outweighs proximity (w1) and rate (w3) along the cone; raise w1 or w3"
-            )
-        else:
-            message = f"no plan for this cone: {outcome.message if outcome else status}"
-        return ConePlan(index, status, cone, method, wall, inside=inside, message=message, **solved)
-    if not math.isfinite(cost):
-        if inside:
-            status = "outside_rate_domain"
-            message = (
-                "the host is inside this cone but its axis point is ‖X − Xt‖ ≥ λ from "
-                "the threat, outside the rate term's domain (eq. (11))"
-            )
-        else:
-            status, message = "numerical_error", "the cost is not finite at the solver's point"
-        return ConePlan(index, status, cone, method, wall, inside=inside, message=message, **solved)
-    X = np.array(X, dtype=float)
-    X.setflags(write=False)
-    return ConePlan(
-        index=index,
-        status="optimal",
-        cone=cone,
-        method=method,
-        wall_time=wall,
-        cost=cost,
-        position=X,
-        terms=CostTerms(*terms),
-        inside=inside,
-        cone_margin=margin,
-        **solved,
-    )
 
 
 def _host(camera: Camera, host) -> NDArray[np.float64]:
