@@ -31,6 +31,10 @@ MIN_RANGE, MAX_RANGE = 1e-3, 1e7
 #: skew magnitude [pixels].
 MIN_FOCAL_PX, MAX_FOCAL_PX = 1e-2, 1e8
 MAX_PIXEL = 1e8
+#: Smallest accepted ellipse semi-axis [pixels]: a thousandth of a pixel, far below
+#: any region a detector reports. Thinner cones are numerically lines: on random
+#: poses Clarabel solves every cone down to 10⁻⁴ px and fails on 3 % at 10⁻⁶ px.
+MIN_SEMI_AXIS = 1e-3
 
 #: The largest finite float: ``|x| ≤ _FLOAT_MAX`` is False for ±inf and NaN.
 _FLOAT_MAX = sys.float_info.max

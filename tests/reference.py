@@ -83,3 +83,30 @@ def sample_disc(rng: np.random.Generator, n: int, radius=(0.0, 1.0)) -> np.ndarr
     r = np.sqrt(rng.uniform(radius[0] ** 2, radius[1] ** 2, n))
     t = rng.uniform(0.0, 2 * np.pi, n)
     return np.column_stack([r * np.cos(t), r * np.sin(t)])
+
+
+def independent_cone_problem(
+    cam: Camera, lam: float, e: Ellipse, host, threat, velocity, dt, weights, sigma, refs
+):
+    """The cone SOCP of eqs. (8)–(13) written again in cvxpy from the geometry above,
+    without conic_planner's cone or model: ``X − X̂t = v (X_ell(0) − X̂t) + M z`` with
+    ``‖z‖ ≤ −v`` (the cone of eq. (12) in the world ellipse's own coordinates,
+    ``z = v u``) and the stand-off ``nᵀ(X − X̂t) ≤ −σ``. Returns ``(problem, X)``."""
+    import cvxpy as cp
+
+    apex = np.asarray(threat, float) + dt * np.asarray(velocity, float)
+    n = cam.R[2]
+    centre = np.array([e.xc, e.yc])
+    A = ellipse_A(e)
+    c = world_point_of_pixel(cam, lam, centre[None, :])[0]
+    M = (world_point_of_pixel(cam, lam, centre + A.T) - c).T  # (3, 2): pixel axes A e_i
+    radius = np.linalg.det(M.T @ M) ** 0.25  # √(ab) in the world
+    X, v, z = cp.Variable(3), cp.Variable(), cp.Variable(2)
+    cons = [X - apex == v * (c - apex) + M @ z, cp.norm(z) <= -v, n @ (X - apex) <= -sigma]
+    w1, w2, w3, w4 = weights
+    cost = w1 * cp.norm(X - host) / refs.d_ref + w2 * (refs.r_ref + v * radius) / refs.r_ref
+    speed = float(np.linalg.norm(np.cross(n, velocity)))
+    if w3 * speed > 0:
+        cost = cost + w3 * speed / refs.v_ref * cp.inv_pos(1 - cp.norm(X - threat) / lam)
+    cost = cost + w4 * (refs.I_ref - e.intensity) / refs.I_ref
+    return cp.Problem(cp.Minimize(cost), cons), X

@@ -451,3 +451,62 @@ def test_per_region_ranges_over_a_horizon_equal_single_range_planners():
             # in test_horizon_equals_an_independent_socp): J to 1e-6 relative.
             assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-6)
             assert a.cones[0].background_range == lam
+
+
+def test_a_far_host_keeps_its_speed_limit_exactly():
+    # Hosts up to kilometres from their cones: the standard form's length scale is
+    # then the host's distance, and Clarabel's 10⁻⁸ of it exceeded the limit of a
+    # 0.2 m step by up to 10⁻³ of the step. Every move now keeps the limit (float
+    # rounding aside: 10⁻¹² of the step), and the stand-off holds.
+    from conic_planner.fixtures import scenarios
+
+    planned = 0
+    for seed in range(120):
+        rng = np.random.default_rng(7000 + seed)
+        s = scenarios.random_scenario(rng)
+        host = s.camera.position + rng.normal(0, rng.choice([50.0, 500.0, 3000.0]), 3)
+        dt = float(rng.choice([0.1, 0.5, 1.0]))
+        vmax = float(rng.choice([2.0, 8.0, 30.0]))
+        planner = Planner(s.camera, s.background_range)
+        try:
+            result = planner.plan_horizon(
+                s.ellipses, s.threat, s.threat_velocity, dt, 20, vmax, host=host
+            )
+        except InputError:  # the threat leaves the view within 20 steps
+            continue
+        for plan in result.plans:
+            assert plan.status != "inaccurate", plan.message
+            if not plan.found:
+                continue
+            planned += 1
+            moves = np.linalg.norm(np.diff(np.vstack([host, plan.positions]), axis=0), axis=1)
+            assert np.all(moves <= vmax * dt * (1 + 1e-12))
+            for cone, X in zip(plan.cones, plan.positions, strict=True):
+                assert cone.normal @ (X - cone.apex) <= -planner.min_standoff * (1 - 1e-9)
+    assert planned >= 40
+
+
+def test_nearest_point_of_a_ball_and_a_half_space_against_cvxpy(rng):
+
+    from conic_planner.planning.horizon import nearest_in_ball_and_halfspace
+
+    for _ in range(60):
+        X, centre = rng.normal(0, 3, 3), rng.normal(0, 1, 3)
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        radius, offset = rng.uniform(0.5, 2.0), float(n @ centre) + rng.uniform(-1.5, 1.0)
+        Y = cp.Variable(3)
+        problem = cp.Problem(
+            cp.Minimize(cp.norm(Y - X)), [cp.norm(Y - centre) <= radius, n @ Y <= offset]
+        )
+        problem.solve(solver="CLARABEL")
+        got = nearest_in_ball_and_halfspace(X, centre, radius, n, offset)
+        if problem.status == "infeasible":
+            assert got is None
+            continue
+        # cvxpy's point is optimal to Clarabel's 10⁻⁸ gaps: its distance, not its
+        # position, is compared at that tolerance.
+        assert got is not None
+        assert np.linalg.norm(got - centre) <= radius * (1 + 1e-12)
+        assert n @ got <= offset + 1e-12
+        assert np.linalg.norm(got - X) == pytest.approx(problem.value, rel=1e-6, abs=1e-7)

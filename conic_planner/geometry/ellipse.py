@@ -18,7 +18,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import EllipseError
-from conic_planner.validation import MAX_PIXEL, as_int, as_points, as_positive, as_scalar
+from conic_planner.validation import (
+    MAX_PIXEL,
+    MIN_SEMI_AXIS,
+    as_int,
+    as_points,
+    as_positive,
+    as_scalar,
+)
 
 __all__ = ["Ellipse", "ellipse_from_shape_values"]
 
@@ -30,8 +37,9 @@ class Ellipse:
     Args:
         xc: Centre column [pixels].
         yc: Centre row [pixels].
-        a: First semi-axis [pixels], > 0 (the paper's semi-major axis).
-        b: Second semi-axis [pixels], > 0.
+        a: First semi-axis [pixels], ≥ 10⁻³ (the paper's semi-major axis; the limit is
+            :data:`~conic_planner.validation.MIN_SEMI_AXIS`).
+        b: Second semi-axis [pixels], ≥ 10⁻³.
         gamma_deg: Rotation γ of eq. (4) [degrees]. The ``a`` axis points along
             ``R(γ)ᵀ e1 = (cos γ, −sin γ)`` in pixel coordinates.
         intensity: Visibility score of the region; for the paper's grayscale
@@ -59,8 +67,8 @@ class Ellipse:
             and type(self.intensity) is float
             and -MAX_PIXEL <= xc <= MAX_PIXEL
             and -MAX_PIXEL <= yc <= MAX_PIXEL
-            and 0.0 < a <= MAX_PIXEL
-            and 0.0 < b <= MAX_PIXEL
+            and MIN_SEMI_AXIS <= a <= MAX_PIXEL
+            and MIN_SEMI_AXIS <= b <= MAX_PIXEL
             and math.isfinite(self.gamma_deg)
             and math.isfinite(self.intensity)
         ):
@@ -70,6 +78,12 @@ class Ellipse:
         set_(self, "yc", as_scalar("ellipse yc", self.yc, EllipseError, MAX_PIXEL))
         set_(self, "a", as_positive("ellipse semi-axis a", self.a, EllipseError, MAX_PIXEL))
         set_(self, "b", as_positive("ellipse semi-axis b", self.b, EllipseError, MAX_PIXEL))
+        for name in ("a", "b"):
+            if getattr(self, name) < MIN_SEMI_AXIS:
+                raise EllipseError(
+                    f"ellipse semi-axis {name} must be at least {MIN_SEMI_AXIS:g} px, "
+                    f"got {getattr(self, name):g}"
+                )
         set_(
             self,
             "gamma_deg",

@@ -5,6 +5,7 @@ matrices, where NumPy's per-call cost would exceed the work)."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -47,10 +48,11 @@ def solve_cone(planner, solver, batch, i, host_t, threat_t, transverse, with_rat
         return solver.solve(q, A, b, batch.apex, L, scale, offset)
 
     first = solve(solver)
-    outcome = into_cone(first, batch.cones[i], planner.min_standoff)
+    reach = math.dist(host_t, batch.apex)  # the first solve's length scale
+    outcome = into_cone(first, batch.cones[i], planner.min_standoff, reach)
     if outcome.status == "inaccurate" and first.X is not None:
         length = float(np.linalg.norm(first.X - batch.cones[i].apex))
-        again = into_cone(solve(solver, length), batch.cones[i], planner.min_standoff)
+        again = into_cone(solve(solver, length), batch.cones[i], planner.min_standoff, reach)
         outcome = replace(again, clarabel_time=again.clarabel_time + first.clarabel_time)
     return outcome
 

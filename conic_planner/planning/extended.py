@@ -299,7 +299,8 @@ def plan_extended_cone(
         geometry=geometry,
         solvers=planner.solvers.rows,
     )
-    outcome = into_cone(outcome, cone, planner.min_standoff)
+    reach = float(np.linalg.norm(host - cone.apex))  # the SOCP's length scale
+    outcome = into_cone(outcome, cone, planner.min_standoff, reach)
     terms = cost = margin = robust = X = None
     if outcome.X is not None:
         terms = extended_terms(

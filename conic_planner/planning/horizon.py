@@ -57,13 +57,25 @@ from conic_planner.planning.results import HorizonPlan, HorizonResult, select_be
 from conic_planner.socp.rows import extended_horizon_rows, horizon_layout, horizon_rows
 from conic_planner.socp.solvers import clarabel_settings, solve_once
 
-__all__ = ["DEFAULT_ENTRY_WEIGHT", "horizon_problem", "solve_horizon"]
+__all__ = [
+    "DEFAULT_ENTRY_WEIGHT",
+    "SPEED_REPAIR",
+    "horizon_problem",
+    "nearest_in_ball_and_halfspace",
+    "solve_horizon",
+    "within_limits",
+]
 
 #: Default price w_e of the cone slack (per d_ref of slack, like proximity's w1):
 #: far above the other terms' gradients (w1 ≤ 1, and robustness and rate change by
 #: well under 1 per d_ref along a cone), so that no plan stays out of its cone to
 #: save cost elsewhere.
 DEFAULT_ENTRY_WEIGHT = 100.0
+
+#: The largest excess over the speed limit :func:`within_limits` mends, relative
+#: to the standard form's length scale L: 100 times Clarabel's feasibility
+#: tolerance (10⁻⁸).
+SPEED_REPAIR = 1e-6
 
 
 # -- the standard form ------------------------------------------------------------------
@@ -192,6 +204,64 @@ def horizon_problem(
     return cp.Problem(cp.Minimize(objective), cons), X, s
 
 
+def within_limits(host, positions, cones, min_standoff: float, max_step: float, length: float):
+    """``(positions, "")`` that keep the horizon's hard constraints, every move
+    ``‖X_k − X_{k−1}‖ ≤ max_step`` = v_max ΔT [m] (``X_0`` the host) and every
+    stand-off ``nᵀ(X_k − X̂t,k) ≤ −σ``, or ``(None, why)``.
+
+    Clarabel meets each constraint to 10⁻⁸ of the problem's largest data, which for
+    a host far from its cones is the length scale L [m] of the standard form, not
+    the step: a move can exceed the limit by about 10⁻⁸ L, a large share of a
+    short step. Where every excess is within :data:`SPEED_REPAIR` · ``length``,
+    each position in turn is replaced by the nearest point that keeps its
+    stand-off and its move from the one before (a ball and a half-space); a
+    larger excess, or a step whose two sets do not meet, is no plan.
+    """
+    n = cones[0].normal
+    offsets = np.array([float(n @ c.apex) - min_standoff for c in cones])  # nᵀX ≤ offset
+    moves = np.linalg.norm(np.diff(np.vstack([host, positions]), axis=0), axis=1)
+    deficit = positions @ n - offsets
+    excess = max(float(np.max(moves)) - max_step, float(np.max(deficit)))
+    if excess <= 0.0:
+        return positions, ""  # the usual case
+    if excess > SPEED_REPAIR * length:
+        return None, (
+            f"Clarabel's plan misses its speed limit or stand-off by {excess:.2g} m "
+            f"(more than {SPEED_REPAIR:g} of the problem's length scale, {length:.3g} m)"
+        )
+    out = positions.copy()
+    prev = host
+    radius = max_step * (1.0 - 1e-12)
+    for k in range(len(out)):
+        offset = offsets[k] - 1e-12 * (abs(offsets[k]) + max_step)
+        X = nearest_in_ball_and_halfspace(out[k], prev, radius, n, offset)
+        if X is None:
+            return None, f"no position of step {k + 1} keeps both its speed limit and stand-off"
+        out[k] = prev = X
+    return out, ""
+
+
+def nearest_in_ball_and_halfspace(X, centre, radius: float, n, offset: float):
+    """The point nearest ``X`` of ``{‖Y − centre‖ ≤ radius} ∩ {nᵀY ≤ offset}``
+    (``n`` a unit vector), or None when they do not meet."""
+    above = float(n @ X) - offset
+    X1 = X - max(above, 0.0) * n  # onto the half-space
+    if np.linalg.norm(X1 - centre) <= radius:
+        return X1
+    d = X - centre
+    X2 = centre + d * (radius / float(np.linalg.norm(d)))  # onto the ball
+    if float(n @ X2) <= offset:
+        return X2
+    gap = offset - float(n @ centre)  # the centre's distance below the plane
+    if gap < -radius:
+        return None
+    c = centre + gap * n  # the circle where the plane cuts the ball
+    rho = np.sqrt(max(radius * radius - gap * gap, 0.0))
+    w = X - above * n - c  # X's projection onto the plane, from the circle's centre
+    norm = float(np.linalg.norm(w))
+    return c if norm == 0.0 else c + w * (rho / norm)
+
+
 def numpy_horizon_cost(
     positions, slacks, cones, host, threat, threat_velocity, dt, weights, refs, entry_weight
 ) -> float:
@@ -296,7 +366,10 @@ def solve_horizon(
             continue
         nb = horizon_layout(steps, with_rate)[0]
         Y = x.reshape(steps, nb)
-        positions = host + L * Y[:, 0:3]
+        positions, why = within_limits(host, host + L * Y[:, 0:3], cones, sigma, max_speed * dt, L)
+        if positions is None:
+            plans.append(HorizonPlan(i, "inaccurate", message=why, **common))
+            continue
         Ys = positions - apexes_arr
         # EllipticCone.margin of every step at once: −nᵀY − ‖H Y‖.
         margins = -(Ys @ cones[0].normal) - np.linalg.norm(
@@ -401,7 +474,11 @@ def _solve_extended_horizon(
         if status == "optimal":
             status, message = "numerical_error", "Clarabel returned a non-finite point"
         return HorizonPlan(i, status, message=f"no plan for this region: {message}", **common)
-    positions = host + L * x.reshape(len(cones), nv)[:, 0:3]
+    positions, why = within_limits(
+        host, host + L * x.reshape(len(cones), nv)[:, 0:3], cones, sigma, max_speed * dt, L
+    )
+    if positions is None:
+        return HorizonPlan(i, "inaccurate", message=why, **common)
     speed = float(np.linalg.norm(np.cross(cones[0].normal, velocity)))
     prev = np.vstack([host, positions[:-1]])
     slacks = np.zeros(len(cones))

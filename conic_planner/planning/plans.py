@@ -14,10 +14,16 @@ from conic_planner.model.costs import CostTerms
 from conic_planner.planning.results import ConePlan
 from conic_planner.socp.solvers import SolveOutcome
 
-__all__ = ["into_cone", "make_plan"]
+__all__ = ["REPAIR", "into_cone", "make_plan"]
+
+#: The largest move :func:`into_cone` makes, relative to the point's distance from
+#: the apex: 100 times Clarabel's feasibility tolerance (10⁻⁸) in the scaled model.
+REPAIR = 1e-6
 
 
-def into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) -> SolveOutcome:
+def into_cone(
+    outcome: SolveOutcome, cone: EllipticCone, min_standoff: float, length: float = 0.0
+) -> SolveOutcome:
     """The solver's point, moved onto its cone and its stand-off when it lies just
     outside them.
 
@@ -28,8 +34,13 @@ def into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) ->
     ``‖u‖ = 1 + κ``; the point is moved to ``u/‖u‖`` at the same v, which keeps
     ``nᵀ(X − X̂t)`` (``nᵀM = 0``). A miss of the stand-off is then mended by
     scaling ``X − X̂t`` about the apex (the cone is a cone, so it stays inside).
-    Both moves are made only when they are below 10⁻⁶ of the distance to the apex;
-    a larger miss is reported as ``"inaccurate"``.
+    Both moves are made only when they move the point by at most
+    :data:`REPAIR` of its distance to the apex; a larger miss is ``"inaccurate"``.
+
+    With no stand-off (``min_standoff = 0``) the optimum can be the apex itself, the
+    cone's vertex, where an interior-point method converges slowly: a point within
+    :data:`REPAIR` of ``length`` [m] (the SOCP's length scale, the host's distance
+    to the apex) of the apex is taken to be the apex.
     """
     if outcome.X is None:
         return outcome
@@ -43,23 +54,30 @@ def into_cone(outcome: SolveOutcome, cone: EllipticCone, min_standoff: float) ->
     wn = math.sqrt(w0 * w0 + w1 * w1)
     if -nY - wn >= 0.0 and -nY >= min_standoff:
         return outcome  # the usual case: in its cone and past the stand-off
+    distance = math.sqrt(Y[0] * Y[0] + Y[1] * Y[1] + Y[2] * Y[2])
+    if min_standoff == 0.0 and distance <= REPAIR * length:
+        return replace(outcome, X=np.array(a))  # the vertex, within Clarabel's accuracy
     if nY >= 0.0:
         return _inaccurate(outcome, "Clarabel's point lies on the far side of the apex")
     if -nY - wn < 0.0:
         u_norm = wn / -nY  # ‖u‖, from H Y = D v u and nᵀY = D v
-        if u_norm - 1.0 > 1e-6:
-            return _inaccurate(
-                outcome, f"Clarabel's point lies outside its cone by ‖u‖ − 1 = {u_norm - 1:.2g}"
-            )
         D = cone.plane_distance
         v = nY / D
         keep = (1.0 - 1e-12) / u_norm
         du0, du1 = w0 / (D * v) * (1.0 - keep), w1 / (D * v) * (1.0 - keep)
         M = cone.directrix.tolist()
-        Y = [Y[r] - v * (M[r][0] * du0 + M[r][1] * du1) for r in range(3)]
+        moved = [v * (M[r][0] * du0 + M[r][1] * du1) for r in range(3)]
+        shift = math.sqrt(moved[0] ** 2 + moved[1] ** 2 + moved[2] ** 2)
+        if shift > REPAIR * distance:
+            return _inaccurate(
+                outcome,
+                f"Clarabel's point lies outside its cone by ‖u‖ − 1 = {u_norm - 1:.2g} "
+                f"({shift:.2g} m from it)",
+            )
+        Y = [Y[r] - moved[r] for r in range(3)]
     if -nY < min_standoff:
         stretch = min_standoff / -nY
-        if stretch - 1.0 > 1e-6:
+        if stretch - 1.0 > REPAIR:
             return _inaccurate(
                 outcome, f"Clarabel's point misses the stand-off by {stretch - 1:.2g}"
             )

@@ -1,0 +1,55 @@
+"""The image ellipse of eq. (4): its input range and its forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from reference import ellipse_level
+
+from conic_planner import Ellipse, EllipseError, Planner
+from conic_planner.fixtures import scenarios
+from conic_planner.geometry.ellipse import ellipse_from_shape_values
+from conic_planner.validation import MIN_SEMI_AXIS
+
+
+@pytest.mark.parametrize("a, b", [(1e-200, 1.0), (10.0, 1e-200), (5.0, 0.5 * MIN_SEMI_AXIS)])
+def test_semi_axes_below_the_limit_are_refused(a, b):
+    with pytest.raises(EllipseError, match="at least"):
+        Ellipse(128.0, 128.0, a, b, 0.0, 255.0)
+
+
+def test_cones_at_the_smallest_semi_axis_are_planned(rng):
+    # At MIN_SEMI_AXIS (10⁻³ px) every cone of random poses is solved and verified
+    # (at 10⁻⁶ px Clarabel failed on 3 % of them, at 10⁻²⁰⁰ px on all).
+    for _ in range(40):
+        s = scenarios.random_scenario(rng)
+        e = s.ellipse
+        thin = Ellipse(e.xc, e.yc, max(e.a, 1.0), MIN_SEMI_AXIS, e.gamma_deg, e.intensity)
+        planner = Planner(s.camera, s.background_range)
+        (plan,) = planner.plan([thin], s.host, s.threat, s.threat_velocity, s.dt).cones
+        assert plan.status == "optimal", plan.message
+        assert plan.verified
+
+
+def test_from_shape_matches_the_quadratic_form_of_eq_4(rng):
+    for _ in range(50):
+        a, b = sorted(rng.uniform(1.0, 40.0, 2), reverse=True)
+        e = Ellipse(*rng.uniform(0, 256, 2), a, b, rng.uniform(-90, 90), 200.0)
+        g = np.deg2rad(e.gamma_deg)
+        R = np.array([[np.cos(g), -np.sin(g)], [np.sin(g), np.cos(g)]])
+        S = R.T @ np.diag([a**2, b**2]) @ R
+        again = ellipse_from_shape_values(e.xc, e.yc, S[0, 0], S[0, 1], S[1, 1], e.intensity)
+        np.testing.assert_allclose(ellipse_level(e, again.boundary(64)), 1.0, atol=1e-9)
+        np.testing.assert_allclose([again.a, again.b], [a, b], rtol=1e-12)
+        np.testing.assert_allclose([again.xc, again.yc], [e.xc, e.yc])
+
+
+def test_a_shape_that_is_not_positive_definite_has_no_ellipse():
+    assert ellipse_from_shape_values(0.0, 0.0, 1.0, 2.0, 1.0, 100.0) is None
+
+
+def test_level_and_contains_against_the_independent_quadratic_form(rng):
+    e = Ellipse(100.0, 80.0, 30.0, 12.0, 35.0, 200.0)
+    pixels = rng.uniform(50, 150, (500, 2))
+    np.testing.assert_allclose(e.level(pixels), ellipse_level(e, pixels), rtol=1e-12)
+    np.testing.assert_array_equal(e.contains(pixels), ellipse_level(e, pixels) <= 1.0)
