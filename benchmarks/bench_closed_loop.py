@@ -10,7 +10,7 @@ length and the policy's planning time (p99); and the time of one loop step.
 Each preset, motion and policy runs with ``--preset-seeds`` seeds (sensor noise and
 the random motions' draws), and the tables give the mean and the worst.
 
-Targets (issue #9): ``cone`` ≥ 0.95 after 3 s (the mean over the seeds) on every
+Targets: ``cone`` ≥ 0.95 after 3 s (the mean over the seeds) on every
 preset under constant motion and ≥ 0.85 under random and weave; on the random scenarios on average
 ≥ 0.5 above ``follow``; the limits and the stand-off held at every step of every
 run; ``cone``'s detection rate above ``follow``'s on every preset where ``follow``
@@ -22,13 +22,13 @@ named.
 ``cone`` is the loop's default: cones robust to the filter's predicted covariance
 (``robust_cones``, 95 %), each plan's background point held behind the filter's
 latest estimate every step (``anchor="estimate"``). The ``cone`` policy again
-following each plan's reference as planned (``cone/plan``); issue #10's options
+following each plan's reference as planned (``cone/plan``); the planner's options
 in the loop: with the paper's nominal cones (``cone/nominal``), with
 ``robustness="cross_section"`` on nominal cones (``cone/cross``), and with both
 (``cone/both``), on every preset and motion and on the random scenarios, so that
 the tables show what each does (no target).
 
-Issue #11 (``--sections teams,faults``): per preset, ``cone`` ×1, ``cone`` ×2 and
+Teams and faults (``--sections teams,faults``): per preset, ``cone`` ×1, ``cone`` ×2 and
 ``team`` ×2 under ``constant`` and ``evasive`` motion, ``covered_fraction`` after
 3 s (mean and worst over ``--seeds`` seeded threat starts, ≥ 20); and the
 ``cone`` policy's ``good_fraction`` after 3 s under each fault at 5, 20 and 50 %
@@ -51,7 +51,7 @@ from conic_planner.sim import PRESETS, SimConfig, simulate
 
 MISSED: list[str] = []
 
-#: The cone policy under issue #10's options (SimConfig fields), and ``team/1``: the
+#: The cone policy under the planner's options (SimConfig fields), and ``team/1``: the
 #: team policy with one host, which is the cone policy with the team's damping of
 #: region switches (its current region costs ``switch_cost`` less at a re-plan).
 VARIANTS = {
@@ -94,7 +94,7 @@ def seeded_starts(count: int):
 
 
 def teams(steps: int, seeds: int) -> None:
-    print(f"\nTeams (issue #11): covered after 3 s over {seeds} seeded threat starts")
+    print(f"\nTeams: covered after 3 s over {seeds} seeded threat starts")
     runs = (("cone", 1), ("cone", 2), ("team", 2))
     head = "".join(f"{p} x{n}".rjust(16) for p, n in runs)
     print(f"  {'preset':<10}{'motion':<10}{head}   (mean / worst)")
@@ -143,7 +143,7 @@ def faults(steps: int, seeds: int) -> None:
     starts = list(seeded_starts(max(4, seeds // len(presets))))
     runs = len(starts) * len(presets)
     print(
-        f"\nFaults (issue #11): cone policy, good after 3 s, mean over {runs} runs "
+        f"\nFaults: cone policy, good after 3 s, mean over {runs} runs "
         f"({len(starts)} seeded starts x {len(presets)} presets)"
     )
 
@@ -177,9 +177,13 @@ def faults(steps: int, seeds: int) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--random", type=int, default=20, help="random scenarios (issue: ≥ 50)")
+    parser.add_argument(
+        "--random", type=int, default=20, help="random scenarios (the target asks for ≥ 50)"
+    )
     parser.add_argument("--steps", type=int, default=150)
-    parser.add_argument("--seeds", type=int, default=20, help="issue #11's tables (≥ 20)")
+    parser.add_argument(
+        "--seeds", type=int, default=20, help="seeds of the teams and faults tables (≥ 20)"
+    )
     parser.add_argument(
         "--preset-seeds", type=int, default=5, help="seeds of each preset run (1, 2, …)"
     )
@@ -266,7 +270,7 @@ def main() -> int:
                 )
     if "options" in sections:
         print(
-            "\nIssue #10's options, policy cone, good background after 3 s, mean (worst) over "
+            "\nThe planner's options, policy cone, good background after 3 s, mean (worst) over "
             f"seeds 1–{args.preset_seeds}:"
         )
         print(f"  {'preset':<10}{'motion':<10}" + "".join(f"{v:>14}" for v in VARIANTS))
@@ -352,7 +356,7 @@ def main() -> int:
 
 
 def minute() -> None:
-    """The issue's "a 60 s run at 10 Hz takes ≤ 2 s": one Scene B run of 600
+    """The target "a 60 s run at 10 Hz takes ≤ 2 s": one Scene B run of 600
     steps, its pipeline (the logged step times) and its wall time (the metrics,
     the log and the first plans' one-time model checks included); beside it the
     same run with every frame rendered in turn (no render thread), whose log is the

@@ -1,6 +1,6 @@
 """Control-layer speed, side by side: ``python benchmarks/bench_control.py``.
 
-Targets (issue #8), measured in this one run on the same inputs:
+Targets, measured in this one run on the same inputs:
 
 - ``TrackingMPC.solve`` (N = 20, ΔT = 0.1 s; one OSQP solver updated and warm
   started) at least 3× faster per call than ``qpsolvers.solve_qp(..., solver="osqp")``

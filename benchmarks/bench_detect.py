@@ -2,7 +2,7 @@
 
 Every frame is timed in this one run for ``detect_ellipses`` (the moments method)
 and, on the same image, for the lean OpenCV floor: ``cv2.threshold`` +
-``cv2.findContours`` + ``cv2.moments`` of each contour. Targets (issue #7), on the
+``cv2.findContours`` + ``cv2.moments`` of each contour. Targets, on the
 project's 2-core machine:
 
 - uniform noise (0–255, threshold 128): ≤ 10 ms at 256² and ≤ 150 ms at 1920×1080;
@@ -132,7 +132,7 @@ def main() -> int:
     for name, img, target, factor, kwargs, repeat in frames():
         img = last if img is None else img
         last = img
-        ours = 1e3 * median_s(lambda img=img, kw=kwargs: detect_ellipses(img, **kw), repeat)
+        detect_ms = 1e3 * median_s(lambda img=img, kw=kwargs: detect_ellipses(img, **kw), repeat)
         floor = 1e3 * median_s(lambda img=img: opencv_floor(img), repeat)
         canny = ""
         if "noise" not in name and "photo" not in name:
@@ -142,14 +142,19 @@ def main() -> int:
             canny = f"{t:8.3f}ms"
         mark = ""
         if target is not None:
-            ok = ours <= target
+            ok = detect_ms <= target
             mark = f"≤ {target:g} ms: " + ("met" if ok else f"MISSED: {name}")
             if factor is not None:
-                mark += f"; ≤ {factor:g}x floor: " + ("met" if ours <= factor * floor else "MISSED")
-                ok &= ours <= factor * floor
+                mark += f"; ≤ {factor:g}x floor: " + (
+                    "met" if detect_ms <= factor * floor else "MISSED"
+                )
+                ok &= detect_ms <= factor * floor
             if not ok:
                 missed.append(name)
-        print(f"{name:<32}{ours:9.3f}ms{floor:8.3f}ms{ours / floor:8.1f}x{canny:>11}  {mark}")
+        print(
+            f"{name:<32}{detect_ms:9.3f}ms{floor:8.3f}ms"
+            f"{detect_ms / floor:8.1f}x{canny:>11}  {mark}"
+        )
     return report(missed)
 
 

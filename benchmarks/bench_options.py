@@ -1,4 +1,4 @@
-"""Issue #10's options: what each costs in time, and how conservative the robust
+"""The planner's options: what each costs in time, and how conservative the robust
 cone is. ``python benchmarks/bench_options.py``
 
 1. ``Planner.plan`` under each option beside the default path, on the same random

@@ -1,7 +1,7 @@
 """Planner speed, measured side by side: ``python benchmarks/bench_planner.py``.
 
 Every ratio is measured in this one run, on the same inputs, through the public
-API and this script's own helpers. Targets (issues #4 and #7):
+API and this script's own helpers. Targets:
 
 - Ex V (Scene B, 2 cones, rate term active): ``Planner.plan`` at least 30x faster
   than building and solving the cvxpy problem per call, and at least 10x faster

@@ -2,7 +2,7 @@
 
 Times, side by side in this one run (median of repeated fresh interpreters),
 ``python -c "import numpy"``, ``python -c "import conic_planner"`` and
-``conic-planner --help``. Targets (issue #7): ``import conic_planner`` ≤ 0.4 s and
+``conic-planner --help``. Targets: ``import conic_planner`` ≤ 0.4 s and
 ``conic-planner --help`` ≤ 0.5 s on this machine.
 """
 

@@ -7,6 +7,8 @@ independent implementation.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from conic_planner import Camera, Ellipse
@@ -110,3 +112,69 @@ def independent_cone_problem(
         cost = cost + w3 * speed / refs.v_ref * cp.inv_pos(1 - cp.norm(X - threat) / lam)
     cost = cost + w4 * (refs.I_ref - e.intensity) / refs.I_ref
     return cp.Problem(cp.Minimize(cost), cons), X
+
+
+def texture_behind(wall, origin, through):
+    """The wall's texture where the ray from ``origin`` through ``through`` meets
+    the plane Z = distance, sampled at the nearest texture pixel (an independent
+    reading of Background's geometry: texel (i, j) at X = cx + (i − (W−1)/2)·s)."""
+    d = through - origin
+    if d[2] == 0:
+        return math.nan
+    t = (wall.distance - origin[2]) / d[2]
+    if t <= 0:
+        return math.nan
+    P = origin + t * d
+    H, W = wall.texture.shape
+    s = wall.scale
+    i = (P[0] - wall.center[0]) / s + 0.5 * (W - 1)
+    j = (P[1] - wall.center[1]) / s + 0.5 * (H - 1)
+    if not (0 <= i <= W - 1 and 0 <= j <= H - 1):
+        return float(wall.fill)
+    return float(wall.texture[round(j), round(i)])
+
+
+def good_from_log(log, wall, threshold):
+    """Independently: where the ray from the host through the threat meets the wall
+    (Z = distance), the texture's nearest pixel intensity ≥ threshold."""
+    host = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
+    threat = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
+    d = threat - host
+    t = (wall.distance - host[:, 2]) / d[:, 2]
+    hit = host + t[:, None] * d
+    H, W = wall.texture.shape
+    s = wall.width / W
+    i = (hit[:, 0] - wall.center[0]) / s + (W - 1) / 2
+    j = (hit[:, 1] - wall.center[1]) / s + (H - 1) / 2
+    ok = (i >= 0) & (i <= W - 1) & (j >= 0) & (j <= H - 1)
+    values = np.full(len(log), wall.fill)
+    values[ok] = wall.texture[np.rint(j[ok]).astype(int), np.rint(i[ok]).astype(int)]
+    return values >= threshold, values
+
+
+def world_ellipse(cam, lam, e):
+    """(p0, M): the world ellipse of pixel ellipse e on the plane at depth λ."""
+    A = ellipse_A(e)
+    c = np.array([e.xc, e.yc])
+    pts = world_point_of_pixel(cam, lam, np.array([c, c + A[:, 0], c + A[:, 1]]))
+    return pts[0], np.column_stack([pts[1] - pts[0], pts[2] - pts[0]])
+
+
+def in_cone_of_apex(cam, lam, e, apex, X):
+    """Ray casting: whether the line of sight from X through ``apex`` meets the
+    plane at depth λ inside e's world ellipse (X in front of the apex)."""
+    n = cam.R[2]
+    dX, da = (X - cam.position) @ n, (apex - cam.position) @ n
+    if not dX < da:
+        return False
+    s = (lam - dX) / (da - dX)
+    P = X + s * (apex - X)
+    return ellipse_level(e, pixel_of_world_point(cam, P[None, :]))[0] <= 1.0
+
+
+def ray_hits_plane(camera, lam, origin, through):
+    """Where the line from ``origin`` through ``through`` meets the plane at depth λ."""
+    n = camera.R[2]
+    d = through - origin
+    t = (lam - n @ (origin - camera.position)) / (n @ d)
+    return origin + t * d

@@ -383,7 +383,7 @@ CASES = {
         {"elapsed": [-1.0, -1e-9]},
     ),
     "cone_surface": (cone_surface, (CONE,), {"n_u": 8}, {"n_u": [1]}),
-    # Issue #10's options.
+    # The planner's options.
     "Planner (options)": (
         Planner,
         (CAM, 1000.0),

@@ -77,8 +77,8 @@ def test_fast_path_equals_an_independent_qp(options, seed):
     # OSQP stops at residuals of 1e-7 (OSQP_SETTINGS); where its polishing finds the
     # active set the solution is exact, where it does not (degenerate active sets)
     # the ADMM iterate is first-order accurate: on these instances J agrees with
-    # Clarabel at 1e-11 to 1e-8 of its size and the accelerations to 3.4e-5 m/s²
-    # at worst (measured); 1e-4 m/s² is the bound.
+    # Clarabel at 1e-11 to 1e-8 of its size and the accelerations to a few 1e-5
+    # m/s²; 1e-4 m/s² is the bound.
     assert plan.cost == pytest.approx(cost, rel=1e-7)
     np.testing.assert_allclose(plan.accelerations, acc, atol=1e-4)
     assert_limits_and_dynamics(mpc, plan)
@@ -201,7 +201,7 @@ def test_fast_path_equals_qpsolvers_solve_qp_and_problem(seed):
         )
         sol = qpsolvers.solve_problem(mpc.problem(*case), solver="osqp", **settings)
         assert sol.found
-        # Three OSQP solves of one QP, ours at 1e-7 and warm-started, the references
+        # Three OSQP solves of one QP, the MPC's at 1e-7 and warm-started, the references
         # cold at 1e-8: as in test_fast_path_equals_an_independent_qp, 1e-4 m/s².
         np.testing.assert_allclose(plan.accelerations.ravel(), x[: 3 * N], atol=1e-4)
         np.testing.assert_allclose(plan.accelerations.ravel(), sol.x[: 3 * N], atol=1e-4)

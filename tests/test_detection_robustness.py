@@ -138,7 +138,7 @@ def test_smooth_blobs_get_ellipses_inside_their_threshold_contour(seed):
     assert e.a * e.b >= 0.5 * k * k * sigma[0] * sigma[1]
 
 
-def test_the_issue_blob():
+def test_an_elongated_gaussian_blob_gets_an_ellipse_inside_its_contour():
     # σ = 8 × 5 px, peak 240 on 20: the threshold contour has a = 9.54 px.
     img = np.clip(np.rint(gaussian_blob((64, 64), (32, 30), (8, 5), 0)), 0, 255)
     (e,) = detect_ellipses(img.astype(np.uint8))

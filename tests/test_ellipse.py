@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from inputs import (
+    angle_error,
+)
 from reference import ellipse_level
 
 from conic_planner import Ellipse, EllipseError, Planner
@@ -53,3 +56,16 @@ def test_level_and_contains_against_the_independent_quadratic_form(rng):
     pixels = rng.uniform(50, 150, (500, 2))
     np.testing.assert_allclose(e.level(pixels), ellipse_level(e, pixels), rtol=1e-12)
     np.testing.assert_array_equal(e.contains(pixels), ellipse_level(e, pixels) <= 1.0)
+
+
+def test_ellipse_from_shape_round_trips():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        a = rng.uniform(2, 50)
+        e = Ellipse(
+            rng.uniform(0, 99), rng.uniform(0, 99), a, rng.uniform(1, a), rng.uniform(-89, 89), 1
+        )
+        back = Ellipse.from_shape(e.center, e.shape_matrix, 1)
+        assert (back.a, back.b) == pytest.approx((e.a, e.b), rel=1e-9)
+        if e.a / e.b > 1.01:
+            assert angle_error(back.gamma_deg, e.gamma_deg) < 1e-6

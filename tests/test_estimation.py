@@ -25,35 +25,35 @@ def random_spd(rng, scale):
 def test_equals_filterpys_kalman_filter(seed):
     rng = np.random.default_rng(seed)
     accel = rng.uniform(0.1, 3.0)
-    ours = ThreatFilter(accel_std=accel, measurement_std=0.7, initial_velocity_std=5.0)
+    kf = ThreatFilter(accel_std=accel, measurement_std=0.7, initial_velocity_std=5.0)
     ref = KalmanFilter(dim_x=6, dim_z=3)
     ref.H = np.hstack([np.eye(3), np.zeros((3, 3))])
     z0 = rng.normal(0, 50, 3)
-    ours.update(z0)
-    ref.x, ref.P = ours.x.copy(), ours.P.copy()  # the same initialisation
+    kf.update(z0)
+    ref.x, ref.P = kf.x.copy(), kf.P.copy()  # the same initialisation
     for _ in range(40):
         dt = float(rng.choice([0.0, rng.uniform(0.01, 0.5), rng.uniform(0.5, 3.0)]))
-        ours.predict(dt)
-        # filterpy's own model builder, in our state order [X, Y, Z, vx, vy, vz].
+        kf.predict(dt)
+        # filterpy's own model builder, in the filter's state order [X, Y, Z, vx, vy, vz].
         ref.F = np.eye(6)
         ref.F[0:3, 3:6] = dt * np.eye(3)
         ref.Q = Q_discrete_white_noise(dim=2, dt=dt, var=accel**2, block_size=3, order_by_dim=False)
         ref.predict()
-        np.testing.assert_allclose(ours.x, ref.x, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(ours.P, ref.P, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(ours.Q, ref.Q, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(kf.x, ref.x, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(kf.P, ref.P, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(kf.Q, ref.Q, rtol=1e-12, atol=1e-14)
         if rng.uniform() < 0.2:
-            ours.update(None)
+            kf.update(None)
             ref.update(None)
         else:
             R = random_spd(rng, rng.uniform(0.1, 2.0))
-            z = ours.position + rng.normal(0, 1.0, 3)
-            ours.update(z, R)
+            z = kf.position + rng.normal(0, 1.0, 3)
+            kf.update(z, R)
             ref.update(z, R)
-        np.testing.assert_allclose(ours.x, ref.x, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(ours.P, ref.P, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(ours.x_post, ref.x_post, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(ours.x_prior, ref.x_prior, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(kf.x, ref.x, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(kf.P, ref.P, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(kf.x_post, ref.x_post, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(kf.x_prior, ref.x_prior, rtol=1e-10, atol=1e-10)
 
 
 def test_a_changed_accel_std_takes_effect_at_the_next_predict():

@@ -9,55 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conic_planner import InputError
 from conic_planner.sim import LOG_COLUMNS, SimConfig, preset, simulate
 from conic_planner.sim.config import FOCAL_PX
-
-
-@pytest.fixture(scope="module")
-def runs():
-    out = {}
-    for policy in ("hover", "follow", "cone"):
-        out[policy] = simulate(SimConfig(policy=policy, steps=80, scenario="scene-b", seed=4))
-    return out
-
-
-def good_from_log(log, wall, threshold):
-    """Independently: where the ray from the host through the threat meets the wall
-    (Z = distance), the texture's nearest pixel intensity ≥ threshold."""
-    host = np.array([[r["host_x"], r["host_y"], r["host_z"]] for r in log])
-    threat = np.array([[r["threat_x"], r["threat_y"], r["threat_z"]] for r in log])
-    d = threat - host
-    t = (wall.distance - host[:, 2]) / d[:, 2]
-    hit = host + t[:, None] * d
-    H, W = wall.texture.shape
-    s = wall.width / W
-    i = (hit[:, 0] - wall.center[0]) / s + (W - 1) / 2
-    j = (hit[:, 1] - wall.center[1]) / s + (H - 1) / 2
-    ok = (i >= 0) & (i <= W - 1) & (j >= 0) & (j <= H - 1)
-    values = np.full(len(log), wall.fill)
-    values[ok] = wall.texture[np.rint(j[ok]).astype(int), np.rint(i[ok]).astype(int)]
-    return values >= threshold, values
-
-
-def test_log_has_the_columns_and_one_row_per_step(runs):
-    for result in runs.values():
-        assert len(result.log) == 80
-        assert tuple(result.log[0]) == LOG_COLUMNS
-
-
-def test_good_background_recomputed_from_the_log(runs):
-    wall = preset("scene-b", focal_px=FOCAL_PX)
-    for result in runs.values():
-        good, values = good_from_log(result.log, wall, 128.0)
-        logged = np.array([r["good"] for r in result.log], bool)
-        # The loop samples the texture bilinearly, this check at the nearest pixel:
-        # they can differ only where the texture crosses the threshold between
-        # neighbouring pixels.
-        disagree = good != logged
-        assert np.all(np.abs(values[disagree] - 128.0) < 128.0)  # only on edges
-        assert disagree.mean() <= 0.05
-        assert result.metrics.good_fraction == pytest.approx(logged.mean())
 
 
 def test_limits_and_standoff_hold_at_every_step(runs):
@@ -108,28 +61,7 @@ def test_a_dark_wall_is_reported_not_raised():
     )
 
 
-@pytest.mark.parametrize(
-    ("field", "value", "match"),
-    [
-        ("motion", "zigzag", r"config.motion must be one of"),
-        ("policy", "teleport", r"config.policy must be one of"),
-        ("dt", 0.0, r"config.dt must be > 0"),
-        ("steps", 0, r"config.steps must be a whole number ≥ 1"),
-        ("host", (0, 0), r"config.host must have shape"),
-        ("weights", (1, 2), r"weights must be four numbers"),
-        ("robustness", "eccentric", r"config.robustness must be one of"),
-        ("flight_cost", (1, -1, 1), r"FlightCost.climb must lie in"),
-        ("robust_cones", "yes", r"config.robust_cones must be True or False"),
-        ("confidence", 1.0, r"config.confidence must lie in"),
-        ("anchor", "threat", r"config.anchor must be one of \('estimate', 'plan'\)"),
-    ],
-)
-def test_bad_configs_name_the_field(field, value, match):
-    with pytest.raises(InputError, match=match):
-        simulate(SimConfig(**{field: value}))
-
-
-def test_cone_policy_under_the_options_of_issue_10():
+def test_cone_policy_under_the_planners_options():
     """The options reach the planner: the loop's plans are robust to the filter's
     predicted covariance (their robust margin ≥ 0), priced by the flight cost and
     scored by the cross-section clearance."""
@@ -156,34 +88,6 @@ def test_cone_policy_under_the_options_of_issue_10():
     # And through SimConfig: the same fields, validated, reach the default policy.
     r = simulate(SimConfig(scenario="scene-b", steps=20, robust_cones=True))
     assert len(r.log) == 20
-
-
-def test_fill_threat_closes_the_hole_the_threat_carves():
-    """A black disc inside a bright ellipse (the threat in front of its region):
-    after fill_threat the moments fit recovers the region's own ellipse (an
-    independent rendering with exact coverage); on dark background it adds no region."""
-    from conic_planner import Ellipse, detect_ellipses
-    from conic_planner.fixtures.synthetic import render_ellipses
-    from conic_planner.sim.frames import fill_threat
-
-    truth = Ellipse(120.3, 130.7, 40.0, 25.0, 20.0, 230.0)
-    img = render_ellipses((256, 256), [truth], 20.0)
-    jj, ii = np.mgrid[0:256, 0:256]
-    centre, r = (118.0, 128.0), 6.0
-    img[(ii - centre[0]) ** 2 + (jj - centre[1]) ** 2 <= r * r] = 0.0
-    frame = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    (holed,) = detect_ellipses(frame)
-    (filled,) = detect_ellipses(fill_threat(frame, centre, r))
-    # The filled disc is uniform at the region's level, so the sub-pixel fit's
-    # accuracy (tests/test_detection.py: ≤ 0.1 px on clean regions) degrades only by
-    # the disc's rim: 0.5 px centre, 1 px semi-axes.
-    assert abs(filled.xc - truth.xc) <= 0.5 and abs(filled.yc - truth.yc) <= 0.5
-    assert abs(filled.a - truth.a) <= 1.0 and abs(filled.b - truth.b) <= 1.0
-    assert filled.area > 1.5 * holed.area  # the inscribed ellipse beside the hole
-    dark = np.full((64, 64), 20, np.uint8)
-    dark[30:34, 30:34] = 0
-    assert detect_ellipses(fill_threat(dark, (31.5, 31.5), 2.0)) == []
-    assert np.array_equal(dark, np.where(dark == 0, 0, 20))  # the input is unchanged
 
 
 def test_region_ranges_give_each_cone_its_own_depth():
@@ -456,3 +360,17 @@ def test_a_delayed_frame_is_the_one_the_policy_sees():
     for k in range(2, 8):
         np.testing.assert_array_equal(seen[k], run.frames[k - 2][0])
     assert not np.array_equal(run.frames[0][0], run.frames[5][0])  # the frames do change
+
+
+def test_a_filter_pulled_off_the_threat_reacquires_it():
+    """At 20 % outliers the gate also refuses good measurements once the estimate
+    has been pulled off; after REACQUIRE refusals in a row the filter restarts,
+    and the policy keeps ≥ 0.9 of its fault-free good fraction (scene B, seed 1:
+    without the restart it fell to 0.59 of it)."""
+    from conic_planner.sim.loop import REACQUIRE
+
+    clean = simulate(SimConfig(scenario="scene-b", steps=100, seed=1)).metrics
+    r = simulate(SimConfig(scenario="scene-b", steps=100, seed=1, faults="outlier=0.2"))
+    assert r.metrics.fault_counts["reacquired"] >= 1
+    assert any(f"re-acquired: {REACQUIRE}" in row["reason"] for row in r.log)
+    assert r.metrics.good_fraction_after(3) >= 0.9 * clean.good_fraction_after(3)

@@ -42,10 +42,11 @@ def run(args: argparse.Namespace) -> int:
             return 1
         print("Ellipses detected in the rendered scenes (pixels, degrees), next to Table 3:")
         for scene, ellipses in detected.items():
-            for i, (ours, ref) in enumerate(zip(ellipses, paper_scenes()[scene], strict=True)):
+            for i, (found, ref) in enumerate(zip(ellipses, paper_scenes()[scene], strict=True)):
                 print(
-                    f"  {scene}{i + 1}: detected ({ours.xc:7.2f}, {ours.yc:7.2f}, {ours.a:6.2f}, "
-                    f"{ours.b:6.2f}, {ours.gamma_deg:7.2f}°, I={ours.intensity:6.1f})  Table 3 "
+                    f"  {scene}{i + 1}: detected ({found.xc:7.2f}, {found.yc:7.2f}, "
+                    f"{found.a:6.2f}, {found.b:6.2f}, {found.gamma_deg:7.2f}°, "
+                    f"I={found.intensity:6.1f})  Table 3 "
                     f"({ref.xc:g}, {ref.yc:g}, {ref.a:g}, {ref.b:g}, {ref.gamma_deg:g}°, "
                     f"I={ref.intensity:g})"
                 )

@@ -54,7 +54,7 @@ class _Host:
         self.v = np.zeros(3)
         self.policy = policy
         # σa = 3 m/s² lets the filter follow a turning threat (weave motion peaks
-        # at about 6 m/s²); 1 m/s² lagged so far that the cones pointed the wrong way.
+        # at about 6 m/s²); a smaller σa lags a turn until the cones point away.
         self.filter = ThreatFilter(
             accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999
         )

@@ -58,8 +58,8 @@ __all__ = ["IPM_SETTINGS", "OSQP_SETTINGS", "MPCPlan", "TrackingMPC", "speed_pol
 
 #: OSQP's settings for the tracking QP: tolerances of 10⁻⁷ (absolute and
 #: relative), solution polishing on (it makes the active set exact), warm starts,
-#: and at most 300 iterations. Half the solves take 50, and one takes about as long
-#: as Clarabel's whole solve at 300; past that OSQP's ADMM can stall for thousands
+#: and at most 300 iterations, about as long as Clarabel's whole solve; past that
+#: OSQP's ADMM can stall for thousands
 #: (a host far from its reference: nearly every speed and acceleration bound
 #: active, a degenerate QP), so :data:`IPM_SETTINGS`' Clarabel solves it instead
 #: (see :meth:`TrackingMPC.solve`).
@@ -77,7 +77,7 @@ OSQP_SETTINGS = {
 #: accelerations (w_a = 0.01) and large where the reference is far (10³–10⁴), so
 #: Clarabel's default 10⁻⁸ relative gap leaves accelerations up to 2·10⁻² m/s² off
 #: the optimum; at these they are within 2·10⁻⁵ m/s² of a 10⁻¹⁰ OSQP solve, for
-#: about 10 % more time (1.7 ms at N = 20).
+#: about 10 % more time.
 IPM_SETTINGS = {
     "tol_gap_abs": 1e-10,
     "tol_gap_rel": 1e-12,

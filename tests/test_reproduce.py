@@ -2,7 +2,7 @@
 
 Table 3 rounds the ellipses to whole pixels, so even an exact model cannot match
 Table 4 exactly: with Table 3's values an exact model lands within 0.0063 in J and
-1.94 m in X (issue #2). The bounds below (0.01, 2.5 m) leave no room for a wrong
+1.94 m in X. The bounds below (0.01, 2.5 m) leave no room for a wrong
 model: e.g. dropping the rate term moves Ex V's costs by ≈ 0.06, and a sign error
 in the robustness term moves every X by tens of metres.
 """

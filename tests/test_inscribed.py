@@ -1,0 +1,185 @@
+"""Inscribed ellipses of non-elliptic regions: every one inside its region, the
+search against an exhaustive one, the distance transform exact and the same on
+every call, and products in blocks with the values of the whole."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from inputs import (
+    blob_with_hole,
+    gradient,
+    match,
+    pixel_pass_fraction,
+    random_ellipses,
+    rectangle,
+    skyline,
+    to_uint8,
+)
+
+from conic_planner import (
+    detect_ellipses,
+)
+from conic_planner.fixtures.synthetic import render_ellipses
+
+
+@pytest.mark.parametrize("make", [skyline, gradient, blob_with_hole, rectangle])
+def test_non_elliptic_regions_get_an_inscribed_ellipse(make):
+    img = make()
+    mask = img >= 128
+    (e,) = detect_ellipses(img)
+    assert pixel_pass_fraction(e, mask) >= 0.99
+    # Within the image: the region's edge is sampled every half pixel, so the
+    # ellipse may bulge past it between samples by far less than 0.1 px.
+    ex, ey = np.sqrt(np.diag(e.shape_matrix))
+    assert e.xc - ex >= -0.6 and e.xc + ex <= 255.6
+    assert e.yc - ey >= -0.6 and e.yc + ey <= 255.6
+    # It is not a token ellipse: at least the largest inscribed disc's area.
+    dist = cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 5)
+    r = float(dist.max()) - 0.5
+    assert np.pi * e.a * e.b >= 0.95 * np.pi * r * r
+    assert e.intensity >= 128
+
+
+def test_strict_inscribed_holds_for_elliptic_regions_too():
+    rng = np.random.default_rng(21)
+    shrunk_by = []
+    for _ in range(10):
+        truth = random_ellipses(rng, (256, 256), 3)
+        img = to_uint8(render_ellipses((256, 256), truth, background=0.0))
+        mask = img >= 128
+        for d, t in match(detect_ellipses(img, strict_inscribed=True), truth):
+            assert pixel_pass_fraction(d, mask) >= 0.99
+            assert np.hypot(d.xc - t.xc, d.yc - t.yc) <= 0.1  # shrunk about its centre
+            shrunk_by += [t.a - d.a, t.b - d.b]
+    # The price: under a pixel on each semi-axis (the fit itself is within 0.15 px).
+    assert min(shrunk_by) >= -0.15 and max(shrunk_by) <= 1.0
+
+
+def test_rectangle_gets_its_inscribed_ellipse():
+    (e,) = detect_ellipses(rectangle())
+    # Rows 60–179 and columns 50–209: the inscribed ellipse is 80 × 60 about (129.5, 119.5).
+    assert (e.xc, e.yc) == pytest.approx((129.5, 119.5), abs=0.3)
+    assert sorted([e.a, e.b]) == pytest.approx([60.0, 80.0], abs=0.5)
+
+
+def _edge_midpoints(region):
+    """Independently, by loops: the midpoints between each pixel outside the region
+    (or outside the array) and each of its 8 neighbours inside it."""
+    H, W = region.shape
+    pts = set()
+    for j in range(-1, H + 1):
+        for i in range(-1, W + 1):
+            if 0 <= j < H and 0 <= i < W and region[j, i]:
+                continue
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    jj, ii = j + dj, i + di
+                    if (dj or di) and 0 <= jj < H and 0 <= ii < W and region[jj, ii]:
+                        pts.add((i + 0.5 * di, j + 0.5 * dj))
+    return np.array(sorted(pts))
+
+
+def test_inscribed_search_against_an_exhaustive_one():
+    # The inscribed search (distance transform, 50 candidates, pattern search) on
+    # random convex and notched polygons, against an exhaustive search of the same
+    # criterion (the largest ellipse whose interior holds no edge midpoint, centred
+    # on a region pixel) over a coarse grid: ~400 centres × 12 orientations × 6
+    # aspects. Its edge points are the independent loops' set, each point once.
+    from conic_planner.detection.inscribed import _edge_points, inscribed_ellipse
+
+    rng = np.random.default_rng(3)
+    ratios = []
+    for k in range(8):
+        img = np.zeros((64, 64), np.uint8)
+        c = rng.integers(20, 44, 2)
+        n = int(rng.integers(3, 8))
+        angle, radius = rng.uniform(0, 2 * np.pi, n), rng.uniform(10, 30, n)
+        pts = c + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        cv2.fillPoly(img, [cv2.convexHull(np.clip(np.rint(pts), 0, 63).astype(np.int32))], 1)
+        if k % 3 == 0:
+            img[c[1] - 2 : c[1] + 2, : c[0]] = 0  # a notch to the centre: not convex
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
+        region = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        edge = _edge_midpoints(region)
+        got = _edge_points(region)
+        assert len(got) == len(edge)  # each midpoint once
+        np.testing.assert_array_equal(got[np.lexsort((got[:, 1], got[:, 0]))], edge)
+        js, is_ = np.nonzero(region)
+        sel = np.arange(len(js))[:: max(1, len(js) // 400)]
+        dx, dy = edge[None, :, 0] - is_[sel, None], edge[None, :, 1] - js[sel, None]
+        best = 0.0
+        for th in np.linspace(0, np.pi, 12, endpoint=False):
+            u, v = np.cos(th) * dx - np.sin(th) * dy, np.sin(th) * dx + np.cos(th) * dy
+            for rho in np.linspace(0, 0.5 * np.log(16), 6):
+                t2 = (u * u * np.exp(-2 * rho) + v * v * np.exp(2 * rho)).min(axis=1)
+                best = max(best, float(t2.max()))  # a·b = t² at the best centre
+        e, passed = inscribed_ellipse(region, 0.99, 1.0)
+        assert passed >= 0.99
+        ratios.append(e.area / (np.pi * best))
+    # A local search: as good as the grid or better on most shapes (it is not
+    # confined to the grid), and never far below it on any (0.87 the worst seen).
+    assert np.median(ratios) >= 0.98
+    assert min(ratios) >= 0.8
+
+
+def _ellipse_masks(seed: int, count: int):
+    """Seeded solid ellipses (bool masks of 20–80 pixels a side)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        H, W = (int(v) for v in rng.integers(20, 80, 2))
+        m = np.zeros((H, W), np.uint8)
+        axes = (int(W / 2.5), int(H / 3))
+        cv2.ellipse(m, (W // 2, H // 2), axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        yield m.astype(bool)
+
+
+def test_the_distance_transform_is_exact_and_the_same_on_every_call():
+    # The inscribed search starts from the largest value of this transform. Against
+    # a brute-force one (the nearest pixel centre outside, the array's frame
+    # included); ≤ 1 ulp of float32, since OpenCV takes the square root in single
+    # precision of what the reference rounds from double. And the same bits on
+    # every call with the heap in another state: OpenCV's IPP path, which this
+    # function avoids, differs between such calls on 18 of these 20 masks
+    # (opencv/opencv#24082).
+    from conic_planner.detection.inscribed import distance_to_outside
+
+    churn = np.random.default_rng(0)
+    for m in _ellipse_masks(3, 20):
+        framed = np.pad(m, 1)
+        oj, oi = np.nonzero(~framed)
+        jj, ii = np.nonzero(m)
+        d2 = ((jj[:, None] + 1 - oj) ** 2 + (ii[:, None] + 1 - oi) ** 2).min(axis=1)
+        exact = np.zeros(m.shape, np.float32)
+        exact[jj, ii] = np.sqrt(d2)
+        got = distance_to_outside(m)
+        assert got.dtype == np.float32 and got.shape == m.shape
+        assert np.all(np.abs(got - exact) <= np.spacing(exact))
+        for _ in range(20):
+            _ = [np.empty(int(n)) for n in churn.integers(100, 20000, 5)]
+            np.testing.assert_array_equal(distance_to_outside(m), got)
+
+
+def test_the_search_takes_large_products_in_blocks_with_the_same_values():
+    # Products of many candidates and thousands of edge points are taken in blocks
+    # (OpenBLAS would run one whole on threads that then spin for 0.1 s): against
+    # the whole product in NumPy, to the round-off of a 6-term dot product (each
+    # block is the same BLAS kernel on fewer rows and columns; 1e-12 relative to
+    # the terms' size is far above a few ulps of them).
+    from conic_planner.detection.inscribed import _BLOCK_COLUMNS, _BLOCK_ROWS, _forms, _scores
+
+    rng = np.random.default_rng(8)
+    for m, n in [(1, 5000), (50, 2880), (33, 1025), (8, 300), (_BLOCK_ROWS, _BLOCK_COLUMNS)]:
+        rows = rng.normal(size=(m, 6))
+        phi = rng.normal(size=(6, n)) * rng.uniform(1, 100, (6, 1))
+        whole = rows @ phi
+        scale = np.abs(rows) @ np.abs(phi)
+        assert np.all(np.abs(_forms(rows, phi) - whole) <= 1e-12 * scale)
+        least = _forms(rows, phi, least=True)
+        assert least.shape == (m,)
+        assert np.all(np.abs(least - whole.min(axis=1)) <= 1e-12 * scale.max(axis=1))
+        ok = [bool(k % 3) for k in range(m)]
+        got = _scores(rows.ravel().tolist(), phi, ok)
+        want = [max(v, 0.0) if good else 0.0 for v, good in zip(whole.min(axis=1), ok, strict=True)]
+        assert np.allclose(got, want, rtol=0, atol=1e-12 * float(scale.max()))

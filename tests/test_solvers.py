@@ -1,0 +1,69 @@
+"""The planner's standard form of each cone SOCP against cvxpy's own solve of the
+readable model (conic_planner.model.cvxpy_models), on random poses, hosts past the threat and
+extreme magnitudes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from inputs import WEIGHTS, outside_scenarios, random_covariance
+
+from conic_planner import (
+    Planner,
+    paper,
+)
+from conic_planner.fixtures.scenarios import random_scenario
+
+
+def test_one_solver_serves_many_cones_and_poses_in_turn():
+    # Re-solves by update() of one Clarabel solver equal fresh planners' solves.
+    rng = np.random.default_rng(42)
+    scenarios = [random_scenario(rng, n_ellipses=3) for _ in range(4)]
+    shared = Planner(paper.CAMERA, 1000.0, (0.4, 0.2, 0.2, 0.2))
+    for _ in range(2):
+        for s in scenarios:
+            a = shared.plan(*s.plan_args(), camera=s.camera, background_range=s.background_range)
+            fresh = Planner(s.camera, s.background_range, (0.4, 0.2, 0.2, 0.2))
+            b = fresh.plan(*s.plan_args())
+            assert [c.status for c in a.cones] == [c.status for c in b.cones]
+            for pa, pb in zip(a.cones, b.cones, strict=True):
+                if pa.found:
+                    # Not bit-identical: after update() Clarabel keeps internal
+                    # state from earlier data, so its iterates differ within its
+                    # 1e-8 relative tolerances; J is flat to second order at its
+                    # minimum, so X agrees to about √(1e-8) of its scale (see
+                    # compare_with_cvxpy).
+                    scale = 1.0 + float(np.linalg.norm(pb.position - pb.cone.apex))
+                    np.testing.assert_allclose(pa.position, pb.position, atol=1e-3 * scale)
+                    assert pa.cost == pytest.approx(pb.cost, abs=1e-7)
+
+
+def test_a_planner_reuses_its_extended_solvers_with_the_same_results():
+    # The extended models' Clarabel solvers are kept per layout and updated in
+    # place: a planner that has planned other cones before gives the plans a fresh
+    # planner gives, on the same scenarios. Not bit for bit: Clarabel scales updated
+    # data by the equilibration of the first problem it was set up with
+    # (clarabel's data_updating.rs), so the two take different paths to its 1e-8
+    # tolerances; J agrees to 7e-8 on these (measured; 1e-6 is the bound) and both
+    # points are verified in their cones. Where J is flat the points differ by more
+    # (up to 1.4 cm here), as any two solves within tolerance may.
+    kwargs = {"robustness": "cross_section"}
+    used = None
+    compared = 0
+    for s in outside_scenarios(41, 6):
+        cov = random_covariance(np.random.default_rng(5), 0.5)
+        if used is None:
+            used = Planner(s.camera, s.background_range, WEIGHTS, **kwargs)
+        fresh = Planner(s.camera, s.background_range, WEIGHTS, **kwargs)
+        args = s.plan_args()
+        frame = {"camera": s.camera, "background_range": s.background_range}
+        for options in ({}, {"threat_covariance": cov}):
+            got = used.plan(*args, **frame, **options).cones[0]
+            want = fresh.plan(*args, **options).cones[0]
+            assert got.status == want.status
+            if want.found:
+                assert got.verified and want.verified
+                assert got.cost == pytest.approx(want.cost, rel=0, abs=1e-6)
+                compared += 1
+    assert compared >= 10
+    assert len(used.solvers.rows) == 2  # one per layout, reused since
