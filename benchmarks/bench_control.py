@@ -123,7 +123,6 @@ def solve_in_cvxpy(planner, plans, options=None) -> None:
             np.array(ex.threat_velocity, float),
             0.5,
             6.0 * 0.5,
-            paper.BACKGROUND_RANGE,
             planner.weights,
             planner.refs,
             planner.min_standoff,

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import math
 
+import cvxpy as cp
 import numpy as np
 
 from conic_planner import Camera, Ellipse
 from conic_planner.fixtures.scenarios import Scenario
+from conic_planner.geometry.cone import ConeGeometry
+from conic_planner.model.uncertainty import robust_bound
 
 
 def intrinsic_matrix(cam: Camera) -> np.ndarray:
@@ -178,3 +181,90 @@ def ray_hits_plane(camera, lam, origin, through):
     d = through - origin
     t = (lam - n @ (origin - camera.position)) / (n @ d)
     return origin + t * d
+
+
+def written_horizon_problem(
+    cones,
+    host,
+    threat,
+    threat_velocity,
+    dt,
+    max_speed_dt,
+    background_range,
+    weights,
+    refs,
+    min_standoff,
+    entry_weight,
+    options=None,
+):
+    """The horizon SOCP of one region written again in cvxpy from the formulas of
+    conic_planner.planning.horizon's docstring and the options' (not from the
+    package's rows), constants and all:
+    ``(problem, X, s)`` with ``X`` (steps, 3) the positions and ``s`` the slacks.
+
+    ``max_speed_dt`` is ``v_max ΔT`` [m]. The reference route of
+    :meth:`Planner.plan_horizon` (the tests solve it and compare), and the form
+    cvxpy checks for DCP. With ``options``
+    (:class:`~conic_planner.planning.extended.ExtendedOptions`) each step's move is priced
+    by the flight cost, its robustness is the cross-section clearance, and with an
+    uncertain apex each step must also meet the robust condition, softened by the
+    same slack: ``(margin_k(X_k) + s_k)/D_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
+    (``t_k > ε_k`` hard); :meth:`Planner.plan_horizon` solves the same model in
+    Clarabel's standard form (:func:`~conic_planner.socp.program.cone_program`).
+    """
+    N = len(cones)
+    X = cp.Variable((N, 3), name="X")
+    s = cp.Variable(N, nonneg=True, name="slack")
+    prev = [host] + [X[k - 1] for k in range(1, N)]
+    moves = [cp.norm(X[k] - prev[k], 2) for k in range(N)]
+    speed = float(np.linalg.norm(np.cross(cones[0].normal, threat_velocity)))
+    lam = background_range
+    terms = []
+    cons = [s >= 0]
+    fc = None if options is None else options.flight_cost
+    if fc is not None and fc.isotropic:
+        fc = None
+    unc = None if options is None else options.uncertainty
+    cross = options is not None and options.robustness == "cross_section"
+    for k, c in enumerate(cones):
+        y = X[k] - c.apex
+        cons += [
+            moves[k] <= max_speed_dt,
+            cp.norm(c.soc_matrix @ y, 2) <= -(c.normal @ y) + s[k],
+            c.normal @ y <= -min_standoff,
+        ]
+        v = (c.normal @ y) / c.plane_distance
+        distance = moves[k]
+        if fc is not None:
+            up = np.asarray(fc.up)
+            move = X[k] - prev[k]
+            z = cp.Variable(name=f"z{k}")  # the vertical epigraph
+            cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
+            lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
+            distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
+        if cross or unc is not None:
+            geometry = ConeGeometry.of(c)
+            margin = -(c.normal @ y) - cp.norm(c.soc_matrix @ y)  # the cone's margin [m]
+        if cross:
+            robust = (refs.r_ref - geometry.b_min * margin / geometry.D) / refs.r_ref
+        else:
+            robust = (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
+        if unc is not None:
+            R, eps = robust_bound(geometry, unc, c.normal)
+            t = -v
+            rhs = R * (t + 1.0 + eps)
+            if eps > 0.0:
+                rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
+            cons.append((margin + s[k]) / geometry.D >= rhs)
+        term = (
+            weights.proximity / refs.d_ref * distance
+            + weights.robustness * robust
+            + weights.visibility * (refs.I_ref - c.intensity) / refs.I_ref
+        )
+        if weights.rate * speed > 0:
+            current = threat + k * dt * threat_velocity
+            ratio = cp.inv_pos(1 - cp.norm(X[k] - current, 2) / lam)
+            term = term + weights.rate * speed / refs.v_ref * ratio
+        terms.append(term)
+    objective = sum(terms) / N + entry_weight / refs.d_ref * cp.sum(s)
+    return cp.Problem(cp.Minimize(objective), cons), X, s

@@ -441,6 +441,10 @@ ACCEPTS = {
     ("Planner.plan (options)", "background_ranges"): [None],
     ("Planner.plan (options)", "threat_covariance"): [None],
     ("Planner (options)", "flight_cost"): [None],
+    ("Planner (options)", 0): [None],  # a planner whose calls pass the camera
+    ("Planner (options)", 1): [None],  # and λ
+    ("Planner", 0): [None],
+    ("Planner", 1): [None],
     ("solve_cone_nlp (robust)", "threat_covariance"): [None],
     ("Planner.plan_horizon", "host"): [None],
     ("ThreatFilter", "gate"): [None],

@@ -59,7 +59,7 @@ def test_simulate_on_a_held_out_background(tmp_path, capsys):
     ]
     assert main(args) == 0
     metrics = json.loads(capsys.readouterr().out)
-    rows = list(csv.DictReader(open(log)))
+    rows = list(csv.DictReader(log.open()))
     assert len(rows) == 60
     # Recompute the good background from the logged positions and the image alone.
     s = 1500.0 / 300

@@ -12,7 +12,7 @@ def test_sweep_writes_a_csv_of_metrics(tmp_path, capsys):
     config.write_text('[base]\nsteps = 10\n[grid]\nseed = [0, 1]\npolicy = ["hover", "cone"]\n')
     out = tmp_path / "rows.csv"
     assert main(["sweep", str(config), "--out", str(out), "--quiet"]) == 0
-    rows = list(csv.DictReader(open(out)))
+    rows = list(csv.DictReader(out.open()))
     assert [(r["seed"], r["policy"]) for r in rows] == [
         ("0", "hover"),
         ("0", "cone"),

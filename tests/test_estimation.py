@@ -85,7 +85,7 @@ def test_the_covariance_check_against_numpy():
     # Cholesky pivots > 0) before NumPy's. Against NumPy's own test on random 3 × 3
     # matrices: positive definite, singular, indefinite, asymmetric by a little and
     # by more than the tolerance; accepted exactly where NumPy's test accepts.
-    from conic_planner.tracking.estimation import _covariance, _is_spd
+    from conic_planner.tracking.estimation import as_covariance, is_spd
 
     rng = np.random.default_rng(11)
     verdicts = []
@@ -109,12 +109,12 @@ def test_the_covariance_check_against_numpy():
             definite = False
         want = bool(symmetric and definite)
         try:
-            _covariance("R", M, 3)
+            as_covariance("R", M, 3)
             got = True
         except InputError:
             got = False
         assert got == want, (kind, M)
-        assert _is_spd(M.tolist()) == want, (kind, M)  # the fast check alone, too
+        assert is_spd(M.tolist()) == want, (kind, M)  # the fast check alone, too
         verdicts.append(want)
     assert 0.3 < np.mean(verdicts) < 0.8
 

@@ -7,10 +7,11 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from reference import written_horizon_problem
 
 from conic_planner import InputError, Planner
 from conic_planner.fixtures.scenarios import random_scenario
-from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, horizon_problem
+from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT
 
 
 def independent(planner, cones, host, threat, vt, dt, max_speed):
@@ -202,7 +203,7 @@ def test_robust_horizon_positions_after_entry_keep_every_sampled_apex():
 @pytest.mark.parametrize("seed", range(3))
 def test_horizon_under_options_equals_its_cvxpy_form(kind, seed):
     """plan_horizon under options solves its own standard form in Clarabel; the
-    model written in cvxpy (horizon_problem, the DCP-checked form) and solved by
+    model written again in cvxpy from the formulas (tests/reference.py) and solved by
     cvxpy and Clarabel gives the same objective, and positions of the same cost."""
     from conic_planner import GeometryError
     from conic_planner.model.options import ExtendedOptions
@@ -236,7 +237,7 @@ def test_horizon_under_options_equals_its_cvxpy_form(kind, seed):
         for plan in result.plans:
             if not plan.cones:
                 continue
-            problem = horizon_problem(
+            problem = written_horizon_problem(
                 plan.cones,
                 s.host,
                 s.threat,

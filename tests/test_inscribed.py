@@ -87,7 +87,7 @@ def test_inscribed_search_against_an_exhaustive_one():
     # criterion (the largest ellipse whose interior holds no edge midpoint, centred
     # on a region pixel) over a coarse grid: ~400 centres × 12 orientations × 6
     # aspects. Its edge points are the independent loops' set, each point once.
-    from conic_planner.detection.inscribed import _edge_points, inscribed_ellipse
+    from conic_planner.detection.inscribed import edge_points, inscribed_ellipse
 
     rng = np.random.default_rng(3)
     ratios = []
@@ -103,7 +103,7 @@ def test_inscribed_search_against_an_exhaustive_one():
         _, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
         region = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
         edge = _edge_midpoints(region)
-        got = _edge_points(region)
+        got = edge_points(region)
         assert len(got) == len(edge)  # each midpoint once
         np.testing.assert_array_equal(got[np.lexsort((got[:, 1], got[:, 0]))], edge)
         js, is_ = np.nonzero(region)
@@ -167,19 +167,24 @@ def test_the_search_takes_large_products_in_blocks_with_the_same_values():
     # the whole product in NumPy, to the round-off of a 6-term dot product (each
     # block is the same BLAS kernel on fewer rows and columns; 1e-12 relative to
     # the terms' size is far above a few ulps of them).
-    from conic_planner.detection.inscribed import _BLOCK_COLUMNS, _BLOCK_ROWS, _forms, _scores
+    from conic_planner.detection.inscribed import (
+        BLOCK_COLUMNS,
+        BLOCK_ROWS,
+        clearance_scores,
+        quadratic_forms,
+    )
 
     rng = np.random.default_rng(8)
-    for m, n in [(1, 5000), (50, 2880), (33, 1025), (8, 300), (_BLOCK_ROWS, _BLOCK_COLUMNS)]:
+    for m, n in [(1, 5000), (50, 2880), (33, 1025), (8, 300), (BLOCK_ROWS, BLOCK_COLUMNS)]:
         rows = rng.normal(size=(m, 6))
         phi = rng.normal(size=(6, n)) * rng.uniform(1, 100, (6, 1))
         whole = rows @ phi
         scale = np.abs(rows) @ np.abs(phi)
-        assert np.all(np.abs(_forms(rows, phi) - whole) <= 1e-12 * scale)
-        least = _forms(rows, phi, least=True)
+        assert np.all(np.abs(quadratic_forms(rows, phi) - whole) <= 1e-12 * scale)
+        least = quadratic_forms(rows, phi, least=True)
         assert least.shape == (m,)
         assert np.all(np.abs(least - whole.min(axis=1)) <= 1e-12 * scale.max(axis=1))
         ok = [bool(k % 3) for k in range(m)]
-        got = _scores(rows.ravel().tolist(), phi, ok)
+        got = clearance_scores(rows.ravel().tolist(), phi, ok)
         want = [max(v, 0.0) if good else 0.0 for v, good in zip(whole.min(axis=1), ok, strict=True)]
         assert np.allclose(got, want, rtol=0, atol=1e-12 * float(scale.max()))

@@ -124,3 +124,23 @@ def test_magnitudes_outside_the_documented_range_are_refused():
         type(paper.CAMERA)(1e-300, 1e-300, 50, 128, 128)
     with pytest.raises(InputError, match=r"position must have components"):
         paper.CAMERA.with_pose(R=random_rotation(np.random.default_rng(0)), position=[0, 0, 1e8])
+
+
+def test_a_planner_without_a_camera_plans_with_the_calls_camera():
+    # Planner(None, None) with camera and λ passed on every call gives the plans of
+    # a Planner that holds them; a call that passes neither gets the package's error.
+    from conic_planner import CameraError, GeometryError, paper
+
+    held = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
+    bare = Planner()
+    args = (paper.SCENES["B"], paper.HOST, paper.THREAT, [0, 0, 2], 1.0)
+    want = held.plan(*args)
+    got = bare.plan(*args, camera=paper.CAMERA, background_range=paper.BACKGROUND_RANGE)
+    assert got.best_index == want.best_index
+    np.testing.assert_array_equal(got.best.position, want.best.position)
+    with pytest.raises(CameraError, match="no camera"):
+        bare.plan(*args, background_range=paper.BACKGROUND_RANGE)
+    with pytest.raises(GeometryError, match="no background_range"):
+        bare.plan(*args, camera=paper.CAMERA)
+    with pytest.raises(GeometryError, match="no background_range"):
+        bare.plan(*args, camera=paper.CAMERA, background_ranges=np.zeros((256, 256)))

@@ -169,3 +169,16 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
 
 
 # -- the gymnasium environment ---------------------------------------------------------
+
+
+def test_step_notes_keep_the_first_reason():
+    # explain() records a reason only when the step has none; assignment replaces it.
+    from conic_planner.sim import StepNotes
+
+    notes = StepNotes()
+    assert (notes.planned, notes.plan_status, notes.region, notes.reason) == (False, "", -1, "")
+    notes.explain("no bright region: holding the last plan")
+    notes.explain("no plan yet: hovering")
+    assert notes.reason == "no bright region: holding the last plan"
+    notes.reason = "MPC infeasible: braking"
+    assert notes.reason == "MPC infeasible: braking"

@@ -248,11 +248,11 @@ def test_a_clean_frame_rounds_like_numpy_and_blends_the_sphere_over_the_wall():
     # sphere covers a pixel whole it is the threat's level; and at its rim it is
     # the coverage blend of the two to within a level (the bare frame's rounding,
     # ≤ ½, plus the frame's own, ≤ ½).
-    from conic_planner.sim.render import _to_uint8
+    from conic_planner.sim.render import to_uint8
 
     halves = np.arange(-8, 520, dtype=np.float32).reshape(8, 66) * np.float32(0.5)
     np.testing.assert_array_equal(
-        _to_uint8(halves), np.clip(np.rint(halves.astype(float)), 0, 255).astype(np.uint8)
+        to_uint8(halves), np.clip(np.rint(halves.astype(float)), 0, 255).astype(np.uint8)
     )
     rng = np.random.default_rng(14)
     wall = preset("random", seed=3, focal_px=200.0)
@@ -312,19 +312,19 @@ def test_the_silhouettes_box_comes_from_the_inverse_of_its_conic(seed):
     # sphere_box takes the dual conic in closed form (Sherman–Morrison); against
     # NumPy's inverse of sphere_conic's matrix, to round-off (relative 1e-9 of its
     # largest entry: the conic's entries span ~10 orders of magnitude).
-    from conic_planner.sim.render import _dual_conic
+    from conic_planner.sim.render import dual_conic
 
     cam, _, centre, radius = sphere_in_view(700 + seed, 60, (5, 300), (0.2, 4.0))
     want = np.linalg.inv(sphere_conic(cam, centre, radius))
-    got = np.array(_dual_conic(cam, cam.to_camera(centre), radius))
+    got = np.array(dual_conic(cam, cam.to_camera(centre), radius))
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
 
 
 def test_the_minification_test_against_numpys_inverse():
-    # _minifies takes G⁻¹'s third row and determinant from cofactors; against an
+    # minifies takes G⁻¹'s third row and determinant from cofactors; against an
     # independent form with np.linalg.inv on random homographies (the decision
     # flips only where the area is within round-off of the threshold: none here).
-    from conic_planner.sim.render import MINIFY_AREA, _minifies
+    from conic_planner.sim.render import MINIFY_AREA, minifies
 
     rng = np.random.default_rng(5)
     decisions = []
@@ -338,7 +338,7 @@ def test_the_minification_test_against_numpys_inverse():
             want = True
         else:
             want = max(abs(np.linalg.det(Gi)) / abs(w) ** 3 for w in ws) > MINIFY_AREA
-        assert _minifies(G, W, H) == want
+        assert minifies(G, W, H) == want
         decisions.append(want)
     assert 0.2 < np.mean(decisions) < 0.8  # both answers are exercised
-    assert _minifies(np.zeros((3, 3)), 256, 256)  # singular: treated as minifying
+    assert minifies(np.zeros((3, 3)), 256, 256)  # singular: treated as minifying

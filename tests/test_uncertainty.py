@@ -28,7 +28,7 @@ def test_cone_geometry_and_robust_bound_against_numpy(rng):
     for s in outside_scenarios(31, 10):
         planner = Planner(s.camera, s.background_range, WEIGHTS)
         (cone,) = planner.cones(s.ellipses, s.threat, s.threat_velocity, s.dt)
-        g = ConeGeometry._compute(cone)
+        g = ConeGeometry.of(cone)
         M, n = cone.directrix, cone.normal
         np.testing.assert_allclose(g.pinv, np.linalg.pinv(M), rtol=1e-9, atol=1e-12)
         b_min = np.linalg.svd(M, compute_uv=False)[-1]

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 
 from conic_planner.cli.common import detect_in, error, numbers, read_depth, read_image, xyz
+from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 
-# The library (NumPy, Clarabel, OpenCV, cvxpy) is imported inside the functions that
+# The heavy libraries (OpenCV, cvxpy) are imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
 __all__ = ["add_parser", "run"]
 
@@ -47,7 +48,10 @@ def add_parser(sub) -> None:
         "--background-range", type=float, default=1000.0, help="λ [m] (default 1000)"
     )
     parser.add_argument(
-        "--min-standoff", type=float, default=5.0, help="minimum distance to the threat [m]"
+        "--min-standoff",
+        type=float,
+        default=DEFAULT_MIN_STANDOFF,
+        help="minimum distance to the threat [m]",
     )
     parser.add_argument(
         "--threshold", type=float, default=128.0, help="score a pixel needs (0-255; default 128)"

@@ -41,9 +41,14 @@ from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "ASPECT_MAX",
+    "BLOCK_COLUMNS",
+    "BLOCK_ROWS",
     "MAX_ITERATIONS",
+    "clearance_scores",
     "distance_to_outside",
+    "edge_points",
     "inscribed_ellipse",
+    "quadratic_forms",
     "shrink_to_pass",
 ]
 
@@ -84,7 +89,7 @@ def distance_to_outside(region: NDArray[np.bool_]) -> NDArray[np.float32]:
     return dist[1:-1, 1:-1]
 
 
-def _edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
+def edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
     """Edge points (x, y) of ``region``: halfway between each pixel outside the
     region (or outside the array) and each of its 8 neighbours inside it, each
     point once.
@@ -171,7 +176,7 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     xs, ys = [c[0] for c in centres], [c[1] for c in centres]
     wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
     wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
-    edge = _edge_points(region[wj0:wj1, wi0:wi1])
+    edge = edge_points(region[wj0:wj1, wi0:wi1])
     # Coordinates about the first centre, so that the expanded quadratic form loses
     # no precision to large pixel coordinates.
     x0, y0 = xs[0], ys[0]
@@ -180,10 +185,10 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     on_region = _region_test(region)
 
     def t2(params, phi) -> list[float]:
-        """t² of each candidate ``(cx, cy, ρ, θ)`` (:func:`_scores`)."""
+        """t² of each candidate ``(cx, cy, ρ, θ)`` (:func:`clearance_scores`)."""
         rows = [v for p in params for v in _weight_row(p, x0, y0)]
         ok = [on_region(p[0], p[1]) and abs(p[2]) <= _RHO_MAX for p in params]
-        return _scores(rows, phi, ok)
+        return clearance_scores(rows, phi, ok)
 
     grid = [
         (cx, cy, rho, theta_m + k * math.pi / 8)
@@ -196,7 +201,9 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
     best, best_t2 = list(grid[k]), scores[k]
     # The pattern search moves the ellipse by a fraction of its size: only the edge
     # points within twice its scale can bound it. The final value is over all.
-    keep = _forms(np.array([_weight_row(best, x0, y0)]), feats)[0] <= 4.0 * max(best_t2, r0 * r0)
+    keep = quadratic_forms(np.array([_weight_row(best, x0, y0)]), feats)[0] <= 4.0 * max(
+        best_t2, r0 * r0
+    )
     phi = np.ascontiguousarray(feats[:, keep])
     steps = [0.5 * r0, 0.5 * r0, 0.25, 0.2]
     for _ in range(MAX_ITERATIONS):
@@ -221,7 +228,7 @@ def _search(region, centres, reach, r0, theta_m, rho_m):
 
 def _round(best, steps, phi, on_region, x0: float, y0: float):
     """One round of the pattern search: the 8 moves of ``best`` by ±``steps`` and
-    their t² (:func:`_scores`). A move of the centre keeps the form's P, Q, R; a
+    their t² (:func:`clearance_scores`). A move of the centre keeps the form's P, Q, R; a
     move of ρ or θ keeps the centre, which is on the region."""
     P, Q, R = _weight_row(best, x0, y0)[:3]
     trial, rows, ok = [], [], []
@@ -240,19 +247,19 @@ def _round(best, steps, phi, on_region, x0: float, y0: float):
             trial.append(p)
             rows += _weight_row(p, x0, y0)
             ok.append(abs(p[2]) <= _RHO_MAX)
-    return _scores(rows, phi, ok), trial
+    return clearance_scores(rows, phi, ok), trial
 
 
-def _scores(rows: list[float], phi, ok) -> list[float]:
+def clearance_scores(rows: list[float], phi, ok) -> list[float]:
     """t² of the candidates whose :func:`_weight_row` are ``rows`` (one after
     another, 6 numbers each): the least form over the edge points' features
     ``phi``; 0 for a candidate not ``ok`` (its centre off the region's pixels, where
     the ellipse would sit in a hole, or its aspect past ASPECT_MAX)."""
     forms = np.array(rows).reshape(-1, 6)
-    if forms.shape[0] <= _BLOCK_ROWS and phi.shape[1] <= _BLOCK_COLUMNS:  # one block
+    if forms.shape[0] <= BLOCK_ROWS and phi.shape[1] <= BLOCK_COLUMNS:  # one block
         out = (forms @ phi).min(axis=1).tolist()
     else:
-        out = _forms(forms, phi, least=True).tolist()
+        out = quadratic_forms(forms, phi, least=True).tolist()
     return [max(v, 0.0) if good else 0.0 for v, good in zip(out, ok, strict=True)]  # ≥ 0
 
 
@@ -261,19 +268,19 @@ def _scores(rows: list[float], phi, ok) -> list[float]:
 #: past m·n = 9,216), and they then spin for about 0.1 s, on the core the loop's
 #: render thread and its next steps would use: blocks of 32 rows × 1,024 points
 #: stay under both (a long horizon region has thousands of edge points).
-_BLOCK_ROWS, _BLOCK_COLUMNS = 32, 1024
+BLOCK_ROWS, BLOCK_COLUMNS = 32, 1024
 
 
-def _forms(rows: NDArray[np.float64], phi: NDArray[np.float64], least: bool = False):
+def quadratic_forms(rows: NDArray[np.float64], phi: NDArray[np.float64], least: bool = False):
     """``rows @ phi`` (each candidate's form at each edge point), or with ``least``
-    its minimum over the points, in blocks of :data:`_BLOCK_ROWS` ×
-    :data:`_BLOCK_COLUMNS`."""
+    its minimum over the points, in blocks of :data:`BLOCK_ROWS` ×
+    :data:`BLOCK_COLUMNS`."""
     m, n = rows.shape[0], phi.shape[1]
     blocks = []
-    for i in range(0, m, _BLOCK_ROWS):
+    for i in range(0, m, BLOCK_ROWS):
         part = [
-            rows[i : i + _BLOCK_ROWS] @ phi[:, j : j + _BLOCK_COLUMNS]
-            for j in range(0, n, _BLOCK_COLUMNS)
+            rows[i : i + BLOCK_ROWS] @ phi[:, j : j + BLOCK_COLUMNS]
+            for j in range(0, n, BLOCK_COLUMNS)
         ]
         if least:
             blocks.append(np.minimum.reduce([b.min(axis=1) for b in part]))

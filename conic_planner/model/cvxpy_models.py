@@ -1,54 +1,110 @@
-"""The convex model of one cone: eqs. (8)–(13) as a DPP-compliant cvxpy problem.
+"""The cone SOCP in cvxpy, built from the one description of the model.
 
-For a cone with apex ``X̂t``, SOC matrix ``H``, optical axis ``n``, axial
-gradient ``c = n / D`` and stand-off σ (see :mod:`conic_planner.geometry.cone`), the problem is
+:func:`program_problem` writes a :class:`~conic_planner.socp.program.Program`'s rows
+(the paper's model of eqs. (8)–(13) for one cone, the model under the planner's
+options, a horizon of N cones) as a cvxpy problem in the host position X [m]:
+each block of rows ``k + cᵀx`` becomes a non-negative, zero or second-order cone
+constraint, the objective ``qᵀx + constant`` is J of eq. (13). cvxpy checks it
+(DCP) and solves it through its own compilation, so the planner's standard form
+and cvxpy's are two solves of one set of rows; the tests compare both with
+models written independently from the paper's formulas.
 
-.. math::
-
-    \\min_X\\; &\\frac{w_1}{d_{ref}} \\|X - X_h\\|_2
-        + w_2 \\frac{r_{ref} + \\sqrt{ab}\\, v(X)}{r_{ref}}
-        + \\frac{w_3 \\|v_t\\| \\sin φ}{v_{ref}}\\,
-          \\frac{λ}{λ - \\|X - X_t\\|_2}
-        + w_4 \\frac{I_{ref} - I}{I_{ref}} \\\\
-    \\text{s.t.}\\; &\\|H (X - \\hat X_t)\\|_2 \\le -n^T (X - \\hat X_t),
-        \\qquad n^T (X - \\hat X_t) \\le -σ
-
-with ``v(X) = cᵀ(X − X̂t) ≤ 0`` (so ``|v| = −v`` and eq. (10) is linear). The
-proximity term (9) is an SOC; the rate ratio of eq. (11) is written
-``inv_pos(1 − r/λ)`` with ``r ≥ ‖X − Xt‖``, convex and non-decreasing in r. Where
-``w3 ‖vt‖ sin φ = 0`` the rate term is left out of the model altogether
+:class:`ConeModel` is the same rows for the paper's model with the data as cvxpy
+parameters (DPP): built once, updated per cone. The rate term of eq. (11) is in
+the model only where ``w3 ‖vt‖ sin φ > 0``
 (:func:`~conic_planner.model.costs.rate_term_present`), so its domain
-``‖X − Xt‖ < λ`` does not constrain the solution. The stand-off row keeps
-``‖X − X̂t‖ ≥ |nᵀ(X − X̂t)| ≥ σ``.
-
-This is the readable model: cvxpy checks it (``is_dcp(dpp=True)``) when the
-first :class:`~conic_planner.Planner` is built, and :meth:`Planner.model` returns
-it to print or solve. The planner's own solves go through the same problem
-written directly in Clarabel's standard form (:mod:`conic_planner.socp.solvers`); the
-tests check that both give the same optimum. When printed, cvxpy names the SOC
-forms of ``norm`` and ``inv_pos`` ``PnormApprox``/``PowerApprox``: these are exact
-second-order-cone representations, not approximations of the model.
+``‖X − Xt‖ < λ`` does not constrain the solution otherwise.
 """
 
 from __future__ import annotations
 
 import cvxpy as cp
 import numpy as np
-from numpy.typing import ArrayLike
 
 from conic_planner.exceptions import InputError, ModelError, WeightsError
-from conic_planner.geometry.cone import ConeGeometry, EllipticCone
+from conic_planner.geometry.camera import Camera
+from conic_planner.geometry.cone import ConeBatch, EllipticCone
+from conic_planner.geometry.ellipse import Ellipse
 from conic_planner.model.costs import References, Weights, transverse_speed
-from conic_planner.model.options import ExtendedOptions
-from conic_planner.model.uncertainty import robust_bound
+from conic_planner.socp.program import Program, cone_program
 from conic_planner.socp.solvers import SolveOutcome
 from conic_planner.validation import as_bool, as_in_range, as_vector
 
-__all__ = ["ConeModel", "check_models", "solve_with_cvxpy"]
+__all__ = ["ConeModel", "check_models", "program_problem", "solve_with_cvxpy"]
+
+
+def in_host_position(program: Program):
+    """Each block of ``program``'s rows in the positions X [m] rather than the
+    scaled Y: ``(label, kind, C_X, C_aux, k)`` with the block's rows
+    ``C_X vec(X) + C_aux aux + k`` (vec row by row), and the objective
+    ``(q_X, q_aux, constant)`` alike. With ``Y = (X − O)/L``, ``c_Yᵀ Y =
+    (c_Y/L)ᵀ X − c_Yᵀ O/L``."""
+    w, N, L = program.width, program.steps, program.L
+    C = -program.rows.matrix()
+    b = np.array(program.rows.b, float)
+    y_cols = np.array([k * w + i for k in range(N) for i in range(3)])
+    aux_cols = np.array([k * w + j for k in range(N) for j in range(3, w)], dtype=int)
+    origin = np.tile(program.origin, N)
+    blocks = []
+    for label, kind, start, size in program.rows.blocks():
+        Cb = C[start : start + size]
+        CX = Cb[:, y_cols] / L
+        blocks.append((label, kind, CX, Cb[:, aux_cols], b[start : start + size] - CX @ origin))
+    qX = program.q[y_cols] / L
+    objective = (qX, program.q[aux_cols], program.constant - float(qX @ origin))
+    return blocks, objective
+
+
+def constrain(kind: str, expr) -> cp.Constraint:
+    """The cvxpy constraint that ``expr`` lies in a cone of ``kind``."""
+    if kind == "NonnegativeConeT":
+        return expr >= 0
+    if kind == "ZeroConeT":
+        return expr == 0
+    return cp.SOC(expr[0], expr[1:])
+
+
+def variables(program: Program):
+    """``(X, aux)``: the positions X [m] (3, or N × 3 over a horizon) named ``"X"``
+    and the other variables of every step, named as in
+    :data:`~conic_planner.socp.program.VARIABLES` (``_k`` appended over a horizon,
+    k from 0)."""
+    N = program.steps
+    X = cp.Variable((N, 3) if program.horizon else 3, name="X")
+    aux = [
+        cp.Variable(name=f"{name}_{k}" if program.horizon else name)
+        for k in range(N)
+        for name in program.names[3:]
+    ]
+    return X, aux
+
+
+def program_problem(program: Program) -> cp.Problem:
+    """``program`` as a cvxpy problem in X [m] (module docstring), checked DCP; its
+    value is J. The positions are the variable named ``"X"``."""
+    X, aux = variables(program)
+    x = cp.reshape(X, (3 * program.steps,), order="C")
+    a = cp.hstack(aux) if aux else None
+    blocks, (qX, qa, constant) = in_host_position(program)
+    cons = []
+    for _, kind, CX, Ca, k in blocks:
+        expr = CX @ x + k
+        if a is not None and np.any(Ca):
+            expr = expr + Ca @ a
+        cons.append(constrain(kind, expr))
+    objective = qX @ x + constant
+    if a is not None:
+        objective = objective + qa @ a
+    problem = cp.Problem(cp.Minimize(objective), cons)
+    if not problem.is_dcp():
+        raise ModelError("internal error: the cone model is not DCP; please report this bug")
+    return problem
 
 
 class ConeModel:
-    """The parametrised cvxpy problem for one cone (with or without the rate term).
+    """The paper's model of one cone (with or without the rate term) as a
+    parametrised cvxpy problem, DPP: :func:`program_problem`'s rows with the data
+    as parameters.
 
     Build it, then call :meth:`update` with a cone's data. The problem is exposed
     as :attr:`problem` so that it can be printed, inspected and solved directly.
@@ -62,44 +118,23 @@ class ConeModel:
 
     def __init__(self, with_rate: bool) -> None:
         self.with_rate = as_bool("with_rate", with_rate)
-        self.X = cp.Variable(3, name="X")
-        names = {
-            "host": 3,
-            "proximity_weight": (),
-            "robust_gradient": 3,
-            "offset": (),
-            "H": (2, 3),
-            "H_apex": 2,
-            "normal": 3,
-            "normal_apex": (),
-            "standoff": (),
-        }
-        p = {
-            name: cp.Parameter(shape, name=name, nonneg=name in ("proximity_weight", "standoff"))
-            for name, shape in names.items()
-        }
-        X = self.X
-        # Epigraph variables keep the products "parameter x convex term" DPP.
-        self.distance = cp.Variable(nonneg=True, name="distance_to_host")
-        objective = p["proximity_weight"] * self.distance + p["robust_gradient"] @ X + p["offset"]
-        constraints = [
-            cp.norm(X - p["host"], 2) <= self.distance,
-            cp.norm(p["H"] @ X - p["H_apex"], 2) <= p["normal_apex"] - p["normal"] @ X,
-            p["normal"] @ X <= p["normal_apex"] - p["standoff"],
-        ]
-        if self.with_rate:
-            p["rate_weight"] = cp.Parameter(nonneg=True, name="rate_weight")
-            p["threat"] = cp.Parameter(3, name="threat")
-            p["inv_lambda"] = cp.Parameter(pos=True, name="inv_lambda")
-            # λ/(λ − ‖X − Xt‖) = 1/(1 − r/λ) with r ≥ ‖X − Xt‖: written this way the
-            # ratio is O(1), which keeps the solver's relative tolerances meaningful.
-            self.threat_distance = cp.Variable(nonneg=True, name="threat_distance")
-            self.rate_ratio = cp.Variable(nonneg=True, name="rate_ratio")
-            objective = objective + p["rate_weight"] * self.rate_ratio
-            constraints += [
-                cp.norm(X - p["threat"], 2) <= self.threat_distance,
-                cp.inv_pos(1 - p["inv_lambda"] * self.threat_distance) <= self.rate_ratio,
-            ]
+        template = unit_program(self.with_rate)
+        self.X, aux = variables(template)
+        a = cp.hstack(aux)
+        blocks, (_, qa, _) = in_host_position(template)
+        p: dict[str, cp.Parameter] = {}
+        constraints = []
+        for i, (_, kind, _, _, k) in enumerate(blocks):
+            m = len(k)
+            p[f"A_X{i}"] = cp.Parameter((m, 3), name=f"A_X{i}")
+            p[f"A_aux{i}"] = cp.Parameter((m, len(qa)), name=f"A_aux{i}")
+            p[f"b{i}"] = cp.Parameter(m, name=f"b{i}")
+            expr = p[f"A_X{i}"] @ self.X + p[f"A_aux{i}"] @ a + p[f"b{i}"]
+            constraints.append(constrain(kind, expr))
+        p["q_X"] = cp.Parameter(3, name="q_X")
+        p["q_aux"] = cp.Parameter(len(qa), name="q_aux")
+        p["constant"] = cp.Parameter(name="constant")
+        objective = p["q_X"] @ self.X + p["q_aux"] @ a + p["constant"]
         self.parameters = p
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         if not self.problem.is_dcp(dpp=True):
@@ -129,25 +164,22 @@ class ConeModel:
         threat = as_vector("threat", threat)
         threat_velocity = as_vector("threat_velocity", threat_velocity)
         min_standoff = as_in_range("min_standoff", min_standoff, 0.0, np.inf, InputError, " m")
-        grad = weights.robustness * cone.equivalent_radius / refs.r_ref * cone.axial_gradient
-        visibility = weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
-        H = np.asarray(cone.soc_matrix)
-        values: dict[str, np.ndarray | float] = {
-            "host": np.asarray(host, dtype=float),
-            "proximity_weight": weights.proximity / refs.d_ref,
-            "robust_gradient": grad,
-            "offset": weights.robustness - float(grad @ cone.apex) + visibility,
-            "H": H,
-            "H_apex": H @ cone.apex,
-            "normal": np.asarray(cone.normal),
-            "normal_apex": float(cone.normal @ cone.apex),
-            "standoff": float(min_standoff),
-        }
-        if self.with_rate:
-            speed = transverse_speed(cone.normal, threat_velocity)
-            values["rate_weight"] = weights.rate * speed / refs.v_ref
-            values["threat"] = np.asarray(threat, dtype=float)
-            values["inv_lambda"] = 1.0 / cone.background_range
+        program = cone_program(
+            [cone],
+            host,
+            threat,
+            threat_velocity,
+            weights,
+            refs,
+            min_standoff,
+            speed=transverse_speed(cone.normal, threat_velocity),
+            with_rate=self.with_rate,
+        )
+        blocks, (qX, qa, constant) = in_host_position(program)
+        values: dict[str, np.ndarray | float] = {}
+        for i, (_, _, CX, Ca, k) in enumerate(blocks):
+            values[f"A_X{i}"], values[f"A_aux{i}"], values[f"b{i}"] = CX, Ca, k
+        values |= {"q_X": qX, "q_aux": qa, "constant": constant}
         return values
 
     def update(
@@ -164,6 +196,33 @@ class ConeModel:
         values = self.values(cone, host, threat, threat_velocity, weights, refs, min_standoff)
         for name, value in values.items():
             self.parameters[name].value = value
+
+
+def unit_program(with_rate: bool, steps: int = 1, options=None) -> Program:
+    """A program of the paper's layout on unit data (a cone seen straight on): the
+    template of :class:`ConeModel` and of the DCP checks."""
+    cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
+    e = Ellipse(128, 128, 20, 10, 0, 255)
+    cones = [
+        ConeBatch.build(cam, [e], 100.0, [0.0, 0.0, 10.0 + 0.1 * k]).cones[0]
+        for k in range(1, steps + 1)
+    ]
+    horizon = steps > 1
+    return cone_program(
+        cones,
+        np.zeros(3),
+        np.array([0.0, 0.0, 10.0]),
+        np.array([1.0, 0.0, 0.0]),
+        Weights(0.25, 0.25, 0.25, 0.25),
+        References(),
+        1.0,
+        options,
+        speed=1.0,
+        with_rate=with_rate,
+        dt=1.0 if horizon else 0.0,
+        max_step=10.0 if horizon else None,
+        entry_weight=100.0 if horizon else None,
+    )
 
 
 _CHECKED = False
@@ -221,61 +280,3 @@ def solve_with_cvxpy(problem: cp.Problem) -> SolveOutcome:
         iterations=int(stats.num_iters or 0),
         clarabel_time=float(stats.solve_time or 0.0),
     )
-
-
-def extended_problem(
-    cone: EllipticCone,
-    host: ArrayLike,
-    threat: ArrayLike,
-    transverse: float,
-    weights: Weights,
-    refs: References,
-    min_standoff: float,
-    options: ExtendedOptions,
-    with_rate: bool,
-):
-    """The model of :func:`solve_extended` as a cvxpy problem in X [m] (checked
-    DCP), to print, inspect or solve; its variable is ``problem.variables()[0]``."""
-    import cvxpy as cp
-
-    geometry = ConeGeometry.of(cone)
-    D = geometry.D
-    a, n, H = cone.apex, cone.normal, cone.soc_matrix
-    X = cp.Variable(3, name="X")
-    Y = X - a
-    move = X - np.asarray(host, float)
-    fc = options.flight_cost
-    cons = [n @ Y <= -min_standoff]
-    if fc is None or fc.isotropic:
-        distance = cp.norm(move)
-    else:
-        up = np.asarray(fc.up)
-        z = cp.Variable(name="z")  # the vertical epigraph
-        cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
-        lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
-        distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
-    margin = -(n @ Y) - cp.norm(H @ Y)  # concave: the cone's margin [m]
-    if options.robustness == "cross_section":
-        robust = (refs.r_ref - geometry.b_min * margin / D) / refs.r_ref
-    else:
-        robust = (refs.r_ref + cone.equivalent_radius * (n @ Y) / D) / refs.r_ref
-    cons.append(cp.norm(H @ Y) <= -(n @ Y))
-    unc = options.uncertainty
-    if unc is not None:
-        R, eps = robust_bound(geometry, unc, n)
-        t = -(n @ Y) / D
-        rhs = R * (t + 1.0 + eps)
-        if eps > 0.0:
-            rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
-        cons.append(margin / D >= rhs)
-    cost = weights.proximity * distance / refs.d_ref + weights.robustness * robust
-    if with_rate:
-        r = cp.Variable(name="r")
-        cons.append(cp.norm(X - np.asarray(threat, float)) <= r)
-        lam = cone.background_range
-        cost = cost + weights.rate * transverse / refs.v_ref * cp.inv_pos(1.0 - r / lam)
-    cost = cost + weights.visibility * (refs.I_ref - cone.intensity) / refs.I_ref
-    problem = cp.Problem(cp.Minimize(cost), cons)
-    if not problem.is_dcp():
-        raise ModelError("the extended cone model is not DCP (a bug in conic_planner)")
-    return problem

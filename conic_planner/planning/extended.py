@@ -34,12 +34,13 @@ the world ellipse's 3×2 matrix:
   robust set is empty when ``R ≥ 1`` (the uncertainty, seen on the background
   plane, is as large as the region).
 
-:func:`solve_extended` writes the model in Clarabel's standard form (one solver
-per layout of rows and cones, which the options decide, updated in place from
-cone to cone: :class:`~conic_planner.socp.solvers.RowSolvers`);
+:func:`solve_extended` solves the model's rows, built by
+:func:`~conic_planner.socp.program.cone_program` (one Clarabel solver per layout
+of rows and cones, which the options decide, updated in place from cone to cone:
+:class:`~conic_planner.socp.solvers.RowSolvers`);
 :func:`~conic_planner.model.options.extended_terms` evaluates the cost in NumPy,
-and :func:`~conic_planner.model.cvxpy_models.extended_problem` gives the same
-model as a cvxpy problem (checked DCP) to print or solve.
+and :meth:`Planner.model() <conic_planner.Planner.model>` writes the same rows as a
+cvxpy problem (checked DCP) to print or solve.
 """
 
 from __future__ import annotations
@@ -55,17 +56,12 @@ from conic_planner.exceptions import InputError
 from conic_planner.geometry.cone import ConeGeometry, EllipticCone
 from conic_planner.geometry.kernels import cross_speed
 from conic_planner.model.costs import References, Weights, rate_term_present, weighted_total
-from conic_planner.model.options import EQ9, ExtendedOptions, extended_terms
-from conic_planner.model.uncertainty import ROBUST_SAFETY, robust_bound, robust_margin_of
+from conic_planner.model.options import ExtendedOptions, extended_terms
+from conic_planner.model.uncertainty import robust_bound, robust_margin_of
 from conic_planner.planning.plans import into_cone, make_plan
 from conic_planner.planning.results import ConePlan
-from conic_planner.socp.solvers import (
-    CLARABEL_STATUS,
-    ConeRows,
-    RowSolvers,
-    SolveOutcome,
-    outcome_of,
-)
+from conic_planner.socp.program import cone_program
+from conic_planner.socp.solvers import RowSolvers, SolveOutcome, solve_program
 
 __all__ = ["plan_extended_cone", "solve_extended"]
 
@@ -96,175 +92,43 @@ def solve_extended(
     its (flight) distance from the host is minimised: §III.E's rule for a host
     already inside, under the same stand-off and robust condition.
 
-    Variables, in lengths scaled by ``L = max(‖Xh − X̂t‖, σ, 10⁻³ D)``:
-    ``y`` (3), the proximity epigraph τ, then as the options need them the
-    vertical epigraph z, the cross-section epigraph ``s ≥ ‖Hy‖``, the rate's
-    ``r ≥ ‖y − yt‖`` and ρ, and the robust condition's reciprocal ψ.
+    The rows are :func:`~conic_planner.socp.program.cone_program`'s for one cone
+    (its variables and length scale are listed there); ``transverse`` is
+    ``‖vt‖ sin φ`` [m/s].
     """
     geometry = geometry or ConeGeometry.of(cone)
-    D = geometry.D
-    a = cone.apex
-    n = cone.normal
-    H = cone.soc_matrix
-    yh = host - a
-    L = max(float(np.linalg.norm(yh)), min_standoff, 1e-3 * D)
-    yh = yh / L
-    fc = options.flight_cost if options.flight_cost is not None else EQ9
-    flight = not fc.isotropic
-    cross = options.robustness == "cross_section"
-    unc = options.uncertainty
-    rate = with_rate and not on_axis
-    R = eps = 0.0
-    if unc is not None:
-        R, eps = robust_bound(geometry, unc, n)
-        R *= 1.0 + ROBUST_SAFETY
-        if eps >= 1.0:
-            return SolveOutcome.failure(
-                "infeasible",
-                f"the threat's confidence ellipsoid reaches the background plane "
-                f"(ρ_n = {eps * D:.3g} m ≥ D = {D:.3g} m): no cone holds every apex",
-            )
-    names = ["y0", "y1", "y2", "tau"]
-    if flight:
-        names.append("z")
-    if cross or unc is not None:
-        names.append("s")
-    if rate:
-        names += ["r", "rho"]
-    if unc is not None and eps > 0.0:
-        names.append("psi")
-    col = {name: i for i, name in enumerate(names)}
-    nv = len(names)
-    # Rows as lists of Python floats (the same arithmetic as NumPy's, without its
-    # per-call cost on vectors of a few entries): e(name) is a variable's unit
-    # row, on_y(v) a row on y alone, lin(...) a linear combination of rows.
-
-    def e(name: str, value: float = 1.0) -> list[float]:
-        c = [0.0] * nv
-        c[col[name]] = value
-        return c
-
-    def on_y(vec) -> list[float]:
-        return [*vec, *[0.0] * (nv - 3)]
-
-    def lin(*terms) -> list[float]:
-        """Σ wᵢ rᵢ of ``(wᵢ, rᵢ)`` pairs, summed left to right."""
-        (w0, r0), *rest = terms
-        out = [w0 * v for v in r0] if w0 != 1.0 else list(r0)
-        for w, r in rest:
-            out = [o + w * v for o, v in zip(out, r, strict=True)]
-        return out
-
-    nl = n.tolist()
-    minus_n = [-v for v in nl]
-    H0, H1 = H.tolist()
-    unit = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    yh_l = yh.tolist()
-    rows = ConeRows(nv)
-    zero = [0.0] * nv
-    # Stand-off: −σ/L − nᵀy ≥ 0.
-    nonneg = [(on_y(minus_n), -min_standoff / L)]
-    if flight:
-        up = np.asarray(fc.up)
-        # z ≥ climb·upᵀ(y − yh) and z ≥ −descend·upᵀ(y − yh).
-        climb, descend = (on_y((k * up).tolist()) for k in (fc.climb, fc.descend))
-        nonneg.append((lin((1.0, e("z")), (-1.0, climb)), fc.climb * float(up @ yh)))
-        nonneg.append((lin((1.0, e("z")), (1.0, descend)), -fc.descend * float(up @ yh)))
-    if "s" in col and unc is None:
-        nonneg.append((lin((1.0, on_y(minus_n)), (-1.0, e("s"))), 0.0))  # c(X) ≥ 0: in the cone
-    if unc is not None:
-        # (L/D)(−nᵀy − s) − R (t + 1 + ε) − R ε (1 + ε) ψ ≥ 0 with t = −(L/D) nᵀy:
-        # margin(X)/D ≥ the bound.
-        g = L / D
-        Rg = R * g
-        c = lin((1.0, on_y([-g * v + Rg * v for v in nl])), (-1.0, e("s", g)))
-        if "psi" in col:
-            c = lin((1.0, c), (-1.0, e("psi", R * eps * (1.0 + eps))))
-        nonneg.append((c, -R * (1.0 + eps)))
-    rows.add(clarabel.NonnegativeConeT, nonneg)
-    if on_axis:
-        rows.add(clarabel.ZeroConeT, [(on_y(H0), 0.0), (on_y(H1), 0.0)])
-    # Proximity: τ ≥ ‖y − yh‖, or τ ≥ ‖(lateral·P(y − yh), z)‖.
-    if flight:
-        up = np.asarray(fc.up)
-        P = fc.lateral * (np.eye(3) - np.outer(up, up))
-        prox = [(e("tau"), 0.0)] + [(on_y(P[i].tolist()), -float(P[i] @ yh)) for i in range(3)]
-        prox.append((e("z"), 0.0))
-    else:
-        prox = [(e("tau"), 0.0)] + [(on_y(unit[i]), -yh_l[i]) for i in range(3)]
-    rows.add(clarabel.SecondOrderConeT, prox)
-    # The cone: ‖Hy‖ ≤ −nᵀy, or ‖Hy‖ ≤ s.
-    head = e("s") if "s" in col else on_y(minus_n)
-    rows.add(clarabel.SecondOrderConeT, [(head, 0.0), (on_y(H0), 0.0), (on_y(H1), 0.0)])
-    if rate:
-        yt = ((threat - a) / L).tolist()
-        kappa = L / cone.background_range
-        soc = [(e("r"), 0.0)] + [(on_y(unit[i]), -yt[i]) for i in range(3)]
-        rows.add(clarabel.SecondOrderConeT, soc)
-        # ρ (1 − κ r) ≥ 1: (ρ + 1 − κ r, 2, ρ − 1 + κ r) ∈ SOC.
-        rows.add(
-            clarabel.SecondOrderConeT,
-            [
-                (lin((1.0, e("rho")), (-1.0, e("r", kappa))), 1.0),
-                (zero, 2.0),
-                (lin((1.0, e("rho")), (1.0, e("r", kappa))), -1.0),
-            ],
-        )
-    if "psi" in col:
-        # ψ (t − ε) ≥ 1 with t = −(L/D) nᵀy: (ψ + t − ε, 2, ψ − t + ε) ∈ SOC.
-        tv = on_y([-(L / D) * v for v in nl])
-        rows.add(
-            clarabel.SecondOrderConeT,
-            [
-                (lin((1.0, e("psi")), (1.0, tv)), -eps),
-                (zero, 2.0),
-                (lin((1.0, e("psi")), (-1.0, tv)), eps),
-            ],
-        )
-    # The objective.
-    q = [0.0] * nv
-    offset = 0.0
-    if on_axis:
-        q[col["tau"]] = 1.0
-    else:
-        q[col["tau"]] = weights.proximity * L / refs.d_ref
-        if cross:
-            g = weights.robustness * geometry.b_min * L / (refs.r_ref * D)
-            q[:3] = [qi + g * v for qi, v in zip(q[:3], nl, strict=True)]
-            q[col["s"]] += g
-        else:
-            g = weights.robustness * cone.equivalent_radius * L / (refs.r_ref * D)
-            q[:3] = [qi + g * v for qi, v in zip(q[:3], nl, strict=True)]
-        if rate:
-            q[col["rho"]] = weights.rate * transverse / refs.v_ref
-        dark = (refs.I_ref - cone.intensity) / refs.I_ref
-        offset = weights.robustness + weights.visibility * dark
-    scale = max(abs(v) for v in q) or 1.0
-    q = np.array(q) / scale
+    program = cone_program(
+        [cone],
+        host,
+        threat,
+        np.zeros(3),
+        weights,
+        refs,
+        min_standoff,
+        options,
+        speed=transverse,
+        with_rate=with_rate,
+        on_axis=on_axis,
+    )
+    if isinstance(program, str):
+        return SolveOutcome.failure("infeasible", program)
     if solvers is None:
         solvers = RowSolvers(settings)
     elif not isinstance(solvers, RowSolvers):
         raise InputError(
             f"solvers must be a conic_planner.socp.solvers.RowSolvers, got {type(solvers).__name__}"
         )
-    t0 = time.perf_counter()
-    try:
-        sol = solvers.solve(rows, q)
-    except Exception as exn:  # reported in the status, never raised
-        return SolveOutcome.failure(
-            "solver_error",
-            f"Clarabel raised {type(exn).__name__}: {exn}",
-            clarabel_time=time.perf_counter() - t0,
-        )
+    unc = options.uncertainty
     infeasible = ""
-    if unc is not None and CLARABEL_STATUS.get(str(sol.status)) == "infeasible":
+    if unc is not None:
+        R = robust_bound(geometry, unc, cone.normal)[0]
         infeasible = (
             f"no position in this cone keeps every apex of the threat's confidence "
             f"ellipsoid (κ = {unc.kappa:.3g}) in front of the region: seen on the "
             f"background plane the uncertainty is R = {R:.3g} of the region's size"
             + (" (≥ 1: the robust set is empty)" if R >= 1.0 else "")
         )
-    return outcome_of(sol, time.perf_counter() - t0, a, L, scale, offset, infeasible)
+    return solve_program(program, solvers, infeasible)
 
 
 def plan_extended_cone(

@@ -22,13 +22,13 @@ membership softened by a slack ``s_k`` [m] priced by ``entry_weight`` (w_e): the
 plan enters its cone as soon as the speed limit allows and stays in it. The
 stand-off stays hard.
 
-The problem is written in Clarabel's standard form (centred on the host, lengths
-scaled by ``L``), like the single-cone model of :mod:`conic_planner.socp.solvers`, and
-under the planner's options (the flight cost, the cross-section clearance, an
-uncertain apex) like :func:`conic_planner.planning.extended.solve_extended`;
-:func:`horizon_problem` writes the same problem in cvxpy, which checks it (DCP)
-the first time each structure is solved and which the tests solve as the
-reference.
+The problem's rows are :func:`~conic_planner.socp.program.cone_program`'s for N
+stacked cones (centred on the host, lengths scaled by ``L``), with the options of
+the planner (the flight cost, the cross-section clearance, an uncertain apex) as
+additions, like a single cone's; without options the vectorised
+:func:`~conic_planner.socp.rows.horizon_rows` builds the same rows.
+:func:`horizon_problem` writes them in cvxpy, which checks them (DCP) the first
+time each structure is solved.
 """
 
 from __future__ import annotations
@@ -37,14 +37,10 @@ import time
 
 import numpy as np
 
-from conic_planner.exceptions import ModelError
-from conic_planner.geometry.camera import Camera
-from conic_planner.geometry.cone import ConeBatch, ConeGeometry
-from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.exceptions import GeometryError
+from conic_planner.geometry.cone import ConeGeometry
 from conic_planner.geometry.kernels import cross_speed
 from conic_planner.model.costs import (
-    References,
-    Weights,
     cost_term_values,
     present_terms,
     rate_term_present,
@@ -52,15 +48,18 @@ from conic_planner.model.costs import (
     weighted_total,
 )
 from conic_planner.model.options import extended_terms
-from conic_planner.model.uncertainty import robust_bound, robust_margin
+from conic_planner.model.uncertainty import robust_margin
 from conic_planner.planning.results import HorizonPlan, HorizonResult, select_best_of
-from conic_planner.socp.rows import extended_horizon_rows, horizon_layout, horizon_rows
+from conic_planner.socp.program import cone_program, length_scale
+from conic_planner.socp.rows import horizon_layout, horizon_rows
 from conic_planner.socp.solvers import clarabel_settings, solve_once
 
 __all__ = [
     "DEFAULT_ENTRY_WEIGHT",
     "SPEED_REPAIR",
+    "check_horizon_model",
     "horizon_problem",
+    "horizon_program",
     "nearest_in_ball_and_halfspace",
     "solve_horizon",
     "within_limits",
@@ -78,43 +77,45 @@ DEFAULT_ENTRY_WEIGHT = 100.0
 SPEED_REPAIR = 1e-6
 
 
-# -- the standard form ------------------------------------------------------------------
+# -- the model and its check ---------------------------------------------------------
 
 
-_CHECKED: set[tuple[int, bool]] = set()
+_CHECKED: set[tuple] = set()
 
 
-def check_horizon_model(steps: int, with_rate: bool) -> None:
-    """Check the cvxpy form of the horizon problem (:func:`horizon_problem`) for DCP
-    once per structure, on unit data; :class:`~conic_planner.ModelError` if not."""
-    key = (steps, with_rate)
-    if key in _CHECKED:
-        return
-    problem = horizon_problem(
-        _unit_cones(steps),
-        np.zeros(3),
-        np.array([0.0, 0.0, 10.0]),
-        np.array([1.0, 0.0, 0.0]) if with_rate else np.zeros(3),
-        1.0,
-        1.0,
-        10.0,
-        Weights(0.25, 0.25, 0.25, 0.25),
-        References(),
-        1.0,
-        DEFAULT_ENTRY_WEIGHT,
-    )[0]
-    if not problem.is_dcp():
-        raise ModelError("internal error: the horizon model is not DCP; please report this bug")
-    _CHECKED.add(key)
-
-
-def _unit_cones(steps):
-    cam = Camera(1.0, 50.0, 50.0, 128.0, 128.0)
-    e = Ellipse(128, 128, 20, 10, 0, 255)
-    return [
-        ConeBatch.build(cam, [e], 100.0, [0.0, 0.0, 10.0 + 0.1 * k]).cones[0]
-        for k in range(1, steps + 1)
-    ]
+def horizon_program(
+    cones,
+    host,
+    threat,
+    threat_velocity,
+    dt,
+    max_speed_dt,
+    weights,
+    refs,
+    min_standoff,
+    entry_weight,
+    options=None,
+):
+    """The horizon SOCP of one region as a
+    :class:`~conic_planner.socp.program.Program` (the rows Clarabel solves), or a
+    message when a step's confidence ellipsoid reaches the background plane.
+    ``max_speed_dt`` is ``v_max ΔT`` [m]."""
+    speed = cross_speed(cones[0].normal, threat_velocity)
+    return cone_program(
+        list(cones),
+        host,
+        threat,
+        threat_velocity,
+        weights,
+        refs,
+        min_standoff,
+        options,
+        speed=speed,
+        with_rate=rate_term_present(weights, speed),
+        dt=dt,
+        max_step=max_speed_dt,
+        entry_weight=entry_weight,
+    )
 
 
 def horizon_problem(
@@ -124,84 +125,56 @@ def horizon_problem(
     threat_velocity,
     dt,
     max_speed_dt,
-    background_range,
     weights,
     refs,
     min_standoff,
     entry_weight,
     options=None,
 ):
-    """The horizon SOCP of one region written in cvxpy, constants and all:
-    ``(problem, X, s)`` with ``X`` (steps, 3) the positions and ``s`` the slacks.
+    """The horizon SOCP of one region in cvxpy, from the rows of
+    :func:`horizon_program`: ``(problem, X, s)`` with ``X`` (steps, 3) the
+    positions [m] and ``s`` the slacks over L (``s_k/L``). Its value is the
+    objective of the module docstring; cvxpy checks it (DCP).
 
-    ``max_speed_dt`` is ``v_max ΔT`` [m]. The reference route of
-    :meth:`Planner.plan_horizon` (the tests solve it and compare), and the form
-    cvxpy checks for DCP. With ``options``
-    (:class:`~conic_planner.planning.extended.ExtendedOptions`) each step's move is priced
-    by the flight cost, its robustness is the cross-section clearance, and with an
-    uncertain apex each step must also meet the robust condition, softened by the
-    same slack: ``(margin_k(X_k) + s_k)/D_k ≥ R_k (t_k + 1 + ε_k) + R_k ε_k (1 + ε_k)/(t_k − ε_k)``
-    (``t_k > ε_k`` hard); :meth:`Planner.plan_horizon` solves the same model in
-    Clarabel's standard form (:func:`~conic_planner.socp.rows.extended_horizon_rows`).
+    Raises:
+        GeometryError: if a step's confidence ellipsoid reaches the background
+            plane (no cone holds every apex).
     """
-    import cvxpy as cp
+    from conic_planner.model.cvxpy_models import program_problem  # cvxpy: on demand
 
-    N = len(cones)
-    X = cp.Variable((N, 3), name="X")
-    s = cp.Variable(N, nonneg=True, name="slack")
-    prev = [host] + [X[k - 1] for k in range(1, N)]
-    moves = [cp.norm(X[k] - prev[k], 2) for k in range(N)]
-    speed = float(np.linalg.norm(np.cross(cones[0].normal, threat_velocity)))
-    lam = background_range
-    terms = []
-    cons = [s >= 0]
-    fc = None if options is None else options.flight_cost
-    if fc is not None and fc.isotropic:
-        fc = None
-    unc = None if options is None else options.uncertainty
-    cross = options is not None and options.robustness == "cross_section"
-    for k, c in enumerate(cones):
-        y = X[k] - c.apex
-        cons += [
-            moves[k] <= max_speed_dt,
-            cp.norm(c.soc_matrix @ y, 2) <= -(c.normal @ y) + s[k],
-            c.normal @ y <= -min_standoff,
-        ]
-        v = (c.normal @ y) / c.plane_distance
-        distance = moves[k]
-        if fc is not None:
-            up = np.asarray(fc.up)
-            move = X[k] - prev[k]
-            z = cp.Variable(name=f"z{k}")  # the vertical epigraph
-            cons += [z >= fc.climb * (up @ move), z >= -fc.descend * (up @ move)]
-            lateral = fc.lateral * (np.eye(3) - np.outer(up, up)) @ move
-            distance = cp.norm(cp.hstack([lateral, cp.reshape(z, (1,), order="C")]))
-        if cross or unc is not None:
-            geometry = ConeGeometry.of(c)
-            margin = -(c.normal @ y) - cp.norm(c.soc_matrix @ y)  # the cone's margin [m]
-        if cross:
-            robust = (refs.r_ref - geometry.b_min * margin / geometry.D) / refs.r_ref
-        else:
-            robust = (refs.r_ref + c.equivalent_radius * v) / refs.r_ref
-        if unc is not None:
-            R, eps = robust_bound(geometry, unc, c.normal)
-            t = -v
-            rhs = R * (t + 1.0 + eps)
-            if eps > 0.0:
-                rhs = rhs + R * eps * (1.0 + eps) * cp.inv_pos(t - eps)
-            cons.append((margin + s[k]) / geometry.D >= rhs)
-        term = (
-            weights.proximity / refs.d_ref * distance
-            + weights.robustness * robust
-            + weights.visibility * (refs.I_ref - c.intensity) / refs.I_ref
-        )
-        if weights.rate * speed > 0:
-            current = threat + k * dt * threat_velocity
-            ratio = cp.inv_pos(1 - cp.norm(X[k] - current, 2) / lam)
-            term = term + weights.rate * speed / refs.v_ref * ratio
-        terms.append(term)
-    objective = sum(terms) / N + entry_weight / refs.d_ref * cp.sum(s)
-    return cp.Problem(cp.Minimize(objective), cons), X, s
+    program = horizon_program(
+        cones,
+        host,
+        threat,
+        threat_velocity,
+        dt,
+        max_speed_dt,
+        weights,
+        refs,
+        min_standoff,
+        entry_weight,
+        options,
+    )
+    if isinstance(program, str):
+        raise GeometryError(f"no horizon model for this region: {program}")
+    problem = program_problem(program)
+    named = {v.name(): v for v in problem.variables()}
+    slacks = [named[f"slack_{k}"] for k in range(program.steps)]
+    return problem, named["X"], slacks
+
+
+def check_horizon_model(key, build) -> None:
+    """Check the cvxpy form of a horizon program for DCP once per structure
+    ``key``; ``build()`` returns the program. :class:`~conic_planner.ModelError`
+    if it is not DCP."""
+    if key in _CHECKED:
+        return
+    from conic_planner.model.cvxpy_models import program_problem  # cvxpy: on demand
+
+    program = build()
+    if not isinstance(program, str):
+        program_problem(program)  # raises ModelError if not DCP
+    _CHECKED.add(key)
 
 
 def within_limits(host, positions, cones, min_standoff: float, max_step: float, length: float):
@@ -308,9 +281,8 @@ def solve_horizon(
     """Every region's horizon SOCP (see the module docstring); inputs validated by
     :meth:`Planner.plan_horizon`. ``regions[i]`` holds region i's cones of steps
     1 … N, or ``(status, message)`` for a region without a plan."""
-    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
     plans = []
-    speed = with_rate = None
+    speed = None
     for i, cones in enumerate(regions):
         if isinstance(cones[0], str):
             status, message = cones
@@ -318,89 +290,96 @@ def solve_horizon(
             continue
         if speed is None:
             speed = cross_speed(cones[0].normal, velocity)  # ‖vt‖ sin φ, the current axis
-            with_rate = rate_term_present(weights, speed)
-            check_horizon_model(steps, with_rate)
         if options is not None and not options.default:
             plan = _solve_extended_horizon(
                 planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
             )
             plans.append(plan)
             continue
-        apexes = [c.apex for c in cones]
-        apexes_arr = np.array(apexes)
-        soc_stack = np.array([c.soc_matrix for c in cones])  # (N, 2, 3)
-        L = max(float(np.linalg.norm(host - apexes[0])), sigma, 1.0)
-        q, A, b, _ = horizon_rows(
-            steps,
-            with_rate,
-            apexes,
-            cones,
-            host,
-            threat,
-            velocity,
-            dt,
-            speed,
-            max_speed,
-            weights,
-            refs,
-            sigma,
-            entry_weight,
-            L,
-            soc_stack,
-        )
-        scale = float(np.max(np.abs(q))) or 1.0
-        solver = planner.solvers.horizon(steps, with_rate)
-        status, x, iterations, elapsed, why = solver.solve(q / scale, A, b)
-        common = dict(
-            cones=cones,
-            dt=dt,
-            threat=threat,
-            threat_velocity=velocity,
-            host=host,
-            clarabel_time=elapsed,
-            iterations=iterations,
-        )
-        if x is None:
-            message = f"no plan for this region: Clarabel status {why or status}"
-            plans.append(HorizonPlan(i, status, message=message, **common))
-            continue
-        nb = horizon_layout(steps, with_rate)[0]
-        Y = x.reshape(steps, nb)
-        positions, why = within_limits(host, host + L * Y[:, 0:3], cones, sigma, max_speed * dt, L)
-        if positions is None:
-            plans.append(HorizonPlan(i, "inaccurate", message=why, **common))
-            continue
-        Ys = positions - apexes_arr
-        # EllipticCone.margin of every step at once: −nᵀY − ‖H Y‖.
-        margins = -(Ys @ cones[0].normal) - np.linalg.norm(
-            np.einsum("kij,kj->ki", soc_stack, Ys), axis=1
-        )
-        slacks = np.maximum(-margins, 0.0)
-        inside = margins >= -1e-7 * (1.0 + np.linalg.norm(Ys, axis=1))  # margin_tolerance
-        slacks[inside] = 0.0
-        cost = numpy_horizon_cost(
-            positions, slacks, cones, host, threat, velocity, dt, weights, refs, entry_weight
-        )
-        if not np.isfinite(cost):
-            plans.append(
-                HorizonPlan(i, "numerical_error", message="the cost is not finite", **common)
-            )
-            continue
-        positions.setflags(write=False)
-        entry = int(np.argmax(inside)) + 1 if inside.any() else None
         plans.append(
-            HorizonPlan(
-                i,
-                "optimal",
-                positions=positions,
-                cost=cost,
-                entry_step=entry,
-                slacks=slacks,
-                **common,
+            _solve_paper_horizon(
+                planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, speed
             )
         )
     best_index, status, message = select_best_of(plans)
     return HorizonResult(tuple(plans), best_index, status, message, time.perf_counter() - t_start)
+
+
+def _solve_paper_horizon(
+    planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, speed
+) -> HorizonPlan:
+    """One region's horizon in the paper's model: the vectorised rows of
+    :func:`~conic_planner.socp.rows.horizon_rows` through the planner's horizon
+    solver (updated in place), the cost re-evaluated in NumPy."""
+    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
+    steps = len(cones)
+    with_rate = rate_term_present(weights, speed)
+    check_horizon_model(
+        (steps, with_rate),
+        lambda cones=cones: horizon_program(
+            cones, host, threat, velocity, dt, max_speed * dt, weights, refs, sigma, 1.0
+        ),
+    )
+    apexes = [c.apex for c in cones]
+    apexes_arr = np.array(apexes)
+    soc_stack = np.array([c.soc_matrix for c in cones])  # (N, 2, 3)
+    L = length_scale(host, apexes[0], sigma, cones[0].plane_distance)
+    q, A, b, _ = horizon_rows(
+        steps,
+        with_rate,
+        apexes,
+        cones,
+        host,
+        threat,
+        velocity,
+        dt,
+        speed,
+        max_speed,
+        weights,
+        refs,
+        sigma,
+        entry_weight,
+        L,
+        soc_stack,
+    )
+    scale = float(np.max(np.abs(q))) or 1.0
+    solver = planner.solvers.horizon(steps, with_rate)
+    status, x, iterations, elapsed, why = solver.solve(q / scale, A, b)
+    common = dict(
+        cones=cones,
+        dt=dt,
+        threat=threat,
+        threat_velocity=velocity,
+        host=host,
+        clarabel_time=elapsed,
+        iterations=iterations,
+    )
+    if x is None:
+        message = f"no plan for this region: Clarabel status {why or status}"
+        return HorizonPlan(i, status, message=message, **common)
+    nb = horizon_layout(steps, with_rate)[0]
+    Y = x.reshape(steps, nb)
+    positions, why = within_limits(host, host + L * Y[:, 0:3], cones, sigma, max_speed * dt, L)
+    if positions is None:
+        return HorizonPlan(i, "inaccurate", message=why, **common)
+    Ys = positions - apexes_arr
+    # EllipticCone.margin of every step at once: −nᵀY − ‖H Y‖.
+    margins = -(Ys @ cones[0].normal) - np.linalg.norm(
+        np.einsum("kij,kj->ki", soc_stack, Ys), axis=1
+    )
+    slacks = np.maximum(-margins, 0.0)
+    inside = margins >= -1e-7 * (1.0 + np.linalg.norm(Ys, axis=1))  # margin_tolerance
+    slacks[inside] = 0.0
+    cost = numpy_horizon_cost(
+        positions, slacks, cones, host, threat, velocity, dt, weights, refs, entry_weight
+    )
+    if not np.isfinite(cost):
+        return HorizonPlan(i, "numerical_error", message="the cost is not finite", **common)
+    positions.setflags(write=False)
+    entry = int(np.argmax(inside)) + 1 if inside.any() else None
+    return HorizonPlan(
+        i, "optimal", positions=positions, cost=cost, entry_step=entry, slacks=slacks, **common
+    )
 
 
 def _no_plan(i, status, message, dt, threat, velocity, host) -> HorizonPlan:
@@ -416,58 +395,37 @@ def _no_plan(i, status, message, dt, threat, velocity, host) -> HorizonPlan:
     )
 
 
-_CHECKED_EXTENDED: set[tuple] = set()
-
-
-def _check_extended_model(key, cones, host, threat, velocity, dt, max_speed, planner, options):
-    """Check :func:`horizon_problem` with ``options`` for DCP once per structure
-    ``key`` (the steps and the variables
-    :func:`~conic_planner.socp.rows.extended_horizon_rows` laid out), on this call's
-    data; :class:`~conic_planner.ModelError` if not."""
-    if key in _CHECKED_EXTENDED:
-        return
-    problem = horizon_problem(
+def _solve_extended_horizon(
+    planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
+) -> HorizonPlan:
+    """One region's horizon under the planner's options: the rows of
+    :func:`horizon_program` (a fresh solver per region, since the rows depend on
+    the options and the cones), the cost re-evaluated in NumPy. The cvxpy form
+    is checked DCP once per structure."""
+    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
+    common = dict(cones=cones, dt=dt, threat=threat, threat_velocity=velocity, host=host)
+    program = horizon_program(
         cones,
         host,
         threat,
         velocity,
         dt,
         max_speed * dt,
-        cones[0].background_range,
-        planner.weights,
-        planner.refs,
-        planner.min_standoff,
-        DEFAULT_ENTRY_WEIGHT,
+        weights,
+        refs,
+        sigma,
+        entry_weight,
         options,
-    )[0]
-    if not problem.is_dcp():
-        raise ModelError("internal error: the horizon model is not DCP; please report this bug")
-    _CHECKED_EXTENDED.add(key)
-
-
-def _solve_extended_horizon(
-    planner, i, cones, host, threat, velocity, dt, max_speed, entry_weight, options
-) -> HorizonPlan:
-    """One region's horizon under the planner's options: :func:`horizon_problem`'s
-    model with ``options``, in Clarabel's standard form
-    (:func:`~conic_planner.socp.rows.extended_horizon_rows`; a fresh solver per
-    region, since the rows depend on the options and the cones); the cost
-    re-evaluated in NumPy. The cvxpy form is checked DCP once per
-    structure."""
-    weights, refs, sigma = planner.weights, planner.refs, planner.min_standoff
-    common = dict(cones=cones, dt=dt, threat=threat, threat_velocity=velocity, host=host)
-    built = extended_horizon_rows(
-        cones, host, threat, velocity, dt, max_speed, weights, refs, sigma, entry_weight, options
     )
-    if isinstance(built, str):
-        return HorizonPlan(i, "infeasible", message=f"no plan for this region: {built}", **common)
-    q, A, b, kinds, L, names = built
-    nv = len(names)
-    key = (len(cones), names)
-    _check_extended_model(key, cones, host, threat, velocity, dt, max_speed, planner, options)
-    scale = float(np.max(np.abs(q))) or 1.0
+    if isinstance(program, str):
+        return HorizonPlan(i, "infeasible", message=f"no plan for this region: {program}", **common)
+    check_horizon_model((program.steps, program.names), lambda: program)
+    scale = float(np.max(np.abs(program.q))) or 1.0
     settings = clarabel_settings(iterative_refinement_enable=False)
-    sol, status, message, elapsed = solve_once(q / scale, A, b, kinds, settings)
+    rows = program.rows
+    sol, status, message, elapsed = solve_once(
+        program.q / scale, rows.matrix(), np.array(rows.b), rows.cones, settings
+    )
     common |= dict(clarabel_time=elapsed, iterations=int(sol.iterations) if sol is not None else 0)
     x = np.array(sol.x) if status == "optimal" else None
     if x is None or not np.all(np.isfinite(x)):
@@ -475,7 +433,7 @@ def _solve_extended_horizon(
             status, message = "numerical_error", "Clarabel returned a non-finite point"
         return HorizonPlan(i, status, message=f"no plan for this region: {message}", **common)
     positions, why = within_limits(
-        host, host + L * x.reshape(len(cones), nv)[:, 0:3], cones, sigma, max_speed * dt, L
+        host, program.positions(x), cones, sigma, max_speed * dt, program.L
     )
     if positions is None:
         return HorizonPlan(i, "inaccurate", message=why, **common)

@@ -50,6 +50,7 @@ from conic_planner.planning.extended import plan_extended_cone
 from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
 from conic_planner.planning.plans import make_plan
 from conic_planner.planning.results import ConePlan, PlanResult, select_best
+from conic_planner.socp.program import cone_program
 from conic_planner.socp.solvers import SolveOutcome, SolverSet
 from conic_planner.validation import (
     MAX_COORDINATE,
@@ -80,10 +81,12 @@ class Planner:
 
     Args:
         camera: The camera (:class:`Camera`, eq. (6)) used when a call passes
-            none. Its pose defines the background plane and the optical axis of
-            the rate term.
+            none, or None when every call passes one (a camera on a gimbal). Its
+            pose defines the background plane and the optical axis of the rate
+            term.
         background_range: λ, the depth of the background plane along the optical
-            axis [m], in [10⁻³, 10⁷]; used when a call passes none.
+            axis [m], in [10⁻³, 10⁷]; used when a call passes none, or None when
+            every call passes one (or ``background_ranges``).
         weights: ``(w1, w2, w3, w4)`` of eq. (8) — proximity, robustness, rate,
             visibility. Each ≥ 0, not all zero. Default: the paper's equal weights.
         refs: The normalisation references of eq. (13) (paper defaults).
@@ -115,8 +118,8 @@ class Planner:
 
     def __init__(
         self,
-        camera: Camera,
-        background_range: float,
+        camera: Camera | None = None,
+        background_range: float | None = None,
         weights: Sequence[float] = (0.25, 0.25, 0.25, 0.25),
         refs: References | None = None,
         min_standoff: float = DEFAULT_MIN_STANDOFF,
@@ -125,11 +128,11 @@ class Planner:
         robustness: str = "axial",
         flight_cost: FlightCost | Sequence[float] | None = None,
     ) -> None:
-        self.camera = _check_camera(camera)
+        self.camera = None if camera is None else _check_camera(camera)
         self.robustness = as_choice("robustness", robustness, ROBUSTNESS)
         self.flight_cost = FlightCost.coerce(flight_cost)
         self._base_options = ExtendedOptions(self.robustness, self.flight_cost, None)
-        self.background_range = _check_range(background_range)
+        self.background_range = None if background_range is None else _check_range(background_range)
         self.weights = Weights.coerce(weights)
         if refs is None:
             refs = References()
@@ -199,12 +202,18 @@ class Planner:
     ):
         """A new cvxpy problem for ``cone``, its parameters set, to print or solve.
 
-        Each call returns an independent ``cvxpy.Problem``. The rate term is
-        present only where ``w3 ‖vt‖ sin φ > 0`` (eq. (11)). Under the planner's
-        options (or a ``threat_covariance``) it is the model of
-        :mod:`conic_planner.planning.extended`, in the variable X [m].
+        Each call returns an independent ``cvxpy.Problem`` in the variable ``X``
+        [m], built from the same rows as the planner's own solve
+        (:mod:`conic_planner.model.cvxpy_models`); its value is J of eq. (13). The
+        rate term is present only where ``w3 ‖vt‖ sin φ > 0`` (eq. (11)). Under the
+        planner's options (or a ``threat_covariance``) it is the model of
+        :mod:`conic_planner.planning.extended`.
+
+        Raises:
+            GeometryError: if the threat's confidence ellipsoid reaches the
+                background plane (no cone holds every apex).
         """
-        from conic_planner.model.cvxpy_models import ConeModel
+        from conic_planner.model.cvxpy_models import ConeModel, program_problem
 
         _check_cone(cone)
         host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
@@ -213,20 +222,21 @@ class Planner:
         options = self._options(threat_covariance, confidence)
         with_rate = self.rate_term_present(cone, velocity)
         if not options.default:
-            from conic_planner.model.cvxpy_models import extended_problem
-
-            transverse = transverse_speed(cone.normal, velocity)
-            return extended_problem(
-                cone,
+            program = cone_program(
+                [cone],
                 host,
                 threat,
-                transverse,
+                velocity,
                 self.weights,
                 self.refs,
                 self.min_standoff,
                 options,
-                with_rate,
+                speed=transverse_speed(cone.normal, velocity),
+                with_rate=with_rate,
             )
+            if isinstance(program, str):
+                raise GeometryError(f"no model for this cone: {program}")
+            return program_problem(program)
         model = ConeModel(with_rate)
         model.update(cone, host, threat, velocity, self.weights, self.refs, self.min_standoff)
         return model.problem
@@ -319,11 +329,11 @@ class Planner:
         else:
             if background_range is not None:
                 raise InputError("pass background_range or background_ranges, not both")
-            cam = self.camera if camera is None else _check_camera(camera)
+            cam = self._frame(camera, 1.0)[0]
             ellipses = check_ellipses(ellipses)
             ranges = region_ranges(ellipses, background_ranges)
             valid = [r for r in ranges if r is not None]
-            lam = max(valid) if valid else self.background_range
+            lam = max(valid) if valid else self._frame(cam, None)[1]
             host = _host(cam, host)
             threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
             plans = self._plan_regions(cam, ellipses, ranges, host, threat, velocity, apex, options)
@@ -538,6 +548,14 @@ class Planner:
         )
 
     def _frame(self, camera, background_range) -> tuple[Camera, float]:
+        """The call's camera and λ, else the planner's; an InputError if neither has one."""
+        if camera is None and self.camera is None:
+            raise CameraError("this Planner has no camera: pass camera= to the call or the Planner")
+        if background_range is None and self.background_range is None:
+            raise GeometryError(
+                "this Planner has no background_range: pass background_range= "
+                "to the call or the Planner"
+            )
         cam = self.camera if camera is None else _check_camera(camera)
         lam = self.background_range if background_range is None else _check_range(background_range)
         return cam, lam

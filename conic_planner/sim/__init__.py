@@ -16,6 +16,7 @@ from conic_planner.sim.policies import (
     FollowPolicy,
     HoverPolicy,
     Observation,
+    StepNotes,
     TeamPolicy,
     make_policy,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "RenderJob",
     "SimConfig",
     "SimResult",
+    "StepNotes",
     "TeamPolicy",
     "ThreatMotion",
     "TrackingEnv",

@@ -9,10 +9,12 @@ from conic_planner.exceptions import InputError
 from conic_planner.model.costs import Weights
 from conic_planner.model.flight import FlightCost
 from conic_planner.model.options import ROBUSTNESS
+from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 from conic_planner.sim.faults import Faults
 from conic_planner.sim.policies import ANCHORS
 from conic_planner.sim.world import MOTIONS, Background, preset
 from conic_planner.validation import (
+    MAX_COORDINATE,
     as_bool,
     as_choice,
     as_in_range,
@@ -55,7 +57,8 @@ class SimConfig:
         noise: Gaussian sensor noise [gray levels].
         replan_every: Re-plan every this many steps (the MPC runs every step).
         threshold: The detection threshold, and the "good background" level.
-        min_standoff: σ [m] of the planner.
+        min_standoff: σ [m] the host keeps from the predicted threat (the cone
+            policies plan with σ + their 2 m tracking margin).
         robustness: The cone policies' robustness term, ``"axial"`` (eq. (10)) or
             ``"cross_section"`` (:mod:`conic_planner.planning.extended`).
         flight_cost: ``(lateral, climb, descend)`` of the cone policies' proximity
@@ -109,7 +112,7 @@ class SimConfig:
     noise: float = 4.0
     replan_every: int = 5
     threshold: float = 128.0
-    min_standoff: float = 5.0
+    min_standoff: float = DEFAULT_MIN_STANDOFF
     robustness: str = "axial"
     flight_cost: tuple[float, float, float] | None = None
     robust_cones: bool = True
@@ -141,7 +144,7 @@ class SimConfig:
         as_int("config.replan_every", self.replan_every, 1)
         as_in_range("config.noise", self.noise, 0.0, 255.0)
         as_in_range("config.threshold", self.threshold, 0.0, 255.0)
-        as_in_range("config.min_standoff", self.min_standoff, 0.0, 1e6)
+        as_in_range("config.min_standoff", self.min_standoff, 0.0, MAX_COORDINATE)
 
         Weights.coerce(self.weights)
         if self.robustness not in ROBUSTNESS:

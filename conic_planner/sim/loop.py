@@ -25,7 +25,7 @@ from conic_planner.sim.metrics import (
     compute_metrics,
     threat_contrast,
 )
-from conic_planner.sim.policies import Observation, TeamPolicy, make_policy
+from conic_planner.sim.policies import Observation, StepNotes, TeamPolicy, make_policy
 from conic_planner.sim.render import noise_seed, render_async, wall_depth
 from conic_planner.sim.world import ThreatMotion
 from conic_planner.tracking.estimation import ThreatFilter, measurement_from_pixel
@@ -210,12 +210,12 @@ class Loop:
             tags.append("drop")
             self.counts["drop"] += 1
             record = None
-        info: dict = {}
+        notes = StepNotes()
         ellipses: list | Callable[[], list] = []
         clock = {"detect_ms": 0.0, "wait_ms": 0.0, "finish_ms": 0.0, "thread_ms": 0.0}
         seen_camera, seen_lam, seen_depth = camera, lam, None
         if record is None:
-            info["reason"] = "no frame (" + ", ".join(tags) + "): the filter predicts"
+            notes.reason = "no frame (" + ", ".join(tags) + "): the filter predicts"
         else:
             seen, seen_camera, pixel, rho, seen_lam, seen_depth = record
 
@@ -254,7 +254,7 @@ class Loop:
             else:
                 self.counts["rejected"] += 1
                 h.refused += 1
-                info["reason"] = "measurement rejected by the gate: the filter predicts"
+                notes.reason = "measurement rejected by the gate: the filter predicts"
                 if h.refused >= REACQUIRE:
                     # The estimate has drifted off the threat (the gate now refuses
                     # good measurements too): start again from this measurement.
@@ -262,12 +262,12 @@ class Loop:
                     flt.update(z, R)
                     h.refused = 0
                     self.counts["reacquired"] += 1
-                    info["reason"] = (
+                    notes.reason = (
                         f"re-acquired: {REACQUIRE} measurements in a row refused by the gate"
                     )
         else:
             if record is not None:
-                info["reason"] = "the threat is behind the camera: no measurement"
+                notes.reason = "the threat is behind the camera: no measurement"
             if flt.initialised:
                 flt.predict(cfg.dt)
         t_end = time.perf_counter()
@@ -284,7 +284,7 @@ class Loop:
             flt.P[0:3, 0:3].copy(),
             float(seen_lam) if seen_lam > 0 else self.wall.distance,
             cfg.dt,
-            info,
+            notes,
             (lambda horizon, f=flt: f.predicted(horizon)[1]) if flt.initialised else None,
             seen_depth,
         )
@@ -321,7 +321,7 @@ class Loop:
                 team_accels = list(self.team.act_all(observations))
             except Exception as exn:  # a failed step is logged, and the loop goes on
                 for obs in observations:
-                    obs.info["reason"] = f"team failed ({type(exn).__name__}: {exn}): hovering"
+                    obs.notes.reason = f"team failed ({type(exn).__name__}: {exn}): hovering"
         for i, h in enumerate(self.hosts):
             t_i = time.perf_counter()
             detected_i = reading_ms(clocks[i])
@@ -338,7 +338,7 @@ class Loop:
                 if a.shape != (3,) or not np.all(np.isfinite(a)):
                     raise ValueError(f"the policy returned {a!r}")
             except Exception as exn:  # a failed step is logged, and the loop goes on
-                obs.info["reason"] = f"policy failed ({type(exn).__name__}: {exn}): hovering"
+                obs.notes.reason = f"policy failed ({type(exn).__name__}: {exn}): hovering"
                 a = -h.v / cfg.dt
             accels.append(a)
             # The policy's time, less the detection its first read of the regions ran
@@ -414,7 +414,7 @@ class Loop:
                 if math.hypot(kp.pt[0] - centre[0], kp.pt[1] - centre[1]) <= 2.0:
                     detected = True
                     break
-        info = obs.info
+        notes = obs.notes
         return {
             "p": h.p.copy(),
             "v": h.v.copy(),
@@ -423,11 +423,11 @@ class Loop:
             "contrast": contrast,
             "detected": int(detected),
             "ellipses": len(obs.ellipses) if obs.detected else None,
-            "planned": int(bool(info.get("planned"))),
-            "region": info.get("region", -1),
+            "planned": int(notes.planned),
+            "region": notes.region,
             "faults": ";".join(tags),
-            "reason": info.get("reason", ""),
-            "no_cone": info.get("plan_status") == "no_usable_cone",
+            "reason": notes.reason,
+            "no_cone": notes.plan_status == "no_usable_cone",
         }
 
     def _row(self, threat, rows) -> dict:

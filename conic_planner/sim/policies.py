@@ -16,8 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from conic_planner.exceptions import InputError
-from conic_planner.fixtures import paper
-from conic_planner.planning.planner import Planner
+from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF, Planner
 from conic_planner.planning.results import ConePlan
 from conic_planner.tracking.control import TrackingMPC
 from conic_planner.validation import as_choice, as_in_range, as_int
@@ -29,11 +28,38 @@ __all__ = [
     "HoverPolicy",
     "Observation",
     "Policy",
+    "StepNotes",
     "make_policy",
 ]
 
 #: What a cone policy's MPC tracks between re-plans (:class:`ConePolicy`).
 ANCHORS = ("estimate", "plan")
+
+
+@dataclass
+class StepNotes:
+    """What the loop and the policy record of one step (the log's columns).
+
+    Attributes:
+        planned: Whether the policy planned this step.
+        plan_status: The plan's status (:attr:`PlanResult.status
+            <conic_planner.PlanResult.status>`), "" when not planned.
+        mpc_status: The MPC's status (:attr:`MPCPlan.status
+            <conic_planner.MPCPlan.status>`), "" when it did not run.
+        region: The region a team member was assigned, −1 for none.
+        reason: Why the step did not go as planned ("" when it did).
+    """
+
+    planned: bool = False
+    plan_status: str = ""
+    mpc_status: str = ""
+    region: int = -1
+    reason: str = ""
+
+    def explain(self, reason: str) -> None:
+        """Record ``reason`` unless the step has one already (the first cause stands)."""
+        if not self.reason:
+            self.reason = reason
 
 
 @dataclass
@@ -64,6 +90,7 @@ class Observation:
             before the filter has a state.
         depth: The frame's depth image [m along the optical axis] (the loop's
             depth camera, :func:`~conic_planner.sim.render.wall_depth`), or None.
+        notes: The step's :class:`StepNotes`, which the policy fills in.
     """
 
     t: float
@@ -77,7 +104,7 @@ class Observation:
     threat_covariance: NDArray[np.float64]
     background_range: float
     dt: float
-    info: dict = field(default_factory=dict)
+    notes: StepNotes = field(default_factory=StepNotes)
     predicted_covariance: Callable[[float], NDArray[np.float64]] | None = None
     depth: NDArray[np.float64] | None = None
 
@@ -142,14 +169,14 @@ class _Tracker:
 
     def track(self, obs: Observation, reference) -> NDArray[np.float64]:
         """The MPC's first acceleration towards ``reference(times) -> (r, ṙ)``; a
-        braking acceleration if the MPC fails (reported in ``obs.info``)."""
+        braking acceleration if the MPC fails (reported in ``obs.notes``)."""
         times = obs.dt * np.arange(1, self.horizon + 1)
         r, rd = reference(times)
         plan = self.mpc.solve(obs.host_position, obs.host_velocity, r, rd)
-        obs.info["mpc_status"] = plan.status
+        obs.notes.mpc_status = plan.status
         if plan.found:
             return plan.first_accel
-        obs.info["reason"] = f"MPC {plan.status}: braking"
+        obs.notes.reason = f"MPC {plan.status}: braking"
         return brake(obs)
 
 
@@ -188,7 +215,7 @@ class ConePolicy(_Tracker):
     :meth:`Planner.plan` (or :meth:`Planner.plan_horizon` when ``horizon_steps`` is
     set), follow the plan's reference with the MPC every step.
 
-    Fallback, logged in ``obs.info["reason"]``: no usable cone (or no bright region)
+    Fallback, logged in ``obs.notes.reason``: no usable cone (or no bright region)
     keeps the last plan; with none yet, it hovers.
 
     ``prediction`` is the planner's ΔT [s] (eq. (12)), the paper's 1 s by default.
@@ -229,7 +256,7 @@ class ConePolicy(_Tracker):
         replan_every: int = 5,
         prediction: float = 1.0,
         horizon_steps: int | None = None,
-        min_standoff: float = 5.0,
+        min_standoff: float = DEFAULT_MIN_STANDOFF,
         standoff_margin: float = 2.0,
         robustness: str = "axial",
         flight_cost=None,
@@ -251,8 +278,8 @@ class ConePolicy(_Tracker):
         # Built here, not in the loop: the first Planner of a process imports cvxpy
         # and checks its models. The camera and λ are passed per call.
         self.planner = Planner(
-            paper.CAMERA,
-            paper.BACKGROUND_RANGE,
+            None,
+            None,
             weights,
             min_standoff=min_standoff + standoff_margin,
             robustness=robustness,
@@ -267,9 +294,9 @@ class ConePolicy(_Tracker):
     def plan_all(self, obs: Observation):
         """Plan every cone of this frame: the :class:`~conic_planner.PlanResult` (or
         ``HorizonResult``), or None (no bright region, bad geometry: the reason is
-        in ``obs.info``)."""
+        in ``obs.notes``)."""
         if not obs.ellipses:  # (a dropped frame's reason, if any, is kept)
-            obs.info.setdefault("reason", "no bright region: holding the last plan")
+            obs.notes.explain("no bright region: holding the last plan")
             return None
         robust = {"background_range": obs.background_range}
         if self.region_ranges and obs.depth is not None and self.horizon_steps is None:
@@ -304,17 +331,17 @@ class ConePolicy(_Tracker):
                     **robust,
                 )
         except ValueError as exn:  # the package's InputError: bad geometry this frame
-            obs.info["reason"] = f"not planned: {exn}"
+            obs.notes.reason = f"not planned: {exn}"
             return None
-        obs.info["planned"] = True
-        obs.info["plan_status"] = result.status
+        obs.notes.planned = True
+        obs.notes.plan_status = result.status
         return result
 
     def adopt(self, plan, obs: Observation) -> None:
         """Follow ``plan`` (a :class:`~conic_planner.ConePlan` or ``HorizonPlan``)
         from now on; None keeps the last plan (logged)."""
         if plan is None:
-            obs.info.setdefault("reason", f"{obs.info.get('plan_status')}: holding the last plan")
+            obs.notes.explain(f"{obs.notes.plan_status}: holding the last plan")
             return
         self.plan = plan
         self.planned_at = obs.t
@@ -322,7 +349,7 @@ class ConePolicy(_Tracker):
     def follow_plan(self, obs: Observation) -> NDArray[np.float64]:
         """The MPC's acceleration along the current plan (hover before the first)."""
         if self.plan is None:
-            obs.info.setdefault("reason", "no plan yet: hovering")
+            obs.notes.explain("no plan yet: hovering")
             return brake(obs)
         plan = self.plan
         since = obs.t - self.planned_at
@@ -449,7 +476,7 @@ class TeamPolicy:
             for (plan, r), member, obs in zip(
                 self.assign(observations), self.members, observations, strict=True
             ):
-                obs.info["region"] = r
+                obs.notes.region = r
                 member.adopt(plan, obs)
         self.steps += 1
         return [m.follow_plan(o) for m, o in zip(self.members, observations, strict=True)]

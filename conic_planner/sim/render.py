@@ -43,7 +43,9 @@ from conic_planner.validation import (
 __all__ = [
     "RenderJob",
     "coverage_window",
+    "dual_conic",
     "gaussian_noise",
+    "minifies",
     "noise_seed",
     "render",
     "render_async",
@@ -51,6 +53,7 @@ __all__ = [
     "sphere_box",
     "sphere_conic",
     "sphere_coverage",
+    "to_uint8",
     "wall_depth",
     "wall_homography",
 ]
@@ -148,7 +151,7 @@ def _box_at(camera: Camera, Pc: NDArray[np.float64], radius: float, W: int, H: i
     alpha0 = math.asin(radius / math.sqrt(dist2))
     if math.acos(min(1.0, Pc[2] / math.sqrt(dist2))) + alpha0 >= 0.5 * math.pi - 1e-3:
         return slice(0, H), slice(0, W)
-    dual = _dual_conic(camera, Pc, radius)
+    dual = dual_conic(camera, Pc, radius)
     bounds = []
     for a in (0, 1):  # the tangent lines x = x0 (a = 0) and y = y0 (a = 1)
         c2, c1, c0 = dual[2][2], -2.0 * dual[a][2], dual[a][a]
@@ -166,7 +169,7 @@ def _box_at(camera: Camera, Pc: NDArray[np.float64], radius: float, W: int, H: i
     return slice(j0, j1), slice(i0, i1)
 
 
-def _dual_conic(camera: Camera, Pc: NDArray[np.float64], radius: float) -> list[list[float]]:
+def dual_conic(camera: Camera, Pc: NDArray[np.float64], radius: float) -> list[list[float]]:
     """The dual ``C⁻¹ = K Q⁻¹ Kᵀ`` of :func:`sphere_conic`'s ``C = K⁻ᵀ Q K⁻¹``, in
     scalar arithmetic (nested lists): ``Q = Pc Pcᵀ − s I`` with ``s = ‖Pc‖² − r²``
     has ``Q⁻¹ = −(I − Pc Pcᵀ/r²)/s`` (Sherman–Morrison)."""
@@ -263,7 +266,7 @@ def render(
         if box is not None:
             image[box] = _with_sphere(image[box], camera, Pc, radius, box, threat_level)
         image += gaussian_noise(image.shape, noise_std, rng)
-        return _to_uint8(image)
+        return to_uint8(image)
     return _clean_frame(wall, camera, Pc, radius, box, threat_level)
 
 
@@ -283,7 +286,7 @@ def _wall_plan(camera: Camera, background: Background, W: int, H: int, supersamp
     ``k``× render, its size, the fill, and the visibility mask's inputs (None when
     every pixel's ray meets the wall ahead)."""
     G = wall_homography(camera, background)
-    k = supersample if _minifies(G, W, H) else 1
+    k = supersample if minifies(G, W, H) else 1
     hidden = None if _all_visible(camera, background, (W, H)) else (camera, background)
     return background.texture, _supersampling(k) @ G, W, H, k, float(background.fill), hidden
 
@@ -311,9 +314,9 @@ def _warp_wall(texture, G, W: int, H: int, k: int, fill: float, hidden) -> NDArr
 def _clean_frame(wall, camera, Pc, radius, box, threat_level) -> NDArray[np.uint8]:
     """The noise-free frame of the wall's levels ``wall``: rounded to levels as they
     are, and only the sphere's box blended (in double precision): the same levels."""
-    frame = _to_uint8(wall)
+    frame = to_uint8(wall)
     if box is not None:
-        frame[box] = _to_uint8(
+        frame[box] = to_uint8(
             _with_sphere(wall[box].astype(np.float64), camera, Pc, radius, box, threat_level)
         )
     return frame
@@ -441,7 +444,7 @@ def _with_sphere(wall, camera, Pc, radius, box, threat_level) -> NDArray[np.floa
     return wall * (1.0 - cover) + threat_level * cover
 
 
-def _to_uint8(image: NDArray) -> NDArray[np.uint8]:
+def to_uint8(image: NDArray) -> NDArray[np.uint8]:
     """``image`` rounded to the nearest level (halves to even) and saturated to
     0–255, as uint8: float32 by OpenCV (its ``saturate_cast`` rounds the same
     way, at a fraction of the cost), other types by NumPy."""
@@ -554,7 +557,7 @@ def wall_depth(camera: Camera, background: Background, size) -> NDArray[np.float
     return np.where((dz * ahead > 0) & (np.abs(dz) > 1e-12), depth, np.nan)
 
 
-def _minifies(G: NDArray[np.float64], W: int, H: int) -> bool:
+def minifies(G: NDArray[np.float64], W: int, H: int) -> bool:
     """Whether some image pixel covers more than :data:`MINIFY_AREA` texture pixels
     (so that bilinear sampling alone would alias). The area scale of ``G⁻¹`` is
     ``|det G⁻¹| / w³`` with w affine in the pixel, so the image's corners bound it;

@@ -1,33 +1,19 @@
-"""The solver path: each cone's SOCP in Clarabel's standard form, written out.
+"""The one home of Clarabel: its settings, its statuses, and the solvers that keep
+their factorisation from one solve to the next.
 
-The model of :mod:`conic_planner.model.cvxpy_models` (checked by cvxpy) is written here
-directly as Clarabel's
+Every SOCP of the planner reaches Clarabel here, as the standard form
 
 .. math::
 
-    \\min_x\\; q^T x \\quad \\text{s.t.}\\quad b - A x \\in \\mathcal{K},
+    \\min_x\\; q^T x \\quad \\text{s.t.}\\quad b - A x \\in \\mathcal{K}
 
-in coordinates centred on the apex and scaled by a length L,
-``X = X̂t + L·Y`` (L = max(‖Xh − X̂t‖, σ, 10⁻³ D)), so that the data stay of
-order one whatever the magnitudes of the scene. The variables are
-``x = (Y, t[, r, ρ])``:
-
-==========  =====  =======================================================
-rows        cone   meaning
-==========  =====  =======================================================
-0           ≥ 0    stand-off: ``nᵀY ≤ −σ/L``
-1–4         SOC 4  proximity epigraph ``‖Y − Yh‖ ≤ t`` (eq. (9))
-5–7         SOC 3  cone membership ``‖H Y‖ ≤ −nᵀY`` (eq. (12))
-8–11        SOC 4  ``‖Y − Yt‖ ≤ r`` (rate term only)
-12–14       SOC 3  ``ρ (1 − (L/λ) r) ≥ 1`` (rate term only, eq. (11))
-==========  =====  =======================================================
-
-That is 8 rows × 4 columns without the rate term and 15 × 6 with it, the
-smallest form of the model (cvxpy's own compilation of the same problem has
-22 × 10). The objective is ``(w1 L/d_ref) t + (w2 √(ab) L/r_ref) cᵀY +
-(w3 ‖vt‖ sin φ / v_ref) ρ`` plus the constant ``w2 + w4 (I_ref − I)/I_ref``,
-divided by its largest coefficient. Each :class:`ConeSolver` keeps one Clarabel
-solver and updates its data in place from one cone to the next.
+built by :mod:`conic_planner.socp.program` (any model) or :mod:`conic_planner.socp.rows`
+(the two hot paths). :class:`ConeSolver` keeps one solver per row layout and
+updates its data in place from one cone to the next; :class:`HorizonSolver` does
+the same for a horizon; :class:`RowSolvers` holds one solver per sparsity pattern
+of a :class:`~conic_planner.socp.program.Program`; :func:`solve_once` solves one
+problem with a fresh solver. :func:`outcome_of` turns Clarabel's status into the
+planner's (``optimal``, ``inaccurate``, ``infeasible``, ``numerical_error``).
 """
 
 from __future__ import annotations
@@ -41,7 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
-from conic_planner.socp.rows import CONE_LAYOUTS, ConeRows, horizon_layout
+from conic_planner.socp.program import ConeRows, Program
+from conic_planner.socp.rows import CONE_LAYOUTS, horizon_layout
 from conic_planner.validation import as_bool, is_numeric
 
 __all__ = [
@@ -54,6 +41,7 @@ __all__ = [
     "clarabel_settings",
     "outcome_of",
     "solve_once",
+    "solve_program",
 ]
 
 #: Clarabel's status names mapped onto conic_planner's statuses.
@@ -193,6 +181,25 @@ class RowSolvers:
         except Exception:
             self._solvers.pop(key, None)
             raise
+
+
+def solve_program(program: Program, solvers: RowSolvers, infeasible: str = "") -> SolveOutcome:
+    """One cone's :class:`~conic_planner.socp.program.Program` through ``solvers``
+    (one Clarabel solver per layout, updated in place), its objective divided by
+    its largest coefficient; ``infeasible`` replaces the message of an infeasible
+    status. Failures are statuses, never raises."""
+    scale = float(np.max(np.abs(program.q))) or 1.0  # 0: a feasibility problem
+    t0 = time.perf_counter()
+    try:
+        sol = solvers.solve(program.rows, program.q / scale)
+    except Exception as exn:  # reported in the status, never raised
+        return SolveOutcome.failure(
+            "solver_error",
+            f"Clarabel raised {type(exn).__name__}: {exn}",
+            clarabel_time=time.perf_counter() - t0,
+        )
+    elapsed = time.perf_counter() - t0
+    return outcome_of(sol, elapsed, program.origin, program.L, scale, program.constant, infeasible)
 
 
 class ConeSolver:
@@ -382,9 +389,12 @@ class SolverSet:
         return self._horizon[key]
 
 
-def solve_once(q, A, b, cones, settings: clarabel.DefaultSettings):
-    """``min qᵀx`` s.t. ``b − A x ∈ cones`` (A dense) through a Clarabel solver set up
-    for this problem alone (models whose rows change shape from call to call).
+def solve_once(q, A, b, cones, settings: clarabel.DefaultSettings, P=None):
+    """``min ½ xᵀP x + qᵀx`` s.t. ``b − A x ∈ cones`` through a Clarabel solver set
+    up for this problem alone (models whose rows change shape from call to call).
+
+    ``A`` is dense or sparse; ``P`` (upper triangle, sparse; None for a linear
+    objective) is the quadratic term of a QP such as the MPC's.
 
     Returns ``(solution, status, message, seconds)``: Clarabel's solution (None if it
     raised), the planner's status name, why there is no solution ("" when
@@ -393,14 +403,18 @@ def solve_once(q, A, b, cones, settings: clarabel.DefaultSettings):
     import scipy.sparse as sp  # only when a solver is set up
 
     n = len(q)
+    P = sp.csc_matrix((n, n)) if P is None else sp.csc_matrix(P)
     t0 = time.perf_counter()
     try:
-        solver = clarabel.DefaultSolver(
-            sp.csc_matrix((n, n)), q, sp.csc_matrix(A), b, cones, settings
-        )
+        solver = clarabel.DefaultSolver(P, q, sp.csc_matrix(A), b, cones, settings)
         sol = solver.solve()
     except Exception as exn:  # reported, never raised
-        return None, "solver_error", f"Clarabel raised {exn}", time.perf_counter() - t0
+        return (
+            None,
+            "solver_error",
+            f"Clarabel raised {type(exn).__name__}: {exn}",
+            time.perf_counter() - t0,
+        )
     status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
     message = "" if status == "optimal" else f"Clarabel status {sol.status}"
     return sol, status, message, time.perf_counter() - t0

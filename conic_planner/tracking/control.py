@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from conic_planner.exceptions import InputError
-from conic_planner.socp.solvers import CLARABEL_STATUS, clarabel_settings
+from conic_planner.socp.solvers import clarabel_settings, solve_once
 from conic_planner.validation import (
     MAX_COORDINATE,
     as_bool,
@@ -536,12 +536,9 @@ class TrackingMPC:
         _, P, A = self._ipm
         b = np.concatenate([lo[:n_eq], hi[n_eq:][upper], -lo[n_eq:][lower]])
         cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(A.shape[0] - n_eq)]
-        try:
-            ipm = clarabel.DefaultSolver(P, q, A, b, cones, clarabel_settings(**IPM_SETTINGS))
-            sol = ipm.solve()
-        except Exception as exn:  # reported in the status, never raised
-            return None, "solver_error", f"Clarabel raised {type(exn).__name__}: {exn}", 0
-        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+        sol, status, message, _ = solve_once(q, A, b, cones, clarabel_settings(**IPM_SETTINGS), P)
+        if sol is None:
+            return None, status, message, 0
         detail = (
             f"OSQP stopped at its limit of {OSQP_SETTINGS['max_iter']} iterations; "
             f"Clarabel status {sol.status}"

@@ -43,7 +43,7 @@ from conic_planner.validation import (
     is_numeric,
 )
 
-__all__ = ["FilterUpdate", "ThreatFilter", "measurement_from_pixel"]
+__all__ = ["FilterUpdate", "ThreatFilter", "as_covariance", "is_spd", "measurement_from_pixel"]
 
 _I3, _I6 = np.eye(3), np.eye(6)
 _H = np.hstack([_I3, np.zeros((3, 3))])  # the filter's measurement matrix [I 0]
@@ -52,13 +52,13 @@ for _fixed in (_I3, _I6, _H):
 
 
 #: A covariance is symmetric when ``|aᵢⱼ − aⱼᵢ| ≤ SYM_ATOL·max|a| + SYM_RTOL·|aⱼᵢ|``
-#: (both checks of :func:`_covariance`, the scalar one and NumPy's, use these).
+#: (both checks of :func:`as_covariance`, the scalar one and NumPy's, use these).
 _SYM_ATOL, _SYM_RTOL = 1e-12, 1e-9
 
 
-def _is_spd(a: list[list[float]]) -> bool:
+def is_spd(a: list[list[float]]) -> bool:
     """Whether the square matrix ``a`` (nested lists) is finite, symmetric to the
-    tolerance of :func:`_covariance` and positive definite (its Cholesky pivots,
+    tolerance of :func:`as_covariance` and positive definite (its Cholesky pivots,
     taken from the lower triangle as LAPACK's, are > 0): scalar arithmetic, for the
     small covariances of a filter step."""
     n = len(a)
@@ -81,13 +81,13 @@ def _is_spd(a: list[list[float]]) -> bool:
     return True
 
 
-def _covariance(name: str, value: ArrayLike, dim: int) -> NDArray[np.float64]:
+def as_covariance(name: str, value: ArrayLike, dim: int) -> NDArray[np.float64]:
     """A finite, symmetric positive definite ``dim × dim`` covariance, or raise."""
     if (
         type(value) is np.ndarray
         and value.shape == (dim, dim)
         and value.dtype.kind == "f"
-        and _is_spd(value.tolist())
+        and is_spd(value.tolist())
     ):
         return value.astype(float)
     arr = as_points(name, value, dim)
@@ -235,7 +235,7 @@ class ThreatFilter:
             self.nis = None
             return FilterUpdate(False, reason="no measurement")
         z = as_vector("z", z, 3, InputError, MAX_COORDINATE)
-        R = self.R if R is None else _covariance("R", R, 3)
+        R = self.R if R is None else as_covariance("R", R, 3)
         if not self.initialised:
             self.x = np.concatenate([z, np.zeros(3)])
             self.P = np.zeros((6, 6))

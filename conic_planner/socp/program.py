@@ -1,0 +1,464 @@
+"""The cone SOCP as one description: named variables, affine rows in cones, a
+linear objective. Every model the planner solves is written here once.
+
+A :class:`Program` is Clarabel's standard form ``min qᵀx + constant`` s.t.
+``b − A x ∈ K``, kept as labelled blocks of rows, each row the affine function
+``k + cᵀx`` of the variables (``b = k``, ``A = −c``). :func:`cone_program` builds
+it for one cone or for a horizon of N cones, with every option of
+:class:`~conic_planner.Planner` an addition to the paper's rows;
+:class:`~conic_planner.socp.solvers.RowSolvers` and
+:func:`~conic_planner.socp.solvers.solve_once` hand it to Clarabel, and
+:func:`~conic_planner.model.cvxpy_models.program_problem` writes the same rows in
+cvxpy, which checks them (DCP). The two hand-vectorised builders of
+:mod:`conic_planner.socp.rows` (the paper's model per cone, the horizon without
+options) are this description's rows for those cases, entry for entry (a test
+compares them).
+
+**Lengths.** Positions are ``X_k = O + L·Y_k``, with O the origin (the apex for
+one cone, the host for a horizon) and one scaling rule for every model,
+``L = max(‖Xh − X̂t‖, σ, 10⁻³ D)`` (:func:`length_scale`; X̂t and D of the first
+step), so that the data stay of order one whatever the scene's magnitudes.
+
+**Variables** of step k, as the model needs them (:data:`VARIABLES`): ``Y_k``;
+the move's epigraph ``t_k ≥ ‖Y_k − Y_{k−1}‖`` (``Y_0`` the host), which is the
+proximity of eq. (9) and, over a horizon, the speed limit ``t_k ≤ v_max ΔT/L``;
+the cone's slack ``s_k/L`` (a horizon's softened cone); the flight cost's
+distance τ_k and vertical epigraph z_k; the cone's norm ``m_k ≥ ‖H(Y_k − A_k)‖``
+(cross-section robustness, uncertain apex); the rate's ``r_k ≥ ‖Y_k − B_k‖``
+and ``ρ_k ≥ 1/(1 − κ r_k)`` (eq. (11), κ = L/λ); the robust condition's
+reciprocal ``ψ_k ≥ 1/(t_k − ε_k)``.
+
+**Rows**: every step's non-negative rows first, in one cone (speed limit, slack,
+stand-off ``nᵀ(Y_k − A_k) ≤ −σ/L``, the flight cost's vertical rows, the margin
+with m, the robust condition), then an on-axis zero cone (§III.E's host inside),
+then per step the move's SOC, the flight SOC, the cone's SOC (eq. (12), softened
+by the slack), the rate's two SOCs and the reciprocal's SOC.
+
+**Objective**: ``(1/N) Σ_k J_k`` of eq. (13), plus ``w_e/d_ref Σ s_k`` over a
+horizon; on the axis, the distance alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+from numpy.typing import NDArray
+
+from conic_planner.exceptions import InputError
+from conic_planner.geometry.cone import ConeGeometry, EllipticCone
+from conic_planner.model.costs import References, Weights
+from conic_planner.model.options import ExtendedOptions
+from conic_planner.model.uncertainty import ROBUST_SAFETY, robust_bound
+
+__all__ = [
+    "LENGTH_FLOOR",
+    "VARIABLES",
+    "ConeRows",
+    "Program",
+    "cone_program",
+    "length_scale",
+]
+
+#: The floor of the length scale L, as a share of the apex's distance D to the
+#: background plane: ``L = max(‖Xh − X̂t‖, σ, LENGTH_FLOOR·D)``.
+LENGTH_FLOOR = 1e-3
+
+#: Each variable of a step, in the order they are laid out, and what it is.
+VARIABLES = {
+    "y0": "Y = (X − O)/L, first coordinate",
+    "y1": "Y, second coordinate",
+    "y2": "Y, third coordinate",
+    "move": "t ≥ ‖Y_k − Y_{k−1}‖, the move's length over L (eq. (9))",
+    "slack": "s/L ≥ 0, how far the cone is softened (horizon only)",
+    "flight": "τ ≥ the flight cost's distance over L",
+    "vertical": "z ≥ the flight cost's vertical move over L",
+    "cone_norm": "m ≥ ‖H(Y − A)‖ (cross-section robustness, uncertain apex)",
+    "threat_distance": "r ≥ ‖Y − B‖, the distance to the threat over L (eq. (11))",
+    "rate_ratio": "ρ ≥ 1/(1 − κ r) = λ/(λ − ‖X − Xt‖) (eq. (11))",
+    "reciprocal": "ψ ≥ 1/(t − ε), the robust condition's reciprocal",
+}
+
+NN, SOC, ZERO = clarabel.NonnegativeConeT, clarabel.SecondOrderConeT, clarabel.ZeroConeT
+
+
+def length_scale(host, apex, min_standoff: float, plane_distance: float) -> float:
+    """L [m] of ``X = O + L·Y``: ``max(‖Xh − X̂t‖, σ, 10⁻³ D)`` (:data:`LENGTH_FLOOR`)."""
+    y0, y1, y2 = host[0] - apex[0], host[1] - apex[1], host[2] - apex[2]
+    reach = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    return max(reach, min_standoff, LENGTH_FLOOR * plane_distance)
+
+
+class ConeRows:
+    """Clarabel's ``b − A x ∈ K`` assembled one block of rows at a time. Each row is
+    ``(c, k)``, the affine function ``k + cᵀx`` with ``c`` a dict ``{column:
+    coefficient}``; each block lies in one cone and carries a label."""
+
+    def __init__(self, nvar: int) -> None:
+        self.n = nvar
+        self.c: list[dict[int, float]] = []
+        self.b: list[float] = []
+        self.cones: list = []
+        self.layout: list[tuple[str, int]] = []  # (kind, size) of each block
+        self.labels: list[str] = []
+
+    def add(self, kind, rows: list[tuple[dict[int, float], float]], label: str = "") -> None:
+        """Append ``rows`` (each ``(c, k)``, ``c`` a dict ``{column: coefficient}``
+        or a sequence of :attr:`n` numbers), which lie in one cone of ``kind``
+        (e.g. ``clarabel.SecondOrderConeT``) of their count."""
+        for c, k in rows:
+            if not isinstance(c, dict):
+                dense = np.asarray(c, dtype=float)
+                if dense.shape != (self.n,):
+                    raise InputError(f"a row's c must have {self.n} entries, got {dense.shape}")
+                c = {j: float(v) for j, v in enumerate(dense) if v != 0.0}
+            self.c.append(c)
+            self.b.append(float(k))
+        self.cones.append(kind(len(rows)))
+        self.layout.append((kind.__name__, len(rows)))
+        self.labels.append(label)
+
+    def matrix(self) -> NDArray[np.float64]:
+        """A (m × n, dense): row i is −cᵢ."""
+        A = np.zeros((len(self.c), self.n))
+        for i, row in enumerate(self.c):
+            for j, v in row.items():
+                A[i, j] -= v
+        return A
+
+    def dense_data(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(A_data, b)``: every entry of A in column-major (CSC) order, zeros
+        included, so that models of one :attr:`layout` share A's pattern."""
+        return self.matrix().ravel(order="F"), np.array(self.b, dtype=float)
+
+    def blocks(self):
+        """``(label, kind, first row, size)`` of each block, in order."""
+        start = 0
+        for label, (kind, size) in zip(self.labels, self.layout, strict=True):
+            yield label, kind, start, size
+            start += size
+
+
+@dataclass
+class Program:
+    """One SOCP of the planner in standard form (module docstring).
+
+    Attributes:
+        names: The variables of one step (keys of :data:`VARIABLES`).
+        steps: N, the number of stacked steps (1 for one cone).
+        rows: The constraint rows, by block.
+        q: The objective's coefficients (not scaled).
+        constant: The objective's constant: J = qᵀx + constant.
+        origin: O [m] of ``X_k = O + L·Y_k``.
+        L: The length scale [m] (:func:`length_scale`).
+        horizon: Whether the steps are a horizon's (a speed limit, a softened
+            cone, the origin at the host) rather than one cone's.
+    """
+
+    names: tuple[str, ...]
+    steps: int
+    rows: ConeRows
+    q: NDArray[np.float64]
+    constant: float
+    origin: NDArray[np.float64]
+    L: float
+    horizon: bool = False
+
+    @property
+    def width(self) -> int:
+        """Variables per step."""
+        return len(self.names)
+
+    def column(self, k: int, name: str) -> int:
+        """The column of variable ``name`` of step ``k`` (0-based)."""
+        return k * self.width + self.names.index(name)
+
+    def positions(self, x) -> NDArray[np.float64]:
+        """The positions X_k [m] (N × 3) of a solution ``x``."""
+        Y = np.asarray(x, float).reshape(self.steps, self.width)[:, 0:3]
+        return self.origin + self.L * Y
+
+    def objective(self, x) -> float:
+        """J = qᵀx + constant at ``x``."""
+        return float(self.q @ np.asarray(x, float)) + self.constant
+
+    def __str__(self) -> str:
+        lines = [
+            f"Program: {self.steps} step(s) of {self.width} variables "
+            f"({', '.join(self.names)}), {len(self.rows.b)} rows, L = {self.L:.6g} m"
+        ]
+        for label, kind, start, size in self.rows.blocks():
+            lines.append(f"  rows {start}-{start + size - 1}: {kind} ({size})  {label}")
+        return "\n".join(lines)
+
+
+def cone_program(
+    cones: list[EllipticCone],
+    host,
+    threat,
+    threat_velocity,
+    weights: Weights,
+    refs: References,
+    min_standoff: float,
+    options: ExtendedOptions | None = None,
+    *,
+    speed: float,
+    with_rate: bool,
+    dt: float = 0.0,
+    max_step: float | None = None,
+    entry_weight: float | None = None,
+    on_axis: bool = False,
+) -> Program | str:
+    """The SOCP of one cone (``cones`` of one) or of a horizon (N cones, one per
+    step), as a :class:`Program`; a message instead when a step's confidence
+    ellipsoid reaches the background plane (no cone holds every apex).
+
+    Inputs are trusted (validated by the planner). ``speed`` is ``‖vt‖ sin φ``
+    [m/s]; ``max_step`` the speed limit ``v_max ΔT`` [m] of each move and
+    ``entry_weight`` w_e, the price of the cone's slack (both a horizon's; None:
+    no limit, a hard cone). The threat is at ``threat + k ΔT vt`` at step k
+    (0-based). ``on_axis`` holds the point on the cone's axis and prices the
+    distance alone (§III.E, one cone).
+    """
+    horizon = max_step is not None or entry_weight is not None
+    build = _Builder(cones, host, weights, refs, min_standoff, options, on_axis, horizon)
+    failure = build.bounds()
+    if failure:
+        return failure
+    build.lay_out(with_rate and not on_axis, max_step is not None, entry_weight is not None)
+    velocity = np.asarray(threat_velocity, float)
+    for k in range(len(cones)):
+        build.step(k, np.asarray(threat, float) + k * dt * velocity, max_step)
+    build.objective(speed, entry_weight)
+    return build.program()
+
+
+class _Builder:
+    """The rows of :func:`cone_program`, one block at a time."""
+
+    def __init__(self, cones, host, weights, refs, min_standoff, options, on_axis, horizon):
+        self.cones = cones
+        self.host = np.asarray(host, float)
+        self.weights, self.refs, self.sigma = weights, refs, float(min_standoff)
+        self.options = options if options is not None else ExtendedOptions()
+        self.on_axis = on_axis
+        self.geometry = [ConeGeometry.of(c) for c in cones]
+        first = cones[0]
+        self.horizon = horizon
+        self.origin = self.host.copy() if horizon else np.array(first.apex, float)
+        self.L = length_scale(self.host, first.apex, self.sigma, self.geometry[0].D)
+        fc = self.options.flight_cost
+        self.flight = fc if fc is not None and not fc.isotropic else None
+        self.robust = None
+
+    def bounds(self) -> str:
+        """The robust condition's ``(R, ε)`` per step; a message if some ε ≥ 1."""
+        unc = self.options.uncertainty
+        if unc is None:
+            return ""
+        self.robust = []
+        for c, g in zip(self.cones, self.geometry, strict=True):
+            R, eps = robust_bound(g, unc, c.normal)
+            if eps >= 1.0:
+                return (
+                    f"the threat's confidence ellipsoid reaches the background plane "
+                    f"(ρ_n = {eps * g.D:.3g} m ≥ D = {g.D:.3g} m): no cone holds every apex"
+                )
+            self.robust.append((R * (1.0 + ROBUST_SAFETY), eps))
+        return ""
+
+    def lay_out(self, rate: bool, limited: bool, softened: bool) -> None:
+        names = ["y0", "y1", "y2"]
+        if limited or self.flight is None:
+            names.append("move")
+        if softened:
+            names.append("slack")
+        if self.flight is not None:
+            names += ["flight", "vertical"]
+        if self.options.robustness == "cross_section" or self.robust is not None:
+            names.append("cone_norm")
+        if rate:
+            names += ["threat_distance", "rate_ratio"]
+        if self.robust is not None and any(eps > 0.0 for _, eps in self.robust):
+            names.append("reciprocal")
+        self.names = tuple(names)
+        self.col = {name: j for j, name in enumerate(names)}
+        self.width = len(names)
+        self.rows = ConeRows(self.width * len(self.cones))
+        self.nonneg: list = []
+        self.socs: list = []
+        self.zero: list = []
+        self.q = np.zeros(self.rows.n)
+        self.constant = 0.0
+
+    # -- rows as dicts {column: coefficient} --------------------------------------
+
+    def var(self, k: int, name: str, value: float = 1.0) -> dict[int, float]:
+        return {k * self.width + self.col[name]: value}
+
+    def on_y(self, k: int, vec) -> dict[int, float]:
+        base = k * self.width
+        return {base + i: float(v) for i, v in enumerate(vec) if v != 0.0}
+
+    def has(self, name: str) -> bool:
+        return name in self.col
+
+    def move(self, k: int, vec) -> tuple[dict[int, float], float]:
+        """``vecᵀ(Y_k − Y_{k−1})`` as a row (``Y_{−1}`` the host)."""
+        row = self.on_y(k, vec)
+        if k == 0:
+            yh = (self.host - self.origin) / self.L
+            return row, -float(np.dot(vec, yh))
+        return combine((1.0, row), (-1.0, self.on_y(k - 1, vec))), 0.0
+
+    def step(self, k: int, threat, max_step) -> None:
+        """Step k's rows: its distance, its cone, its robust condition and rate."""
+        c = self.cones[k]
+        n = np.asarray(c.normal, float)
+        A_k = (np.asarray(c.apex, float) - self.origin) / self.L
+        nA = float(n @ A_k)
+        slack = self.var(k, "slack") if self.has("slack") else {}
+        if max_step is not None:
+            self.nonneg.append((self.var(k, "move", -1.0), max_step / self.L))
+        if slack:
+            self.nonneg.append((slack, 0.0))
+        self.nonneg.append((self.on_y(k, -n), nA - self.sigma / self.L))  # stand-off
+        block = []
+        if self.has("move"):
+            unit = np.eye(3)
+            rows = [(self.var(k, "move"), 0.0)] + [self.move(k, unit[i]) for i in range(3)]
+            block.append((SOC, rows, "move ‖Y_k − Y_{k−1}‖ ≤ t_k (eq. (9))"))
+        if self.flight is not None:
+            block.append(self.flight_rows(k))
+        block.append(self.cone_rows(k, c, A_k, nA, slack))
+        if self.robust is not None:
+            block += self.robust_rows(k, A_k, nA, slack)
+        if self.has("rate_ratio"):
+            block += self.rate_rows(k, c, threat)
+        self.socs += block
+
+    def flight_rows(self, k: int):
+        """The flight cost's distance: ``τ ≥ ‖(lateral·P Δ, z)‖`` with
+        ``z ≥ climb·upᵀΔ`` and ``z ≥ −descend·upᵀΔ`` (Δ the move)."""
+        fc = self.flight
+        up = np.asarray(fc.up, float)
+        z = self.var(k, "vertical")
+        rise, rise_k = self.move(k, up)
+        self.nonneg.append((combine((1.0, z), (-fc.climb, rise)), -fc.climb * rise_k))
+        self.nonneg.append((combine((1.0, z), (fc.descend, rise)), fc.descend * rise_k))
+        P = fc.lateral * (np.eye(3) - np.outer(up, up))
+        rows = [(self.var(k, "flight"), 0.0)] + [self.move(k, P[i]) for i in range(3)]
+        return SOC, [*rows, (z, 0.0)], "flight distance (FlightCost)"
+
+    def cone_rows(self, k: int, c, A_k, nA: float, slack):
+        """``‖H(Y − A)‖ ≤ −nᵀ(Y − A) + s`` (eq. (12)), through m when the margin
+        ``−nᵀ(Y − A) − m`` enters elsewhere; and the on-axis rows ``H(Y − A) = 0``."""
+        H = np.asarray(c.soc_matrix, float)
+        n = np.asarray(c.normal, float)
+        soc = [(self.on_y(k, H[j]), -float(H[j] @ A_k)) for j in range(2)]
+        if self.on_axis:
+            self.zero += soc
+        head = combine((1.0, self.on_y(k, -n)), (1.0, slack))
+        if self.has("cone_norm"):
+            margin = combine((1.0, head), (-1.0, self.var(k, "cone_norm")))
+            self.nonneg.append((margin, nA))
+            return SOC, [(self.var(k, "cone_norm"), 0.0), *soc], "cone norm ‖H(Y − A)‖ ≤ m"
+        return SOC, [(head, nA), *soc], "cone ‖H(Y − A)‖ ≤ −nᵀ(Y − A) + s (eq. (12))"
+
+    def robust_rows(self, k: int, A_k, nA: float, slack):
+        """The robust condition over L/D: ``(L/D)(−nᵀ(Y − A) − m + s) − R (t + 1 + ε)
+        − R ε (1 + ε) ψ ≥ 0`` with ``t = −(L/D) nᵀ(Y − A)`` and ``ψ (t − ε) ≥ 1``."""
+        R, eps = self.robust[k]
+        n = np.asarray(self.cones[k].normal, float)
+        gl = self.L / self.geometry[k].D
+        t_row, t_const = self.on_y(k, -gl * n), gl * nA
+        margin = combine((1.0, self.on_y(k, -n)), (-1.0, self.var(k, "cone_norm")), (1.0, slack))
+        row = combine((gl, margin), (-R, t_row))
+        const = gl * nA - R * (t_const + 1.0 + eps)
+        if not self.has("reciprocal"):
+            self.nonneg.append((row, const))
+            return []
+        psi = self.var(k, "reciprocal")
+        self.nonneg.append((combine((1.0, row), (-R * eps * (1.0 + eps), psi)), const))
+        rows = [
+            (combine((1.0, psi), (1.0, t_row)), t_const - eps),
+            ({}, 2.0),
+            (combine((1.0, psi), (-1.0, t_row)), eps - t_const),
+        ]
+        return [(SOC, rows, "reciprocal ψ (t − ε) ≥ 1 (uncertain apex)")]
+
+    def rate_rows(self, k: int, c, threat):
+        """``r ≥ ‖Y − B‖`` and ``ρ (1 − κ r) ≥ 1`` as ``(ρ + 1 − κ r, 2, ρ − 1 + κ r) ∈
+        SOC`` (eq. (11), κ = L/λ)."""
+        B = (threat - self.origin) / self.L
+        unit = np.eye(3)
+        r, rho = self.var(k, "threat_distance"), self.var(k, "rate_ratio")
+        kappa = self.L / c.background_range
+        distance = [(r, 0.0)] + [(self.on_y(k, unit[i]), -float(B[i])) for i in range(3)]
+        ratio = [
+            (combine((1.0, rho), (-kappa, r)), 1.0),
+            ({}, 2.0),
+            (combine((1.0, rho), (kappa, r)), -1.0),
+        ]
+        return [
+            (SOC, distance, "threat distance ‖Y − B‖ ≤ r"),
+            (SOC, ratio, "rate ratio ρ (1 − κ r) ≥ 1 (eq. (11))"),
+        ]
+
+    def objective(self, speed: float, entry_weight: float | None) -> None:
+        """``(1/N) Σ J_k`` (eq. (13)) + ``w_e/d_ref Σ s_k``; the distance alone on the axis."""
+        N = len(self.cones)
+        w, refs, L = self.weights, self.refs, self.L
+        distance = "flight" if self.flight is not None else "move"
+        for k, c in enumerate(self.cones):
+            if self.on_axis:
+                self.q[self.column(k, distance)] = 1.0
+                continue
+            n = np.asarray(c.normal, float)
+            nA = float(n @ (np.asarray(c.apex, float) - self.origin)) / L
+            gl = L / self.geometry[k].D
+            self.q[self.column(k, distance)] += w.proximity / refs.d_ref * L / N
+            if self.options.robustness == "cross_section":
+                # −w2 b_min/r_ref · margin/D, margin/D = gl (−nᵀ(Y − A) − m).
+                g = w.robustness * self.geometry[k].b_min / refs.r_ref / N * gl
+                self.q[self.column(k, "cone_norm")] += g
+            else:
+                g = w.robustness * c.equivalent_radius / refs.r_ref / N * gl
+            self.q[k * self.width : k * self.width + 3] += g * n
+            dark = (refs.I_ref - c.intensity) / refs.I_ref
+            self.constant += (w.robustness + w.visibility * dark) / N - g * nA
+            if self.has("rate_ratio"):
+                self.q[self.column(k, "rate_ratio")] += w.rate * speed / refs.v_ref / N
+            if entry_weight is not None:
+                self.q[self.column(k, "slack")] += entry_weight / refs.d_ref * L
+
+    def column(self, k: int, name: str) -> int:
+        return k * self.width + self.col[name]
+
+    def program(self) -> Program:
+        self.rows.add(NN, self.nonneg, "non-negative rows (speed, slack, stand-off, …)")
+        if self.zero:
+            self.rows.add(ZERO, self.zero, "on the axis H(Y − A) = 0 (§III.E)")
+        for kind, rows, label in self.socs:
+            self.rows.add(kind, rows, label)
+        return Program(
+            self.names,
+            len(self.cones),
+            self.rows,
+            self.q,
+            self.constant,
+            self.origin,
+            self.L,
+            self.horizon,
+        )
+
+
+def combine(*terms: tuple[float, dict[int, float]]) -> dict[int, float]:
+    """``Σ wᵢ rᵢ`` of ``(wᵢ, rᵢ)`` pairs of rows ``{column: coefficient}``."""
+    out: dict[int, float] = {}
+    for w, row in terms:
+        for j, v in row.items():
+            out[j] = out.get(j, 0.0) + w * v
+    return out
