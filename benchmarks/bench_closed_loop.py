@@ -45,7 +45,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from _timing import report
+from _timing import report, run_benchmark
 
 from conic_planner.sim import PRESETS, SimConfig, simulate
 
@@ -387,7 +387,4 @@ def minute() -> None:
 
 
 if __name__ == "__main__":
-    t0 = time.perf_counter()
-    code = main()
-    print(f"({time.perf_counter() - t0:.0f} s)")
-    raise SystemExit(code)
+    raise SystemExit(run_benchmark(main, "bench_closed_loop.py", "Closed loop"))

@@ -21,7 +21,7 @@ import cvxpy as cp
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
-from _timing import median_s, report
+from _timing import median_s, report, run_benchmark
 
 from conic_planner import Planner, paper
 from conic_planner.planning.horizon import horizon_problem
@@ -190,4 +190,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_benchmark(main, "bench_control.py", "Control: the MPC and the horizon"))

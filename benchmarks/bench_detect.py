@@ -20,7 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from _timing import median_s, report
+from _timing import median_s, report, run_benchmark
 
 from conic_planner import Ellipse, detect_ellipses, paper
 from conic_planner.fixtures.synthetic import render_ellipses
@@ -159,4 +159,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_benchmark(main, "bench_detect.py", "Detection speed"))

@@ -17,7 +17,7 @@ cone is. ``python benchmarks/bench_options.py``
 from __future__ import annotations
 
 import numpy as np
-from _timing import median_s
+from _timing import median_s, run_benchmark
 
 from conic_planner import ApexUncertainty, FlightCost, Planner, scenarios
 from conic_planner.model.uncertainty import robust_margin
@@ -108,6 +108,11 @@ def conservatism(count: int = 40) -> None:
         print("  MISSED: the bound admitted more than ray casting allows")
 
 
-if __name__ == "__main__":
+def main() -> int:
     timing()
     conservatism()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_benchmark(main, "bench_options.py", "Options of the model"))

@@ -27,7 +27,7 @@ import clarabel
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
-from _timing import median_s, report
+from _timing import median_s, report, run_benchmark
 
 from conic_planner import ConeModel, Ellipse, Planner, paper, scenarios
 from conic_planner.fixtures.baselines import plan_nlp, solve_cone_nlp
@@ -61,7 +61,7 @@ def cvxpy_resolve(problems):
 
 def lean_clarabel(planner, ellipses, host, threat, velocity, dt, settings=None):
     """Clarabel alone on this script's own lean formulation of each cone's SOCP,
-    written from the README's model: variables (X, t, r, ρ), the cone
+    written from the docs' model: variables (X, t, r, ρ), the cone
     ‖H(X − X̂t)‖ ≤ −nᵀ(X − X̂t), the stand-off nᵀ(X − X̂t) ≤ −σ, ‖X − Xh‖ ≤ t,
     ‖X − Xt‖ ≤ r and ρ(1 − r/λ) ≥ 1; a fresh solver per cone, set-up included.
     Returns (wall time of Clarabel's set-up and solve, summed [s], objectives)."""
@@ -302,4 +302,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_benchmark(main, "bench_planner.py", "Planner speed"))

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _timing import run_benchmark
 
 
 def median_run(cmd: list[str], repeat: int = 7) -> float:
@@ -46,4 +47,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_benchmark(main, "bench_startup.py", "Start-up"))

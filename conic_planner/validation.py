@@ -4,7 +4,7 @@ Each check returns the validated value or raises the package's own
 :class:`~conic_planner.InputError` (or the subclass passed as ``error``) with a
 message that names the argument, what was received and what was expected.
 
-The documented plausible ranges (README, "Tested ranges") live here as
+The documented plausible ranges (docs, Concepts, "Tested ranges") live here as
 constants, so that every public entry point refuses the same magnitudes.
 """
 
@@ -23,8 +23,10 @@ from conic_planner.exceptions import InputError
 MAX_COORDINATE = 1e7
 #: Largest accepted threat speed [m/s] (ten times a hypersonic vehicle).
 MAX_SPEED = 1e4
-#: Largest accepted prediction step ΔT [s].
-MAX_DT = 1e4
+#: Accepted prediction step ΔT and loop or MPC step [s].
+MIN_DT, MAX_DT = 1e-6, 1e4
+#: Largest accepted host speed and acceleration limits [m/s, m/s²] (per axis).
+MAX_HOST_SPEED, MAX_ACCEL = 1e5, 1e5
 #: Accepted background range λ [m].
 MIN_RANGE, MAX_RANGE = 1e-3, 1e7
 #: Accepted pixel focal lengths ``f·sx``, ``f·sy`` [pixels] and principal point /

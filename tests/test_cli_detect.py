@@ -33,8 +33,7 @@ def test_detect_prints_table_json_and_overlay(tmp_path, capsys):
 
 def test_detect_reports_bad_files(tmp_path, capsys):
 
-    deep = write_image(tmp_path / "deep.png", np.zeros((8, 8), np.uint16))
-    cases = {str(tmp_path / "missing.png"): "no such file", deep: "unsupported image dtype uint16"}
+    cases = {str(tmp_path / "missing.png"): "no such file", str(tmp_path): "is a directory"}
     (tmp_path / "text.png").write_text("not a png")
     cases[str(tmp_path / "text.png")] = "cannot decode"
     (tmp_path / "empty.jpg").write_bytes(b"")
@@ -42,6 +41,19 @@ def test_detect_reports_bad_files(tmp_path, capsys):
     for path, message in cases.items():
         assert main(["detect", path]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_a_16_bit_image_is_read_as_its_8_bit_levels(tmp_path, capsys):
+    # A 16-bit PNG of Scene B (levels × 257) gives the ellipses of the 8-bit image.
+    import json
+
+    scene = paper.scene_image("B")
+    eight = write_image(tmp_path / "b8.png", scene)
+    deep = write_image(tmp_path / "b16.png", scene.astype(np.uint16) * 257)
+    assert main(["detect", eight, "--json"]) == 0
+    want = json.loads(capsys.readouterr().out)
+    assert main(["detect", deep, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == want and len(want) == 2
 
 
 def test_detect_refuses_overlay_paths_it_cannot_write(tmp_path, capsys):

@@ -4,7 +4,6 @@ options and exit codes."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from inputs import write_image
 
 from conic_planner import paper
@@ -125,5 +124,4 @@ def test_plan_with_the_options_matches_the_python_api(tmp_path, capsys):
         assert main([*args, *bad]) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and err.count("\n") == 1
-    with pytest.raises(SystemExit):  # argparse's choices
-        main([*args, "--robustness", "eccentric"])
+    assert main([*args, "--robustness", "eccentric"]) == 2  # argparse's choices

@@ -56,7 +56,7 @@ def reference_socp(s, e, lam, host, *, weights, robustness, flight=None, cov=Non
     else:
         robust = (refs.r_ref + v * root_ab) / refs.r_ref
     if cov is not None:
-        # R = κ‖M⁺PΣ^½‖ + T κ√(nᵀΣn), T = (‖M⁺d_⊥‖ + 1)/D, ε = κ√(nᵀΣn)/D (README).
+        # R = κ‖M⁺PΣ^½‖ + T κ√(nᵀΣn), T = (‖M⁺d_⊥‖ + 1)/D, ε = κ√(nᵀΣn)/D (docs, the model).
         kappa = np.sqrt(chi2_quantile_3(conf))
         P = np.eye(3) - np.outer(n, n)
         Mp = np.linalg.solve(M.T @ M, M.T)

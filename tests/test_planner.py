@@ -87,7 +87,7 @@ def scaled(s, k):
 
 @pytest.mark.parametrize("k", [1e-2, 1.0, 1e2, 1e3, 4e3])
 def test_every_documented_scale_gives_verified_plans(k):
-    # Tested ranges (README): λ up to 10⁷ m, coordinates up to 10⁷ m, speeds up
+    # Tested ranges (docs, Concepts): λ up to 10⁷ m, coordinates up to 10⁷ m, speeds up
     # to 10⁴ m/s; hosts within λ of the threat.
     for seed in range(40):
         rng = np.random.default_rng(1300 + seed)

@@ -18,7 +18,7 @@ from conic_planner.model.uncertainty import chi2_quantile_3
 
 def test_cone_geometry_and_robust_bound_against_numpy(rng):
     # M⁺ and σ_min(M) come from M's 2 × 2 Gram matrix in closed form, ‖M⁺PΣ^½‖₂ from
-    # a 2 × 2 eigenvalue: against NumPy's pinv and SVD and the README's formula with
+    # a 2 × 2 eigenvalue: against NumPy's pinv and SVD and the docs' formula with
     # a Cholesky root (any root gives the same norm), on random cones (axis ratios
     # up to 50) and covariances; to 1e-9 relative (the closed forms lose no more
     # than the Gram matrix's condition number, ≤ 50² here, times round-off).
@@ -50,7 +50,7 @@ def test_cone_geometry_and_robust_bound_against_numpy(rng):
 def test_the_robust_bound_is_kept_per_cone_and_recomputed_for_a_writable_normal(rng):
     # A plan asks for (R, ε) of a cone three times (the host's check, the SOCP, the
     # point's check): the uncertainty keeps it per cone. Kept or not, it is the
-    # bound computed afresh (the README's formula above), and a normal that could
+    # bound computed afresh (the docs' formula above), and a normal that could
     # change under it (a writable array) is never kept.
     from conic_planner.model.uncertainty import compute_robust_bound, robust_bound
 

@@ -1,25 +1,34 @@
 """The ``conic-planner`` command line: one module per subcommand, each with its
-``add_parser`` and ``run``."""
+``add_parser`` and ``run``.
+
+Every bad value gives one line on stderr (``error: …``, with ``see
+conic-planner plan --help`` for a bad argument) and exit 2, before any long work starts. Vector
+options take a leading minus as typed (``--threat -5,0,50``) or in the ``=`` form
+(``--threat=-5,0,50``).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Sequence
 
 from conic_planner.cli import detect, plan, reproduce, simulate, sweep
+from conic_planner.cli.common import Parser, join_vectors
 
-__all__ = ["build_parser", "main"]
+__all__ = ["COMMANDS", "build_parser", "main"]
+
+#: The subcommands' modules, in the order ``--help`` lists them.
+COMMANDS = (reproduce, detect, plan, simulate, sweep)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> Parser:
     """The ``conic-planner`` parser, with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="conic-planner",
         description="Plan host positions that put a dark threat in front of bright background.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
-    for command in (reproduce, detect, plan, simulate, sweep):
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for command in COMMANDS:
         command.add_parser(sub)
     return parser
 
@@ -28,7 +37,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``conic-planner``: 0 on success, 1 when there is no result (a selection
     that differs, no usable cone), 2 on bad input."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(join_vectors(sys.argv[1:] if argv is None else list(argv)))
+    except SystemExit as exn:  # --help (0) or a bad argument (2), already printed
+        return 0 if exn.code is None else int(exn.code)
     return int(args.func(args))
 
 

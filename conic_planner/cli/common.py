@@ -3,22 +3,153 @@ the overlay, and one-line errors (exit 2)."""
 
 from __future__ import annotations
 
+import argparse
+import re
 import sys
 
 # The library (NumPy, Clarabel, OpenCV, cvxpy) is imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
 __all__ = [
     "OVERLAY_FORMATS",
+    "PROGRESS_EVERY",
+    "VECTOR_OPTIONS",
+    "HelpFormatter",
+    "Parser",
+    "Progress",
+    "check_output",
     "check_overlay",
     "detect_in",
     "error",
+    "join_vectors",
     "numbers",
     "paper_scenes",
     "read_depth",
     "read_image",
+    "vector",
     "write_overlay",
     "xyz",
 ]
+
+
+#: The options that take comma-separated numbers (filled by :func:`vector`).
+VECTOR_OPTIONS: set[str] = set()
+
+#: A value that starts like a negative number: ``-5,0,50``, ``-.5``, ``-1e3,2``.
+NEGATIVE = re.compile(r"^-(\d|\.\d)")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's help with every option's default (none shown for flags and
+    options without one), descriptions and epilogues as written."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or action.default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line on stderr and exit 2."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        print(f"error: {message}; see {self.prog} --help", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def vector(parser, flag: str, **kwargs) -> None:
+    """Add ``flag``, an option of comma-separated numbers (``--threat X,Y,Z``), which
+    may start with a minus (``--threat -5,0,50``)."""
+    VECTOR_OPTIONS.add(flag)
+    parser.add_argument(flag, **kwargs)
+
+
+def join_vectors(argv: list[str]) -> list[str]:
+    """``argv`` with each vector option and a following negative value joined
+    (``--threat -5,0,50`` → ``--threat=-5,0,50``), which argparse would take for an
+    option."""
+    out: list[str] = []
+    k = 0
+    while k < len(argv):
+        token = argv[k]
+        if token in VECTOR_OPTIONS and k + 1 < len(argv) and NEGATIVE.match(argv[k + 1]):
+            out.append(f"{token}={argv[k + 1]}")
+            k += 2
+            continue
+        out.append(token)
+        k += 1
+    return out
+
+
+def check_output(path_text: str | None, what: str, force: bool = True) -> str | None:
+    """None if a file can be written at ``path_text`` (its directory exists and is
+    writable; an existing file only with ``force``), else why not."""
+    if path_text is None:
+        return None
+    import os
+    from pathlib import Path
+
+    path = Path(path_text)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        return f"cannot write {what} to {path}: it is a directory"
+    if not parent.is_dir():
+        return f"cannot write {what} to {path}: no such directory {parent}"
+    if not os.access(parent, os.W_OK):
+        return f"cannot write {what} to {path}: the directory {parent} is not writable"
+    if path.exists() and not force:
+        return f"{path} exists: pass --force to overwrite it"
+    return None
+
+
+#: Seconds between progress lines when stderr is not a terminal.
+PROGRESS_EVERY = 5.0
+
+
+class Progress:
+    """Progress of a long run on stderr: tqdm's bar on a terminal, otherwise one
+    line every :data:`PROGRESS_EVERY` seconds (``simulate cone: 120/300 steps,
+    12 s``); nothing when ``quiet``. Use as a context manager; call :meth:`step`
+    once a step."""
+
+    def __init__(self, total: int, label: str, quiet: bool = False, unit: str = "steps") -> None:
+        self.total, self.label, self.quiet, self.unit = int(total), label, bool(quiet), unit
+        self.done = 0
+        self.bar = None
+
+    def __enter__(self) -> Progress:
+        import time
+
+        self.start = self.last = time.monotonic()
+        if not self.quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, desc=self.label, file=sys.stderr)
+        return self
+
+    def step(self, *_) -> None:
+        """One step done."""
+        import time
+
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update(1)
+            return
+        now = time.monotonic()
+        if not self.quiet and now - self.last >= PROGRESS_EVERY:
+            self.last = now
+            print(
+                f"{self.label}: {self.done}/{self.total} {self.unit}, {now - self.start:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def paper_scenes():
@@ -32,22 +163,29 @@ OVERLAY_FORMATS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def error(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
+    """Print ``message`` as one line on stderr; the exit code of bad input (2)."""
+    print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
     return 2
 
 
 def read_image(path_text: str):
-    """``(image, None)`` in OpenCV's BGR order, or ``(None, exit code)``."""
+    """``(image, None)`` in OpenCV's BGR order, 8 bits a channel, or ``(None, exit
+    code)``. A 16-bit image is scaled to 8 bits (``round(v / 257)``: 65535 → 255)."""
     from pathlib import Path
 
     import cv2
+    import numpy as np
 
     path = Path(path_text)
+    if path.is_dir():
+        return None, error(f"cannot read {path}: it is a directory, not an image file")
     if not path.is_file():
         return None, error(f"cannot read {path}: no such file")
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         return None, error(f"cannot decode {path} as an image (PNG or JPEG expected)")
+    if image.dtype == np.uint16:
+        image = np.rint(image / 257.0).astype(np.uint8)
     return image, None
 
 
@@ -119,6 +257,8 @@ def detect_in(args, image) -> tuple[list, int | None]:
     from conic_planner.exceptions import InputError
 
     metric = clutter_penalized_intensity if args.metric == "clutter" else None
+    if not 0.0 <= args.threshold <= 255.0:  # NaN fails too
+        return [], error(f"--threshold must lie in [0, 255], got {args.threshold:g}")
     try:
         found = detect_ellipses(
             image, args.threshold, metric, method=args.method, color_order="bgr"

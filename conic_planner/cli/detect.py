@@ -16,13 +16,18 @@ def add_parser(sub) -> None:
     parser = sub.add_parser("detect", help="detect bright elliptic regions in a PNG or JPEG image")
     parser.add_argument("image", help="path of the image (PNG or JPEG; 8-bit gray or colour)")
     parser.add_argument(
-        "--threshold", type=float, default=128.0, help="score a pixel needs (0-255; default 128)"
+        "--threshold", type=float, default=128.0, help="score a pixel needs to be bright (0-255)"
     )
     parser.add_argument("--json", action="store_true", help="print the ellipses as JSON")
     parser.add_argument(
-        "--overlay", metavar="OUT.png", help="write the image with the ellipses drawn"
+        "--overlay", metavar="OUT.png", help="write the image with the ellipses drawn and numbered"
     )
-    parser.add_argument("--method", choices=("moments", "canny"), default="moments")
+    parser.add_argument(
+        "--method",
+        choices=("moments", "canny"),
+        default="moments",
+        help="sub-pixel moments of the largest inscribed ellipse, or the paper's Canny + fit",
+    )
     parser.add_argument(
         "--metric",
         choices=("intensity", "clutter"),

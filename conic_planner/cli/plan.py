@@ -3,8 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from conic_planner.cli.common import detect_in, error, numbers, read_depth, read_image, xyz
+from conic_planner.cli.common import (
+    detect_in,
+    error,
+    numbers,
+    read_depth,
+    read_image,
+    vector,
+    xyz,
+)
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 
 # The heavy libraries (OpenCV, cvxpy) are imported inside the functions that
@@ -18,53 +27,69 @@ def add_parser(sub) -> None:
         "plan",
         help="detect the bright regions of an image and plan the host position (exit 1: no cone)",
     )
-    parser.add_argument("image", help="the camera frame (PNG or JPEG)")
-    parser.add_argument(
+    parser.add_argument("image", help="the camera frame (PNG or JPEG, 8-bit gray or colour)")
+    vector(
+        parser,
         "--camera",
         default="1,50,50,128,128",
         metavar="F,SX,SY,OX,OY[,SKEW]",
-        help="intrinsics of eq. (6) (default the paper's Table 2: 1,50,50,128,128); "
-        "a calibrated camera is 1,fx,fy,cx,cy",
+        help="intrinsics of eq. (6): f, pixel scales [px/unit], principal point [px] "
+        "(the paper's Table 2 camera; a calibrated camera is 1,fx,fy,cx,cy with the "
+        "image's own size)",
     )
-    parser.add_argument(
+    vector(
+        parser,
         "--pose",
         metavar="YAW,PITCH,X,Y,Z | R11,...,R33,X,Y,Z",
         help="camera pose: yaw and pitch [deg] of a level camera and its position [m], "
         "or the world-to-camera rotation (9, row-major) and position (default R = I at 0)",
     )
-    parser.add_argument(
-        "--look-at", metavar="X,Y,Z", help="turn the (level) camera to look at this point [m]"
+    vector(parser, "--look-at", metavar="X,Y,Z", help="turn the (level) camera to this point [m]")
+    vector(parser, "--host", metavar="X,Y,Z", help="host position [m] (default the camera's)")
+    vector(parser, "--threat", metavar="X,Y,Z", required=True, help="threat position Xt [m]")
+    vector(
+        parser, "--velocity", metavar="VX,VY,VZ", default="0,0,0", help="threat velocity vt [m/s]"
     )
-    parser.add_argument("--host", metavar="X,Y,Z", help="host position [m] (default the camera's)")
-    parser.add_argument("--threat", metavar="X,Y,Z", required=True, help="threat position [m]")
-    parser.add_argument(
-        "--velocity", metavar="VX,VY,VZ", default="0,0,0", help="threat velocity [m/s]"
+    parser.add_argument("--dt", type=float, default=1.0, help="prediction step ΔT of eq. (12) [s]")
+    vector(
+        parser,
+        "--weights",
+        default="0.25,0.25,0.25,0.25",
+        metavar="W1,W2,W3,W4",
+        help="weights of eq. (8): proximity, robustness, rate, visibility (each ≥ 0)",
     )
-    parser.add_argument("--dt", type=float, default=1.0, help="prediction step ΔT [s] (default 1)")
     parser.add_argument(
-        "--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4", help="eq. (8)"
-    )
-    parser.add_argument(
-        "--background-range", type=float, default=1000.0, help="λ [m] (default 1000)"
+        "--background-range",
+        type=float,
+        default=1000.0,
+        help="λ, the background's depth along the optical axis [m]",
     )
     parser.add_argument(
         "--min-standoff",
         type=float,
         default=DEFAULT_MIN_STANDOFF,
-        help="minimum distance to the threat [m]",
+        help="σ, the least distance kept from the predicted threat [m]",
     )
     parser.add_argument(
-        "--threshold", type=float, default=128.0, help="score a pixel needs (0-255; default 128)"
+        "--threshold", type=float, default=128.0, help="score a pixel needs to be bright (0-255)"
     )
-    parser.add_argument("--method", choices=("moments", "canny"), default="moments")
-    parser.add_argument("--metric", choices=("intensity", "clutter"), default="intensity")
+    parser.add_argument(
+        "--method", choices=("moments", "canny"), default="moments", help="region detector"
+    )
+    parser.add_argument(
+        "--metric",
+        choices=("intensity", "clutter"),
+        default="intensity",
+        help="grayscale intensity (the paper's) or clutter-penalised intensity",
+    )
     parser.add_argument(
         "--robustness",
         choices=("axial", "cross_section"),
         default="axial",
-        help="eq. (10) (axial, default) or the cross-section clearance",
+        help="eq. (10) (axial) or the cross-section clearance",
     )
-    parser.add_argument(
+    vector(
+        parser,
         "--flight-cost",
         metavar="L,C,D",
         help="lateral, climb and descend factors of the proximity term (up is world -Y)",
@@ -75,13 +100,14 @@ def add_parser(sub) -> None:
         help="per-region background range: .npy of metres, or 16-bit PNG/TIFF of millimetres "
         "(0 = no depth), the size of IMAGE; each region's λ is its median depth",
     )
-    parser.add_argument(
+    vector(
+        parser,
         "--threat-sigma",
         metavar="S | SX,SY,SZ",
-        help="standard deviation of the threat position [m]: plans robust to it",
+        help="standard deviation of the threat position [m], > 0: plans robust to it",
     )
     parser.add_argument(
-        "--confidence", type=float, default=0.95, help="of the robust cones (default 0.95)"
+        "--confidence", type=float, default=0.95, help="of the robust cones, in (0, 1)"
     )
     parser.add_argument("--json", action="store_true", help="print the plan as JSON")
     parser.set_defaults(func=run)
@@ -136,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
         covariance = None
         if args.threat_sigma is not None:
             sigma = numbers(args.threat_sigma, (1, 3), "threat-sigma")
+            if min(sigma) <= 0.0:
+                raise InputError(f"--threat-sigma must be > 0 m, got {args.threat_sigma!r}")
             covariance = [[0.0] * 3 for _ in range(3)]
             for i in range(3):
                 covariance[i][i] = (sigma[i] if len(sigma) == 3 else sigma[0]) ** 2
@@ -149,6 +177,14 @@ def run(args: argparse.Namespace) -> int:
         )
     except InputError as exn:
         return error(str(exn))
+    height, width = image.shape[:2]
+    if abs(2.0 * camera.ox - width) > 0.1 * width or abs(2.0 * camera.oy - height) > 0.1 * height:
+        print(
+            f"note: the camera's principal point ({camera.ox:g}, {camera.oy:g}) px is far from "
+            f"the centre of this {width}x{height} image; pass --camera 1,fx,fy,cx,cy for the "
+            "camera that took it",
+            file=sys.stderr,
+        )
     depth = None
     if args.depth_image is not None:
         depth, code = read_depth(args.depth_image)

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from conic_planner.cli.common import error, numbers, read_image
+from conic_planner.cli.common import Progress, check_output, error, numbers, read_image, vector
 
 # The library (NumPy, Clarabel, OpenCV, cvxpy) is imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
@@ -14,33 +13,67 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub) -> None:
     """Add the subcommand to ``sub`` (argparse's subparsers)."""
-    parser = sub.add_parser("simulate", help="run the closed loop and print its metrics")
-    parser.add_argument(
-        "--scenario",
-        default="scene-b",
-        help="a preset wall (scene-a, scene-b, scene-c, gradient, skyline, random)",
+    from conic_planner.sim.config import MAX_HOSTS, MAX_STEPS, POLICIES, SimConfig
+    from conic_planner.sim.world import MOTIONS, PRESETS
+
+    d = SimConfig()
+    parser = sub.add_parser(
+        "simulate",
+        help="run the closed loop and print its metrics",
+        description="Fly the closed loop (render, detect, filter, plan, MPC) against a "
+        "simulated wall and print its metrics.",
     )
+    parser.add_argument("--scenario", default=d.scenario, choices=PRESETS, help="the preset wall")
     parser.add_argument("--background", metavar="IMAGE", help="texture the wall with this image")
-    parser.add_argument("--background-width", type=float, default=1280.0, help="its width [m]")
     parser.add_argument(
-        "--background-distance", type=float, default=1000.0, help="the wall's Z [m]"
+        "--background-width", type=float, default=1280.0, help="the textured wall's width [m]"
     )
-    parser.add_argument("--host", default="0,0,0", metavar="X,Y,Z")
-    parser.add_argument("--threat", default="0,0,50", metavar="X,Y,Z")
-    parser.add_argument("--threat-velocity", default="0,-2,1", metavar="VX,VY,VZ")
-    parser.add_argument("--threat-radius", type=float, default=1.5, help="[m]")
-    parser.add_argument("--motion", default="constant", help="constant, random, weave or evasive")
-    parser.add_argument("--max-speed", type=float, default=8.0, help="per axis [m/s]")
-    parser.add_argument("--max-accel", type=float, default=4.0, help="per axis [m/s²]")
-    parser.add_argument("--dt", type=float, default=0.1, help="the step [s]")
-    parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--policy", default="cone", help="hover, follow, cone, cone-horizon or team (several hosts)"
+        "--background-distance", type=float, default=1000.0, help="the textured wall's Z [m]"
     )
-    parser.add_argument("--hosts", type=int, default=1, help="how many hosts fly (1-8)")
+    vector(parser, "--host", default=xyz_text(d.host), metavar="X,Y,Z", help="host start [m]")
+    vector(parser, "--threat", default=xyz_text(d.threat), metavar="X,Y,Z", help="threat start [m]")
+    vector(
+        parser,
+        "--threat-velocity",
+        default=xyz_text(d.threat_velocity),
+        metavar="VX,VY,VZ",
+        help="threat velocity [m/s]",
+    )
     parser.add_argument(
-        "--separation", type=float, default=10.0, help="distance the hosts keep apart [m]"
+        "--threat-radius",
+        type=float,
+        default=d.threat_radius,
+        help="the threat sphere's radius [m]",
+    )
+    parser.add_argument("--motion", default=d.motion, choices=MOTIONS, help="the threat's motion")
+    parser.add_argument(
+        "--max-speed", type=float, default=d.max_speed, help="host speed limit per axis [m/s]"
+    )
+    parser.add_argument(
+        "--max-accel",
+        type=float,
+        default=d.max_accel,
+        help="host acceleration limit per axis [m/s²]",
+    )
+    parser.add_argument("--dt", type=float, default=d.dt, help="the loop's step [s]")
+    parser.add_argument(
+        "--steps", type=int, default=d.steps, help=f"how many steps (at most {MAX_STEPS:,})"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=d.seed, help="seeds the wall, the motion and the noise"
+    )
+    parser.add_argument(
+        "--policy",
+        default=d.policy,
+        choices=POLICIES,
+        help="what flies the host (team: several hosts share the regions)",
+    )
+    parser.add_argument(
+        "--hosts", type=int, default=d.hosts, help=f"how many hosts fly (1-{MAX_HOSTS})"
+    )
+    parser.add_argument(
+        "--separation", type=float, default=d.separation, help="distance the hosts keep apart [m]"
     )
     parser.add_argument(
         "--faults",
@@ -48,29 +81,45 @@ def add_parser(sub) -> None:
         help="injected faults: dropped frames, 10σ outliers, K-frame delay, missed regions",
     )
     parser.add_argument(
-        "--robustness", choices=("axial", "cross_section"), default="axial", help="cone policies"
+        "--robustness",
+        choices=("axial", "cross_section"),
+        default=d.robustness,
+        help="the cone policies' robustness term",
     )
     parser.add_argument(
         "--robust-cones",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="cones robust to the filter's covariance (default); --no-robust-cones: nominal",
+        default=d.robust_cones,
+        help="cones robust to the filter's covariance; --no-robust-cones: the nominal cones",
     )
     parser.add_argument(
         "--anchor",
-        default="estimate",
-        metavar="{estimate,plan}",
-        help="between re-plans hold the plan's background point (cone, cone-horizon) "
-        "behind the latest threat estimate (default), or follow the plan as planned",
+        default=d.anchor,
+        choices=("estimate", "plan"),
+        help="between re-plans hold the plan's background point behind the latest threat "
+        "estimate (estimate), or follow the plan as planned (plan)",
     )
-    parser.add_argument("--weights", default="0.25,0.25,0.25,0.25", metavar="W1,W2,W3,W4")
-    parser.add_argument("--noise", type=float, default=4.0, help="sensor noise [gray levels]")
+    vector(
+        parser,
+        "--weights",
+        default=",".join(f"{w:g}" for w in d.weights),
+        metavar="W1,W2,W3,W4",
+        help="weights of eq. (8) for the cone policies",
+    )
+    parser.add_argument(
+        "--noise", type=float, default=d.noise, help="sensor noise σ [gray levels, 0-255]"
+    )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--log", metavar="FILE.csv", help="write one row per step")
     parser.add_argument("--out", metavar="DIR", help="write metrics.json, log.csv and figures")
     parser.add_argument("--video", action="store_true", help="with --out: view.mp4 too")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.set_defaults(func=run)
+
+
+def xyz_text(values) -> str:
+    """``(0.0, -2.0, 1.0)`` as the command line's ``0,-2,1``."""
+    return ",".join(f"{v:g}" for v in values)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,6 +130,13 @@ def run(args: argparse.Namespace) -> int:
     from conic_planner.sim import Background, SimConfig, simulate
     from conic_planner.sim.metrics import metrics_dict
 
+    if args.video and args.out is None:
+        return error("--video needs --out DIR (the video is written there)")
+    problem = check_output(args.log, "the log")
+    if problem is not None:
+        return error(problem)
+    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+        return error(f"cannot write the outputs to {args.out}: it is a file, not a directory")
     try:
         background = None
         if args.background is not None:
@@ -120,21 +176,8 @@ def run(args: argparse.Namespace) -> int:
             out.mkdir(parents=True, exist_ok=True)
     except (InputError, OSError) as exn:
         return error(str(exn))
-    bar = None
-    if not args.quiet and sys.stderr.isatty():
-        try:
-            from tqdm import tqdm
-
-            bar = tqdm(total=config.steps, desc=f"simulate {config.policy}", file=sys.stderr)
-        except ImportError:
-            bar = None
-    result = simulate(
-        config,
-        progress=(lambda k: bar.update(1)) if bar else None,
-        keep_frames=bool(args.out and args.video),
-    )
-    if bar is not None:
-        bar.close()
+    with Progress(config.steps, f"simulate {config.policy}", quiet=args.quiet) as progress:
+        result = simulate(config, progress=progress.step, keep_frames=bool(args.out and args.video))
     metrics = metrics_dict(result.metrics)
     if args.json:
         print(json.dumps(metrics, indent=2))
@@ -147,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
             f"{m.detection_rate:.2f}, contrast {m.contrast:.2f}, path {m.path_length:.1f} m, "
             f"min distance {m.min_distance:.1f} m, plan p99 {m.plan_ms_p99:.1f} ms"
         )
-        if config.hosts > 1:
+        if config.hosts > 1:  # one host has no separation
             covered = "-" if m.covered_after[3] is None else f"{m.covered_after[3]:.2f}"
             print(
                 f"{config.hosts} hosts: covered {m.covered_fraction:.2f} (after 3 s {covered}), "

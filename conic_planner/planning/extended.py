@@ -17,7 +17,7 @@ the world ellipse's 3×2 matrix:
 * **Flight cost** (:class:`~conic_planner.FlightCost`): the proximity distance of
   eq. (9) with separate lateral, climb and descend factors.
 * **Uncertain apex** (:class:`ApexUncertainty`): the plan lies in the cone of every
-  apex ``X̂t + e`` with ``eᵀΣ⁻¹e ≤ κ²``. Derivation (the README has it in full):
+  apex ``X̂t + e`` with ``eᵀΣ⁻¹e ≤ κ²``. Derivation (in full on the docs' model page):
   the line of sight from X through ``X̂t + e`` meets the background plane at
   ``P_e``; with ``h = −nᵀY``, ``e = e_⊥ + e_n n`` and ``u = M⁺(P − p0)`` the
   ellipse coordinate of a plane point, exactly

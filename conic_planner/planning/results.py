@@ -2,7 +2,7 @@
 
 Every plan carries its status, its cost broken down by the terms of eq. (13),
 and how it was verified (:attr:`ConePlan.verification`). The statuses, and what
-a caller should do on each, are listed in the README ("Statuses").
+a caller should do on each, are listed in the docs (Concepts, "Statuses").
 """
 
 from __future__ import annotations

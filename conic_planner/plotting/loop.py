@@ -1,6 +1,6 @@
 """Figures and the video of a run, drawn from its log (never recomputed).
 
-Needs matplotlib (``pip install "conic-planner[plots]"``) for the figures.
+Draws with matplotlib (a dependency of the package, imported here only).
 """
 
 from __future__ import annotations
@@ -31,7 +31,14 @@ def _hosts(result):
 
 
 def trajectory_figure(result, path) -> None:
-    """``trajectory.png``: the hosts' and the threat's paths in 3-D (world −Y up)."""
+    """``trajectory.png``, two panels titled with the scenario and the policy.
+
+    Left, the wall behind the scene (its texture, world X and Y [m], world −Y up) with
+    the point behind the threat as each host sees it, ``wall.hit(host, threat)``:
+    filled where that step had good background, hollow where not. Right, the paths
+    in 3-D: each host in its own colour, the threat in black with its good steps
+    (any host's) marked by dots on its own path.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -39,20 +46,45 @@ def trajectory_figure(result, path) -> None:
 
     from conic_planner.plotting.overlay import CONE_COLORS, set_equal_3d
 
+    cfg = result.config
+    wall = cfg.wall()
     threat = _columns(result.log, "threat_x", "threat_y", "threat_z")
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection="3d")
-    for k, (label, host, good) in enumerate(_hosts(result)):
+    hosts = _hosts(result)
+    fig = plt.figure(figsize=(13, 6))
+    ax_wall = fig.add_subplot(1, 2, 1)
+    H, W = wall.texture.shape
+    M = wall.texture_to_world()
+    x0, y0 = M[0, 2], M[1, 2]
+    x1, y1 = x0 + (W - 1) * M[0, 0], y0 + (H - 1) * M[1, 1]
+    ax_wall.imshow(wall.texture, cmap="gray", vmin=0, vmax=255, extent=(x0, x1, y1, y0))
+    for k, (label, host, good) in enumerate(hosts):
         color = CONE_COLORS[k % len(CONE_COLORS)]
-        ax.plot(*host.T, color=color, label=label)
-        ax.scatter(*host[good].T, color=color, s=6, marker="o", alpha=0.5)
-    ax.plot(*threat.T, color="k", label="threat (dots: steps with good background)")
+        behind = wall.hit(host, threat)
+        ax_wall.plot(*behind[:, :2].T, color=color, lw=0.8, label=f"behind the threat, {label}")
+        ax_wall.scatter(*behind[good, :2].T, color=color, s=10, label="good background")
+        ax_wall.scatter(
+            *behind[~good, :2].T, facecolors="none", edgecolors=color, s=10, label="not good"
+        )
+    ax_wall.set_xlabel("X [m]")
+    ax_wall.set_ylabel("Y [m] (down)")
+    ax_wall.set_title(f"the wall at Z = {wall.distance:g} m")
+    ax_wall.legend(loc="lower right", fontsize=7)
+    ax = fig.add_subplot(1, 2, 2, projection="3d")
+    any_good = np.zeros(len(threat), bool)
+    for k, (label, host, good) in enumerate(hosts):
+        ax.plot(*host.T, color=CONE_COLORS[k % len(CONE_COLORS)], label=label)
+        any_good |= good
+    ax.plot(*threat.T, color="k", label="threat")
+    ax.scatter(*threat[any_good].T, color="k", s=6, label="threat, steps with good background")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     ax.set_zlabel("Z [m]")
     ax.legend(loc="upper left", fontsize=8)
     set_equal_3d(ax)
     ax.invert_yaxis()
+    ax.set_title("paths")
+    where = cfg.scenario if cfg.scenario is not None else "an image wall"
+    fig.suptitle(f"{where}, policy {cfg.policy}, {cfg.motion} threat, {cfg.hosts} host(s)")
     fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
 
@@ -77,6 +109,7 @@ def timeline_figure(result, path) -> None:
         planned = [r["t"] for r in result.log if r["planned0"]]
     ax.plot(planned, np.full(len(planned), -0.1), "|", color="gray", label="re-plan")
     ax.set_xlabel("t [s]")
+    ax.set_ylabel("good (0/1), Weber contrast")
     ax.set_ylim(-0.2, 1.1)
     ax.legend(loc="lower right", fontsize=8)
     fig.savefig(path, dpi=100, bbox_inches="tight")

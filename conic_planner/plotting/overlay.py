@@ -29,11 +29,18 @@ CONE_COLORS = ("tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown",
 
 
 def overlay_ellipses(
-    image: NDArray, ellipses: Sequence[Ellipse], color=(0, 0, 255), thickness: int = 1
+    image: NDArray,
+    ellipses: Sequence[Ellipse],
+    color=(0, 0, 255),
+    thickness: int | None = None,
+    numbers: bool = True,
 ) -> NDArray[np.uint8]:
-    """A BGR uint8 copy of ``image`` (uint8 gray or BGR) with the ellipses drawn.
+    """A BGR uint8 copy of ``image`` (uint8 gray or BGR) with the ellipses drawn and,
+    with ``numbers``, each labelled 1, 2, … at its centre, as ``conic-planner detect``
+    numbers them in its table.
 
-    OpenCV's ellipse angle θ turns the first axis to ``(cos θ, sin θ)`` in pixel
+    ``thickness`` [px] defaults to 1 per 256 px of the image's larger side (at least
+    1). OpenCV's ellipse angle θ turns the first axis to ``(cos θ, sin θ)`` in pixel
     coordinates; eq. (4)'s ``a`` axis is ``(cos γ, −sin γ)``, so θ = −γ.
     """
     from conic_planner.exceptions import ImageError
@@ -58,11 +65,21 @@ def overlay_ellipses(
         out = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
     else:
         out = img[:, :, :3].copy()
+    size = max(out.shape[:2])
+    if thickness is None:
+        thickness = max(1, round(size / 256))
     shift = 4  # sub-pixel drawing: coordinates in 1/16 pixel
-    for e in ellipses:
+    scale = max(0.35, size / 700)
+    for i, e in enumerate(ellipses):
         center = (round(e.xc * 16), round(e.yc * 16))
         axes = (round(e.a * 16), round(e.b * 16))
         cv2.ellipse(out, center, axes, -e.gamma_deg, 0, 360, color, thickness, cv2.LINE_AA, shift)
+        if numbers:
+            text = str(i + 1)
+            (w, h), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thickness)
+            at = (round(e.xc - w / 2), round(e.yc + h / 2))
+            for ink, width in (((0, 0, 0), thickness + 2), (color, thickness)):
+                cv2.putText(out, text, at, cv2.FONT_HERSHEY_SIMPLEX, scale, ink, width, cv2.LINE_AA)
     return out
 
 

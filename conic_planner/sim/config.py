@@ -3,7 +3,7 @@ typed values the loop uses, and the simulated camera it flies."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from conic_planner.exceptions import InputError
 from conic_planner.model.costs import Weights
@@ -12,9 +12,14 @@ from conic_planner.model.options import ROBUSTNESS
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 from conic_planner.sim.faults import Faults
 from conic_planner.sim.policies import ANCHORS
-from conic_planner.sim.world import MOTIONS, Background, preset
+from conic_planner.sim.world import MOTIONS, PRESETS, Background, preset
 from conic_planner.validation import (
+    MAX_ACCEL,
     MAX_COORDINATE,
+    MAX_DT,
+    MAX_HOST_SPEED,
+    MAX_SPEED,
+    MIN_DT,
     as_bool,
     as_choice,
     as_in_range,
@@ -23,7 +28,24 @@ from conic_planner.validation import (
     as_vector,
 )
 
-__all__ = ["FOCAL_PX", "IMAGE_SIZE", "POLICIES", "SimConfig", "cone_options"]
+__all__ = [
+    "FOCAL_PX",
+    "IMAGE_SIZE",
+    "MAX_HOSTS",
+    "MAX_STEPS",
+    "MAX_THREAT_RADIUS",
+    "POLICIES",
+    "SimConfig",
+    "cone_options",
+]
+
+#: Most steps of one run: the log keeps a row of about 1 kB per step in memory
+#: (10⁵ steps ≈ 100 MB; 10⁴ s at the default 0.1 s step).
+MAX_STEPS = 100_000
+#: Most hosts of one run (the team's region assignment enumerates them).
+MAX_HOSTS = 8
+#: Largest threat radius [m]: the threat is a small target against the background.
+MAX_THREAT_RADIUS = 100.0
 
 
 #: The simulated camera's focal length in pixels and image size: a 256² frame
@@ -69,7 +91,7 @@ class SimConfig:
             False flies the paper's nominal cones, whose optimum lies on the
             cone's surface (proximity pulls to the nearest point), where the
             filter's lag, λ and the wall's tilt leave the threat just off its
-            region (README, "Closed loop").
+            region (docs, "The closed loop").
         mask_threat: Whether detection sees the frame with the threat's disc filled
             from its surroundings (:func:`fill_threat`), so that the threat does
             not carve a hole in the region behind it. The metrics always use the
@@ -125,46 +147,74 @@ class SimConfig:
     anchor: str = "estimate"
 
     def validated(self) -> SimConfig:
-        """The config with every field checked (an :class:`InputError` names the
-        field that is wrong)."""
+        """This config with every field checked against its one range and converted
+        to the types the loop uses (tuples of floats, :class:`~conic_planner.Weights`,
+        :class:`~conic_planner.FlightCost`, :class:`~conic_planner.sim.faults.Faults`).
+
+        An :class:`~conic_planner.InputError` names the field that is wrong; nothing
+        downstream checks or converts the config again.
+        """
         if self.background is None and self.scenario is None:
             raise InputError("config: give a scenario (a preset name) or a background")
         if self.background is not None and not isinstance(self.background, Background):
             raise InputError("config.background must be a conic_planner.sim.Background")
-        if self.motion not in MOTIONS:
-            raise InputError(f"config.motion must be one of {MOTIONS}, got {self.motion!r}")
-        if self.policy not in POLICIES:
-            raise InputError(f"config.policy must be one of {POLICIES}, got {self.policy!r}")
-        for name in ("host", "threat", "threat_velocity"):
-            as_vector(f"config.{name}", getattr(self, name), 3)
-        for name in ("threat_radius", "max_speed", "max_accel", "dt"):
-            as_positive(f"config.{name}", getattr(self, name))
-        as_int("config.steps", self.steps, 1)
-        as_int("config.seed", self.seed, 0)
-        as_int("config.replan_every", self.replan_every, 1)
-        as_in_range("config.noise", self.noise, 0.0, 255.0)
-        as_in_range("config.threshold", self.threshold, 0.0, 255.0)
-        as_in_range("config.min_standoff", self.min_standoff, 0.0, MAX_COORDINATE)
-
-        Weights.coerce(self.weights)
-        if self.robustness not in ROBUSTNESS:
+        if self.background is None:
+            as_choice("config.scenario", self.scenario, PRESETS)
+        as_choice("config.motion", self.motion, MOTIONS)
+        as_choice("config.policy", self.policy, POLICIES)
+        host = as_vector("config.host", self.host, 3, InputError, MAX_COORDINATE)
+        threat = as_vector("config.threat", self.threat, 3, InputError, MAX_COORDINATE)
+        velocity = as_vector(
+            "config.threat_velocity", self.threat_velocity, 3, InputError, MAX_SPEED
+        )
+        radius = as_in_range(
+            "config.threat_radius", self.threat_radius, 1e-3, MAX_THREAT_RADIUS, unit=" m"
+        )
+        gap = float(((host - threat) ** 2).sum() ** 0.5)
+        if gap <= radius:
             raise InputError(
-                f"config.robustness must be one of {ROBUSTNESS}, got {self.robustness!r}"
+                f"config.host must lie outside the threat (a sphere of radius {radius:g} m "
+                f"at {tuple(threat.tolist())}), got a host {gap:.3g} m from its centre"
             )
-        FlightCost.coerce(self.flight_cost)
-        as_bool("config.robust_cones", self.robust_cones)
-        as_bool("config.mask_threat", self.mask_threat)
-        as_bool("config.region_ranges", self.region_ranges)
-
-        as_choice("config.anchor", self.anchor, ANCHORS)
-        as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6)
-        n = as_int("config.hosts", self.hosts, 1)
-        if n > 8:
-            raise InputError(f"config.hosts must be at most 8, got {n}")
-        as_in_range("config.separation", self.separation, 0.0, 1e4, InputError, " m")
-
-        Faults.coerce(self.faults)
-        return self
+        standoff = as_in_range(
+            "config.min_standoff", self.min_standoff, 0.0, MAX_COORDINATE, unit=" m"
+        )
+        faults = Faults.coerce(self.faults)
+        checked = {
+            "host": tuple(host.tolist()),
+            "threat": tuple(threat.tolist()),
+            "threat_velocity": tuple(velocity.tolist()),
+            "threat_radius": radius,
+            "max_speed": as_positive(
+                "config.max_speed", self.max_speed, InputError, MAX_HOST_SPEED
+            ),
+            "max_accel": as_positive("config.max_accel", self.max_accel, InputError, MAX_ACCEL),
+            "dt": as_in_range("config.dt", self.dt, MIN_DT, MAX_DT, unit=" s"),
+            "steps": as_int("config.steps", self.steps, 1),
+            "seed": as_int("config.seed", self.seed, 0),
+            "weights": Weights.coerce(self.weights),
+            "noise": as_in_range("config.noise", self.noise, 0.0, 255.0),
+            "replan_every": as_int("config.replan_every", self.replan_every, 1),
+            "threshold": as_in_range("config.threshold", self.threshold, 0.0, 255.0),
+            "min_standoff": standoff,
+            "robustness": as_choice("config.robustness", self.robustness, ROBUSTNESS),
+            "flight_cost": FlightCost.coerce(self.flight_cost),
+            "robust_cones": as_bool("config.robust_cones", self.robust_cones),
+            "confidence": as_in_range("config.confidence", self.confidence, 1e-6, 1.0 - 1e-6),
+            "mask_threat": as_bool("config.mask_threat", self.mask_threat),
+            "hosts": as_int("config.hosts", self.hosts, 1),
+            "separation": as_in_range("config.separation", self.separation, 0.0, 1e4, unit=" m"),
+            "faults": faults,
+            "region_ranges": as_bool("config.region_ranges", self.region_ranges),
+            "anchor": as_choice("config.anchor", self.anchor, ANCHORS),
+        }
+        if checked["steps"] > MAX_STEPS:
+            raise InputError(
+                f"config.steps must be at most {MAX_STEPS:,}, got {checked['steps']:,}"
+            )
+        if checked["hosts"] > MAX_HOSTS:
+            raise InputError(f"config.hosts must be at most {MAX_HOSTS}, got {checked['hosts']}")
+        return replace(self, **checked)
 
     def wall(self) -> Background:
         """The wall of this run."""

@@ -17,7 +17,6 @@ import numpy as np
 
 from conic_planner.exceptions import InputError
 from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE, SimConfig, cone_options
-from conic_planner.sim.faults import Faults
 from conic_planner.sim.frames import camera_at, fill_threat, frames_of, reading_ms
 from conic_planner.sim.metrics import (
     SimResult,
@@ -96,7 +95,7 @@ class Loop:
         if not isinstance(config, SimConfig):
             raise InputError(f"config must be a SimConfig, got {type(config).__name__}")
         cfg = self.config = config.validated()
-        self.faults = Faults.coerce(cfg.faults)
+        self.faults = cfg.faults
         self.wall = cfg.wall()
         self.rng = np.random.default_rng(cfg.seed + 1)
         self.fault_rng = np.random.default_rng([cfg.seed, 11])

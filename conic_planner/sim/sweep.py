@@ -47,15 +47,18 @@ def expand(base: SimConfig, **grid: Iterable) -> list[SimConfig]:
     return configs
 
 
-def sweep(configs: Iterable[SimConfig], executor=None, progress: bool = False) -> list[dict]:
-    """Run every config (see the module docstring); rows in the configs' order."""
+def sweep(configs: Iterable[SimConfig], executor=None, progress=False) -> list[dict]:
+    """Run every config (see the module docstring); rows in the configs' order.
+
+    ``progress`` is True for a tqdm bar, or a function called once after each run.
+    """
     configs = list(configs)
     for i, c in enumerate(configs):
         if not isinstance(c, SimConfig):
             raise InputError(f"configs[{i}] must be a SimConfig, got {type(c).__name__}")
         c.validated()
     bar = None
-    if progress:
+    if progress is True:
         try:
             from tqdm import tqdm
 
@@ -68,6 +71,8 @@ def sweep(configs: Iterable[SimConfig], executor=None, progress: bool = False) -
         rows.append(row)
         if bar is not None:
             bar.update(1)
+        elif callable(progress):
+            progress(len(rows))
     if bar is not None:
         bar.close()
     return rows

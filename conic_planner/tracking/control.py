@@ -45,7 +45,11 @@ from numpy.typing import ArrayLike, NDArray
 from conic_planner.exceptions import InputError
 from conic_planner.socp.solvers import clarabel_settings, solve_once
 from conic_planner.validation import (
+    MAX_ACCEL,
     MAX_COORDINATE,
+    MAX_DT,
+    MAX_HOST_SPEED,
+    MIN_DT,
     as_bool,
     as_in_range,
     as_int,
@@ -210,12 +214,12 @@ class TrackingMPC:
     ) -> None:
         import scipy.sparse as sp
 
-        self.dt = as_in_range("dt", dt, 1e-6, 1e4, InputError, " s")
+        self.dt = as_in_range("dt", dt, MIN_DT, MAX_DT, InputError, " s")
         self.horizon = N = as_int("horizon", horizon, 1)
         if N > 1000:
             raise InputError(f"horizon must be at most 1000 steps, got {N}")
-        self.max_speed = as_positive("max_speed", max_speed, InputError, 1e5)
-        self.max_accel = as_positive("max_accel", max_accel, InputError, 1e5)
+        self.max_speed = as_positive("max_speed", max_speed, InputError, MAX_HOST_SPEED)
+        self.max_accel = as_positive("max_accel", max_accel, InputError, MAX_ACCEL)
         self.position_weight = as_in_range("position_weight", position_weight, 0.0, 1e9)
         self.velocity_weight = as_in_range("velocity_weight", velocity_weight, 0.0, 1e9)
         self.accel_weight = as_positive("accel_weight", accel_weight, InputError, 1e9)
@@ -282,7 +286,7 @@ class TrackingMPC:
 
     def _check(self, position, velocity, reference_positions, reference_velocities):
         p0 = as_vector("position", position, 3, InputError, MAX_COORDINATE)
-        v0 = as_vector("velocity", velocity, 3, InputError, 1e5)
+        v0 = as_vector("velocity", velocity, 3, InputError, MAX_HOST_SPEED)
         N = self.horizon
         r = as_points("reference_positions", reference_positions, 3)
         if r.shape != (N, 3):
