@@ -21,6 +21,7 @@ __all__ = [
     "detect_in",
     "error",
     "join_vectors",
+    "load_image",
     "numbers",
     "paper_scenes",
     "read_depth",
@@ -168,25 +169,38 @@ def error(message: str) -> int:
     return 2
 
 
-def read_image(path_text: str):
-    """``(image, None)`` in OpenCV's BGR order, 8 bits a channel, or ``(None, exit
-    code)``. A 16-bit image is scaled to 8 bits (``round(v / 257)``: 65535 → 255)."""
+def load_image(path_text: str):
+    """The image at ``path_text`` in OpenCV's BGR order, 8 bits a channel, or
+    ImageError. A 16-bit image is scaled to 8 bits (``round(v / 257)``: 65535 → 255)."""
     from pathlib import Path
 
     import cv2
     import numpy as np
 
+    from conic_planner.exceptions import ImageError
+
     path = Path(path_text)
     if path.is_dir():
-        return None, error(f"cannot read {path}: it is a directory, not an image file")
+        raise ImageError(f"cannot read {path}: it is a directory, not an image file")
     if not path.is_file():
-        return None, error(f"cannot read {path}: no such file")
+        raise ImageError(f"cannot read {path}: no such file")
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
-        return None, error(f"cannot decode {path} as an image (PNG or JPEG expected)")
+        raise ImageError(f"cannot decode {path} as an image (PNG or JPEG expected)")
     if image.dtype == np.uint16:
         image = np.rint(image / 257.0).astype(np.uint8)
-    return image, None
+    return image
+
+
+def read_image(path_text: str):
+    """``(image, None)`` (:func:`load_image`), or ``(None, exit code)`` with the error
+    printed."""
+    from conic_planner.exceptions import ImageError
+
+    try:
+        return load_image(path_text), None
+    except ImageError as exn:
+        return None, error(str(exn))
 
 
 def read_depth(path_text: str):

@@ -18,7 +18,7 @@ from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 
 # The heavy libraries (OpenCV, cvxpy) are imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
-__all__ = ["add_parser", "run"]
+__all__ = ["add_model_options", "add_parser", "camera_from", "result_json", "result_table", "run"]
 
 
 def add_parser(sub) -> None:
@@ -50,6 +50,12 @@ def add_parser(sub) -> None:
     vector(
         parser, "--velocity", metavar="VX,VY,VZ", default="0,0,0", help="threat velocity vt [m/s]"
     )
+    add_model_options(parser)
+    parser.set_defaults(func=run)
+
+
+def add_model_options(parser) -> None:
+    """The options of the planner's model and of detection."""
     parser.add_argument("--dt", type=float, default=1.0, help="prediction step ΔT of eq. (12) [s]")
     vector(
         parser,
@@ -110,7 +116,6 @@ def add_parser(sub) -> None:
         "--confidence", type=float, default=0.95, help="of the robust cones, in (0, 1)"
     )
     parser.add_argument("--json", action="store_true", help="print the plan as JSON")
-    parser.set_defaults(func=run)
 
 
 def camera_from(args):

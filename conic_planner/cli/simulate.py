@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import argparse
 
-from conic_planner.cli.common import Progress, check_output, error, numbers, read_image, vector
+from conic_planner.cli.common import Progress, check_output, error, load_image, numbers, vector
 
 # The library (NumPy, Clarabel, OpenCV, cvxpy) is imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
-__all__ = ["add_parser", "run"]
+__all__ = [
+    "add_output_options",
+    "add_parser",
+    "add_policy_options",
+    "config_from",
+    "run",
+    "xyz_text",
+]
 
 
 def add_parser(sub) -> None:
     """Add the subcommand to ``sub`` (argparse's subparsers)."""
-    from conic_planner.sim.config import MAX_HOSTS, MAX_STEPS, POLICIES, SimConfig
+    from conic_planner.sim.config import MAX_STEPS, SimConfig
     from conic_planner.sim.world import MOTIONS, PRESETS
 
     d = SimConfig()
@@ -63,6 +70,15 @@ def add_parser(sub) -> None:
     parser.add_argument(
         "--seed", type=int, default=d.seed, help="seeds the wall, the motion and the noise"
     )
+    add_policy_options(parser, d)
+    add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def add_policy_options(parser, d) -> None:
+    """The options of the policy and its planner (``d``: the default SimConfig)."""
+    from conic_planner.sim.config import MAX_HOSTS, POLICIES
+
     parser.add_argument(
         "--policy",
         default=d.policy,
@@ -109,12 +125,15 @@ def add_parser(sub) -> None:
     parser.add_argument(
         "--noise", type=float, default=d.noise, help="sensor noise σ [gray levels, 0-255]"
     )
+
+
+def add_output_options(parser) -> None:
+    """What the run writes and prints."""
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--log", metavar="FILE.csv", help="write one row per step")
     parser.add_argument("--out", metavar="DIR", help="write metrics.json, log.csv and figures")
     parser.add_argument("--video", action="store_true", help="with --out: view.mp4 too")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
-    parser.set_defaults(func=run)
 
 
 def xyz_text(values) -> str:
@@ -127,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from conic_planner.exceptions import InputError
-    from conic_planner.sim import Background, SimConfig, simulate
+    from conic_planner.sim import simulate
     from conic_planner.sim.metrics import metrics_dict
 
     if args.video and args.out is None:
@@ -138,39 +157,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         return error(f"cannot write the outputs to {args.out}: it is a file, not a directory")
     try:
-        background = None
-        if args.background is not None:
-            image, code = read_image(args.background)
-            if code is not None:
-                return code
-            if image.ndim == 3:
-                image = image[:, :, 2::-1] if image.shape[2] >= 3 else image[:, :, 0]
-            background = Background.from_image(
-                image, args.background_width, (0.0, 0.0), args.background_distance
-            )
-        config = SimConfig(
-            scenario=None if background is not None else args.scenario,
-            background=background,
-            host=tuple(numbers(args.host, (3,), "host")),
-            threat=tuple(numbers(args.threat, (3,), "threat")),
-            threat_velocity=tuple(numbers(args.threat_velocity, (3,), "threat-velocity")),
-            threat_radius=args.threat_radius,
-            motion=args.motion,
-            max_speed=args.max_speed,
-            max_accel=args.max_accel,
-            dt=args.dt,
-            steps=args.steps,
-            seed=args.seed,
-            policy=args.policy,
-            weights=tuple(numbers(args.weights, (4,), "weights")),
-            noise=args.noise,
-            hosts=args.hosts,
-            separation=args.separation,
-            faults=args.faults,
-            robustness=args.robustness,
-            robust_cones=args.robust_cones,
-            anchor=args.anchor,
-        ).validated()
+        config = config_from(args)
         if args.out is not None:
             out = Path(args.out)
             out.mkdir(parents=True, exist_ok=True)
@@ -214,3 +201,41 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ImportError) as exn:
         return error(f"cannot write the outputs: {exn}")
     return 0
+
+
+def config_from(args: argparse.Namespace):
+    """The validated :class:`~conic_planner.sim.SimConfig` of the command line, or
+    InputError (a background image that cannot be read: ImageError)."""
+    from conic_planner.sim import Background, SimConfig
+
+    background = None
+    if args.background is not None:
+        image = load_image(args.background)
+        if image.ndim == 3:
+            image = image[:, :, 2::-1] if image.shape[2] >= 3 else image[:, :, 0]
+        background = Background.from_image(
+            image, args.background_width, (0.0, 0.0), args.background_distance
+        )
+    return SimConfig(
+        scenario=None if background is not None else args.scenario,
+        background=background,
+        host=tuple(numbers(args.host, (3,), "host")),
+        threat=tuple(numbers(args.threat, (3,), "threat")),
+        threat_velocity=tuple(numbers(args.threat_velocity, (3,), "threat-velocity")),
+        threat_radius=args.threat_radius,
+        motion=args.motion,
+        max_speed=args.max_speed,
+        max_accel=args.max_accel,
+        dt=args.dt,
+        steps=args.steps,
+        seed=args.seed,
+        policy=args.policy,
+        weights=tuple(numbers(args.weights, (4,), "weights")),
+        noise=args.noise,
+        hosts=args.hosts,
+        separation=args.separation,
+        faults=args.faults,
+        robustness=args.robustness,
+        robust_cones=args.robust_cones,
+        anchor=args.anchor,
+    ).validated()

@@ -31,7 +31,7 @@ from conic_planner.tracking.estimation import ThreatFilter, measurement_from_pix
 from conic_planner.tracking.separation import separate
 from conic_planner.validation import as_bool
 
-__all__ = ["REACQUIRE", "Loop", "simulate"]
+__all__ = ["REACQUIRE", "Loop", "simulate", "step_times"]
 
 
 #: After this many measurements in a row refused by its gate, a host's filter
@@ -159,19 +159,12 @@ class Loop:
         return self.k >= self.config.steps
 
     def _sense(self, h: _Host, threat):
-        """Host ``h``'s pipeline up to the filter: ``(observation, frame, clean,
-        camera, ms, tags)``."""
-        from conic_planner.detection import detect_ellipses
-
-        cfg, faults = self.config, self.faults
+        """Host ``h``'s pipeline up to the filter: ``(observation, frame, camera,
+        clock, tags)``, with ``clock`` the parts' times [ms] and ``tags`` the faults
+        of this step."""
+        cfg = self.config
         t0 = time.perf_counter()
-        aim = h.filter.position if h.filter.initialised else threat
-        try:
-            camera = camera_at(h.p, aim)
-        except ValueError:  # the threat straight above or below: keep the last view
-            camera = camera_at(h.p, threat + np.array([1e-3, 0.0, 0.0]))
-        R2 = camera.R[2][2]
-        lam = (self.wall.distance - camera.position[2]) / R2 if R2 > 0 else 0.0
+        camera, lam = self._view(h, threat)
         # The frame renders (on the render thread) while the measurement, the filter
         # and the policy, which do not read it, run; its noise seed is drawn here, in
         # turn with the step's other draws.
@@ -192,78 +185,22 @@ class Loop:
         if float(camera.depth(threat)) > 0:
             pixel = camera.project(threat) + self.rng.normal(0.0, 0.5, 2)
             rho = float(np.linalg.norm(threat - h.p)) + float(self.rng.normal(0.0, 0.5))
-        tags = []
-        depth = None
-        if cfg.region_ranges:
-            depth = wall_depth(camera, self.wall, IMAGE_SIZE)
-        record = (frame, camera, pixel, rho, lam, depth)
-        if faults.delay:
-            h.history.append(record)
-            record = h.history[0] if len(h.history) > faults.delay else None
-            if record is None:
-                tags.append("delay")
-                self.counts["delay"] += 1
-            else:
-                tags.append(f"delay={faults.delay}")
-        if record is not None and faults.drop and self.fault_rng.uniform() < faults.drop:
-            tags.append("drop")
-            self.counts["drop"] += 1
-            record = None
+        depth = wall_depth(camera, self.wall, IMAGE_SIZE) if cfg.region_ranges else None
+        tags: list[str] = []
+        record = self._delivered(h, (frame, camera, pixel, rho, lam, depth), tags)
         notes = StepNotes()
-        ellipses: list | Callable[[], list] = []
         clock = {"detect_ms": 0.0, "wait_ms": 0.0, "finish_ms": 0.0, "thread_ms": 0.0}
         seen_camera, seen_lam, seen_depth = camera, lam, None
+        ellipses: list | Callable[[], list] = []
         if record is None:
             notes.reason = "no frame (" + ", ".join(tags) + "): the filter predicts"
         else:
-            seen, seen_camera, pixel, rho, seen_lam, seen_depth = record
-
-            def detect(seen=seen, pixel=pixel, rho=rho) -> list:
-                """The frame's bright regions, detected when the policy first reads
-                them (its time is the step's ``detect_ms``; the wait for the frame,
-                if it is still rendering, its ``wait_ms``)."""
-                seen = frames_of(seen, clock)[1]
-                t = time.perf_counter()
-                if cfg.mask_threat and pixel is not None:
-                    seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
-                found = detect_ellipses(seen, cfg.threshold, max_regions=8)
-                if faults.miss and found:
-                    kept = [e for e in found if self.miss_rng.uniform() >= faults.miss]
-                    if len(kept) < len(found):
-                        tags.append(f"miss={len(found) - len(kept)}")
-                        self.counts["miss"] += len(found) - len(kept)
-                    found = kept
-                clock["detect_ms"] += 1e3 * (time.perf_counter() - t)
-                return found
-
-            ellipses = detect
+            _, seen_camera, pixel, rho, seen_lam, seen_depth = record
+            ellipses = self._detector(record, clock, tags)
         t_filter = time.perf_counter()
         flt = h.filter
         if record is not None and pixel is not None:
-            z, R = measurement_from_pixel(seen_camera, pixel, max(rho, 1e-3), 0.5, 0.5)
-            if faults.outlier and self.fault_rng.uniform() < faults.outlier:
-                z = z + faults.outlier_jump(self.fault_rng, R)
-                tags.append("outlier")
-                self.counts["outlier"] += 1
-            if flt.initialised:
-                flt.predict(cfg.dt)
-            update = flt.update(z, R)
-            if update.accepted:
-                h.refused = 0
-            else:
-                self.counts["rejected"] += 1
-                h.refused += 1
-                notes.reason = "measurement rejected by the gate: the filter predicts"
-                if h.refused >= REACQUIRE:
-                    # The estimate has drifted off the threat (the gate now refuses
-                    # good measurements too): start again from this measurement.
-                    flt.initialised = False
-                    flt.update(z, R)
-                    h.refused = 0
-                    self.counts["reacquired"] += 1
-                    notes.reason = (
-                        f"re-acquired: {REACQUIRE} measurements in a row refused by the gate"
-                    )
+            self._update_filter(h, seen_camera, pixel, rho, notes, tags)
         else:
             if record is not None:
                 notes.reason = "the threat is behind the camera: no measurement"
@@ -292,6 +229,91 @@ class Loop:
         clock["filter_ms"] = 1e3 * (t_end - t_filter)
         return obs, frame, camera, clock, tags
 
+    def _view(self, h: _Host, threat):
+        """``(camera, λ)``: host ``h``'s gimballed camera turned to the filter's
+        estimate (the true threat before it has one), and the wall's depth along its
+        axis [m] (0 when the wall is behind it)."""
+        aim = h.filter.position if h.filter.initialised else threat
+        try:
+            camera = camera_at(h.p, aim)
+        except ValueError:  # the threat straight above or below: keep the last view
+            camera = camera_at(h.p, threat + np.array([1e-3, 0.0, 0.0]))
+        R2 = camera.R[2][2]
+        lam = (self.wall.distance - camera.position[2]) / R2 if R2 > 0 else 0.0
+        return camera, lam
+
+    def _delivered(self, h: _Host, record, tags):
+        """The record the pipeline sees this step under the delay and drop faults
+        (None: no frame), with the faults appended to ``tags``."""
+        faults = self.faults
+        if faults.delay:
+            h.history.append(record)
+            record = h.history[0] if len(h.history) > faults.delay else None
+            if record is None:
+                tags.append("delay")
+                self.counts["delay"] += 1
+            else:
+                tags.append(f"delay={faults.delay}")
+        if record is not None and faults.drop and self.fault_rng.uniform() < faults.drop:
+            tags.append("drop")
+            self.counts["drop"] += 1
+            record = None
+        return record
+
+    def _detector(self, record, clock, tags):
+        """The function that detects the record's frame when the policy first reads
+        its regions (its time is the step's ``detect_ms``; the wait for the frame, if
+        it is still rendering, its ``wait_ms``)."""
+        from conic_planner.detection import detect_ellipses
+
+        cfg, faults = self.config, self.faults
+        job, _, pixel, rho, _, _ = record
+
+        def detect() -> list:
+            seen = frames_of(job, clock)[1]
+            t = time.perf_counter()
+            if cfg.mask_threat and pixel is not None:
+                seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
+            found = detect_ellipses(seen, cfg.threshold, max_regions=8)
+            if faults.miss and found:
+                kept = [e for e in found if self.miss_rng.uniform() >= faults.miss]
+                if len(kept) < len(found):
+                    tags.append(f"miss={len(found) - len(kept)}")
+                    self.counts["miss"] += len(found) - len(kept)
+                found = kept
+            clock["detect_ms"] += 1e3 * (time.perf_counter() - t)
+            return found
+
+        return detect
+
+    def _update_filter(self, h: _Host, camera, pixel, rho, notes, tags) -> None:
+        """Predict and update host ``h``'s filter with this step's measurement
+        (an outlier under that fault); the gate's refusals are noted, and after
+        :data:`REACQUIRE` in a row the filter starts again from the measurement."""
+        cfg, faults, flt = self.config, self.faults, h.filter
+        z, R = measurement_from_pixel(camera, pixel, max(rho, 1e-3), 0.5, 0.5)
+        if faults.outlier and self.fault_rng.uniform() < faults.outlier:
+            z = z + faults.outlier_jump(self.fault_rng, R)
+            tags.append("outlier")
+            self.counts["outlier"] += 1
+        if flt.initialised:
+            flt.predict(cfg.dt)
+        update = flt.update(z, R)
+        if update.accepted:
+            h.refused = 0
+            return
+        self.counts["rejected"] += 1
+        h.refused += 1
+        notes.reason = "measurement rejected by the gate: the filter predicts"
+        if h.refused >= REACQUIRE:
+            # The estimate has drifted off the threat (the gate now refuses good
+            # measurements too): start again from this measurement.
+            flt.initialised = False
+            flt.update(z, R)
+            h.refused = 0
+            self.counts["reacquired"] += 1
+            notes.reason = f"re-acquired: {REACQUIRE} measurements in a row refused by the gate"
+
     def observe(self) -> list:
         """Every host's :class:`~conic_planner.sim.policies.Observation` of this step
         (its pipeline up to the filter; sensed once per step)."""
@@ -309,11 +331,51 @@ class Loop:
         cfg = self.config
         observations = self.observe()
         threat, sensed = self._sensed
+        accels, plan_ms = self._accelerations(observations, actions, sensed)
+        if self.keep_frames:
+            observations[0].ellipses  # noqa: B018 (the frames keep them: detect now)
+        accels = np.clip(np.array(accels), -cfg.max_accel, cfg.max_accel)
+        if len(self.hosts) > 1:
+            accels = separate(
+                [h.p for h in self.hosts],
+                [h.v for h in self.hosts],
+                accels,
+                cfg.separation,
+                cfg.max_speed,
+                cfg.max_accel,
+            )
+        rows = []
+        for i, h in enumerate(self.hosts):
+            obs, frame, camera, clock, tags = sensed[i]
+            clean, noisy = frames_of(frame, clock)  # (the step waits for its frame)
+            rows.append(self._measure(h, obs, noisy, clean, camera, threat, accels[i], tags))
+            rows[-1].update(step_times(clock, plan_ms[i]))
+        row = self._row(threat, rows)
+        self.log.append(row)
+        if self.keep_frames:
+            plan = getattr(self.hosts[0].policy, "plan", None)
+            obs0 = observations[0]
+            frame0 = frames_of(sensed[0][1], sensed[0][3])[1]
+            self.frames.append((frame0, obs0.ellipses, getattr(plan, "index", None)))
+        # The hosts (double integrators, their speed held within the limit), the threat.
+        for i, h in enumerate(self.hosts):
+            a = accels[i]
+            h.p = h.p + cfg.dt * h.v + 0.5 * cfg.dt**2 * a
+            h.v = np.clip(h.v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
+        self.motion.step(cfg.dt, hosts=[h.p for h in self.hosts], wall=self.wall)
+        self.k += 1
+        self._sensed = None
+        return row
+
+    def _accelerations(self, observations, actions, sensed):
+        """``(accelerations, plan_ms)``: each host's command [m/s²] from the agent's
+        ``actions``, the team or its policy (braking, logged, where one fails), and
+        each policy's time [ms] less the detection its reads of the regions ran."""
+        cfg = self.config
         clocks = [c for _, _, _, c, _ in sensed]
         detected_before = sum(reading_ms(c) for c in clocks)
         t_plan = time.perf_counter()
-        plan_ms = []
-        accels = []
+        plan_ms, accels = [], []
         team_accels = None
         if self.team is not None and not actions:
             try:
@@ -348,54 +410,7 @@ class Loop:
             detecting = sum(reading_ms(c) for c in clocks) - detected_before
             share = (1e3 * (time.perf_counter() - t_plan) - detecting) / len(self.hosts)
             plan_ms = [share] * len(self.hosts)
-        if self.keep_frames:
-            observations[0].ellipses  # noqa: B018 (the frames keep them: detect now)
-        accels = np.clip(np.array(accels), -cfg.max_accel, cfg.max_accel)
-        if len(self.hosts) > 1:
-            accels = separate(
-                [h.p for h in self.hosts],
-                [h.v for h in self.hosts],
-                accels,
-                cfg.separation,
-                cfg.max_speed,
-                cfg.max_accel,
-            )
-        rows = []
-        for i, h in enumerate(self.hosts):
-            obs, frame, camera, clock, tags = sensed[i]
-            clean, noisy = frames_of(frame, clock)  # (the step waits for its frame)
-            rows.append(self._measure(h, obs, noisy, clean, camera, threat, accels[i], tags))
-            rows[-1].update(
-                render_ms=clock["render_ms"] + clock["thread_ms"] + clock["finish_ms"],
-                detect_ms=clock["measure_ms"] + clock["detect_ms"],
-                filter_ms=clock["filter_ms"],
-                plan_ms=plan_ms[i],
-                # The step's own time: what ran in turn, and the waits for the frame
-                # (it renders while the measurement, the filter and the policy run).
-                step_ms=clock["render_ms"]
-                + clock["finish_ms"]
-                + clock["wait_ms"]
-                + clock["measure_ms"]
-                + clock["detect_ms"]
-                + clock["filter_ms"]
-                + plan_ms[i],
-            )
-        row = self._row(threat, rows)
-        self.log.append(row)
-        if self.keep_frames:
-            plan = getattr(self.hosts[0].policy, "plan", None)
-            obs0 = observations[0]
-            frame0 = frames_of(sensed[0][1], sensed[0][3])[1]
-            self.frames.append((frame0, obs0.ellipses, getattr(plan, "index", None)))
-        # The hosts (double integrators, their speed held within the limit), the threat.
-        for i, h in enumerate(self.hosts):
-            a = accels[i]
-            h.p = h.p + cfg.dt * h.v + 0.5 * cfg.dt**2 * a
-            h.v = np.clip(h.v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
-        self.motion.step(cfg.dt, hosts=[h.p for h in self.hosts], wall=self.wall)
-        self.k += 1
-        self._sensed = None
-        return row
+        return accels, plan_ms
 
     def _measure(self, h, obs, frame, clean, camera, threat, a, tags) -> dict:
         """Host ``h``'s metrics of this step, from the world."""
@@ -545,3 +560,23 @@ def simulate(
             the policy (:class:`Loop`; the same results).
     """
     return Loop(config, policy, keep_frames, render_thread).run(progress)
+
+
+def step_times(clock: dict, plan_ms: float) -> dict:
+    """A host's time columns of one step [ms] from its ``clock`` and its policy's
+    time: the render (on whichever thread), measurement and detection, the filter,
+    the plan, and the step's own time: what ran in turn and the waits for the frame
+    (it renders while the measurement, the filter and the policy run)."""
+    return {
+        "render_ms": clock["render_ms"] + clock["thread_ms"] + clock["finish_ms"],
+        "detect_ms": clock["measure_ms"] + clock["detect_ms"],
+        "filter_ms": clock["filter_ms"],
+        "plan_ms": plan_ms,
+        "step_ms": clock["render_ms"]
+        + clock["finish_ms"]
+        + clock["wait_ms"]
+        + clock["measure_ms"]
+        + clock["detect_ms"]
+        + clock["filter_ms"]
+        + plan_ms,
+    }
