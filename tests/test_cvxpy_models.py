@@ -78,21 +78,11 @@ def options_of(s, robustness, flight, uncertain, rng):
     return ExtendedOptions(robustness, FLIGHT if flight else None, unc)
 
 
-#: A pose where Clarabel reports Solved (gap 3e-9) on the standard form at a point
-#: whose J is 1.4e-6 relative above cvxpy's, which is feasible to 2e-8: the plan
-#: ends near the robust set's edge, where the reciprocal ψ ≈ 160 beside Y ≈ 10⁻²
-#: (host 530 m from the apex) leaves the hyperbolic SOC badly scaled. Strict: it
-#: fails once the scaling is mended.
-ILL_SCALED = pytest.mark.xfail(
-    strict=True, reason="robust reciprocal badly scaled near the apex (ψ ≈ 160, Y ≈ 1e-2)"
-)
-ONE_CONE_CASES = [
-    pytest.param(
-        *combo, seed, marks=ILL_SCALED if (combo, seed) == (("axial", True, True), 1) else ()
-    )
-    for combo in COMBINATIONS
-    for seed in range(4)
-]
+#: Seed 1 of ("axial", flight, uncertain) holds a pose where the optimum lies 7 m
+#: from the apex with the host 530 m away: ψ ≈ 160 beside Y ≈ 10⁻², where Clarabel
+#: reported Solved at a J 10⁻⁶ relative above cvxpy's until ψ's column is rescaled
+#: (RECIPROCAL_RESCALE).
+ONE_CONE_CASES = [(*combo, seed) for combo in COMBINATIONS for seed in range(4)]
 
 
 @pytest.mark.parametrize(("robustness", "flight", "uncertain", "seed"), ONE_CONE_CASES)

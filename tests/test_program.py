@@ -9,7 +9,7 @@ import clarabel
 import numpy as np
 import pytest
 
-from conic_planner import ApexUncertainty, GeometryError, Planner
+from conic_planner import ApexUncertainty, GeometryError, InputError, Planner
 from conic_planner.fixtures.scenarios import random_scenario
 from conic_planner.geometry.cone import ConeBatch
 from conic_planner.geometry.kernels import cross_speed
@@ -20,6 +20,7 @@ from conic_planner.socp.program import (
     LENGTH_FLOOR,
     VARIABLES,
     ConeRows,
+    Program,
     cone_program,
     length_scale,
 )
@@ -162,3 +163,39 @@ def test_program_positions_and_objective():
     np.testing.assert_allclose(program.positions(x), [cone.apex + program.L * x[0:3]])
     assert program.objective(x) == pytest.approx(program.q @ x + program.constant)
     assert program.column(0, "move") == 3
+
+
+def test_a_rescaled_program_is_the_same_problem():
+    # x_j = s_j x̂_j on a non-position column: the same optimum and J, through
+    # Clarabel, for scales from 10⁻² to 10³ (the solve's own tolerance: 1e-7 of J).
+    from conic_planner.socp.solvers import RowSolvers, solve_program
+
+    rng = np.random.default_rng(77)
+    s = random_scenario(rng, n_ellipses=1)
+    planner = Planner(s.camera, s.background_range, (0.25, 0.25, 0.25, 0.25))
+    (cone,) = planner.cones(s.ellipses, s.threat, s.threat_velocity, s.dt)
+    program = cone_program(
+        [cone],
+        s.host,
+        s.threat,
+        s.threat_velocity,
+        planner.weights,
+        planner.refs,
+        0.0,
+        speed=1.0,
+        with_rate=True,
+    )
+    want = solve_program(program, RowSolvers())
+    assert want.status == "optimal"
+    for name in ("move", "rate_ratio"):
+        for scale in (1e-2, 10.0, 1e3):
+            scaled = program.rescaled({program.column(0, name): scale})
+            got = solve_program(scaled, RowSolvers())
+            assert got.status == "optimal"
+            assert got.objective == pytest.approx(want.objective, rel=1e-7)
+            np.testing.assert_allclose(got.X, want.X, atol=1e-3 * program.L)
+    x = np.arange(program.width, dtype=float)
+    j = program.column(0, "move")
+    assert Program.unscale(x, {j: 4.0})[j] == 4.0 * x[j]
+    with pytest.raises(InputError, match="position columns"):
+        program.rescaled({0: 2.0})

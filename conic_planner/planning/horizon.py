@@ -50,9 +50,9 @@ from conic_planner.model.costs import (
 from conic_planner.model.options import extended_terms
 from conic_planner.model.uncertainty import robust_margin
 from conic_planner.planning.results import HorizonPlan, HorizonResult, select_best_of
-from conic_planner.socp.program import cone_program, length_scale
+from conic_planner.socp.program import Program, cone_program, length_scale
 from conic_planner.socp.rows import horizon_layout, horizon_rows
-from conic_planner.socp.solvers import clarabel_settings, solve_once
+from conic_planner.socp.solvers import clarabel_settings, reciprocal_scales, solve_once
 
 __all__ = [
     "DEFAULT_ENTRY_WEIGHT",
@@ -426,8 +426,18 @@ def _solve_extended_horizon(
     sol, status, message, elapsed = solve_once(
         program.q / scale, rows.matrix(), np.array(rows.b), rows.cones, settings
     )
-    common |= dict(clarabel_time=elapsed, iterations=int(sol.iterations) if sol is not None else 0)
     x = np.array(sol.x) if status == "optimal" else None
+    scales = reciprocal_scales(program, x)
+    if scales:  # an optimum near the apex: once more in rescaled variables
+        rescaled = program.rescaled(scales)
+        top = float(np.max(np.abs(rescaled.q))) or 1.0
+        again, status_again, _, more = solve_once(
+            rescaled.q / top, rescaled.rows.matrix(), np.array(rows.b), rows.cones, settings
+        )
+        elapsed += more
+        if status_again == "optimal":
+            sol, x = again, Program.unscale(again.x, scales)
+    common |= dict(clarabel_time=elapsed, iterations=int(sol.iterations) if sol is not None else 0)
     if x is None or not np.all(np.isfinite(x)):
         if status == "optimal":
             status, message = "numerical_error", "Clarabel returned a non-finite point"

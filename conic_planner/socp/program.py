@@ -41,7 +41,7 @@ horizon; on the axis, the distance alone.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import clarabel
 import numpy as np
@@ -120,6 +120,16 @@ class ConeRows:
         self.layout.append((kind.__name__, len(rows)))
         self.labels.append(label)
 
+    def scaled(self, scales: dict[int, float]) -> ConeRows:
+        """These rows in the variables ``x̂`` with ``x_j = s_j x̂_j`` for each column
+        ``j`` of ``scales`` (each coefficient of column j times s_j); the cones and
+        labels are shared."""
+        out = ConeRows(self.n)
+        out.c = [{j: v * scales.get(j, 1.0) for j, v in c.items()} for c in self.c]
+        out.b = list(self.b)
+        out.cones, out.layout, out.labels = self.cones, self.layout, self.labels
+        return out
+
     def matrix(self) -> NDArray[np.float64]:
         """A (m × n, dense): row i is −cᵢ."""
         A = np.zeros((len(self.c), self.n))
@@ -174,6 +184,25 @@ class Program:
     def column(self, k: int, name: str) -> int:
         """The column of variable ``name`` of step ``k`` (0-based)."""
         return k * self.width + self.names.index(name)
+
+    def rescaled(self, scales: dict[int, float]) -> Program:
+        """This program in the variables ``x̂`` with ``x_j = s_j x̂_j`` for each column
+        ``j`` of ``scales`` (rows and objective; the positions' columns must keep
+        scale 1). A solution ``x̂`` maps back by :meth:`unscale`."""
+        if any(j % self.width < 3 for j in scales):
+            raise InputError("rescaled: the position columns Y keep their scale")
+        q = self.q.copy()
+        for j, s in scales.items():
+            q[j] *= s
+        return replace(self, rows=self.rows.scaled(scales), q=q)
+
+    @staticmethod
+    def unscale(x, scales: dict[int, float]) -> NDArray[np.float64]:
+        """``x`` from a solution ``x̂`` of :meth:`rescaled` (``x_j = s_j x̂_j``)."""
+        x = np.array(x, dtype=float)
+        for j, s in scales.items():
+            x[j] *= s
+        return x
 
     def positions(self, x) -> NDArray[np.float64]:
         """The positions X_k [m] (N × 3) of a solution ``x``."""

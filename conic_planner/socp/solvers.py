@@ -33,6 +33,7 @@ from conic_planner.validation import as_bool, is_numeric
 
 __all__ = [
     "CLARABEL_STATUS",
+    "RECIPROCAL_RESCALE",
     "ConeSolver",
     "HorizonSolver",
     "RowSolvers",
@@ -40,6 +41,7 @@ __all__ = [
     "SolverSet",
     "clarabel_settings",
     "outcome_of",
+    "reciprocal_scales",
     "solve_once",
     "solve_program",
 ]
@@ -183,15 +185,48 @@ class RowSolvers:
             raise
 
 
+#: A robust reciprocal ``ψ ≥ 1/(t − ε)`` (:func:`~conic_planner.socp.program.cone_program`)
+#: above this at the optimum is solved again with ψ's column scaled by its value.
+#: Such a ψ marks an optimum near the apex while ``Y`` is scaled to the host's
+#: distance: ψ of order 10² beside Y of order 10⁻² leaves the hyperbolic SOC badly
+#: scaled, and Clarabel reports Solved at a cost 10⁻⁶ relative above the optimum.
+RECIPROCAL_RESCALE = 100.0
+
+
+def reciprocal_scales(program: Program, x) -> dict[int, float]:
+    """``{column: ψ_k}`` of the steps whose reciprocal ψ_k in solution ``x`` exceeds
+    :data:`RECIPROCAL_RESCALE` (empty when the program has none)."""
+    if "reciprocal" not in program.names or x is None:
+        return {}
+    scales = {}
+    for k in range(program.steps):
+        j = program.column(k, "reciprocal")
+        value = float(x[j])
+        if math.isfinite(value) and value > RECIPROCAL_RESCALE:
+            scales[j] = value
+    return scales
+
+
 def solve_program(program: Program, solvers: RowSolvers, infeasible: str = "") -> SolveOutcome:
     """One cone's :class:`~conic_planner.socp.program.Program` through ``solvers``
     (one Clarabel solver per layout, updated in place), its objective divided by
     its largest coefficient; ``infeasible`` replaces the message of an infeasible
-    status. Failures are statuses, never raises."""
-    scale = float(np.max(np.abs(program.q))) or 1.0  # 0: a feasibility problem
+    status. An optimum with a large robust reciprocal is solved once more in
+    rescaled variables (:data:`RECIPROCAL_RESCALE`). Failures are statuses, never
+    raises."""
     t0 = time.perf_counter()
     try:
+        scale = float(np.max(np.abs(program.q))) or 1.0  # 0: a feasibility problem
         sol = solvers.solve(program.rows, program.q / scale)
+        scales = reciprocal_scales(program, sol.x) if str(sol.status) == "Solved" else {}
+        if scales:
+            rescaled = program.rescaled(scales)
+            scale = float(np.max(np.abs(rescaled.q))) or 1.0
+            again = solvers.solve(rescaled.rows, rescaled.q / scale)
+            if str(again.status) == "Solved":
+                sol = again
+            else:
+                scale = float(np.max(np.abs(program.q))) or 1.0
     except Exception as exn:  # reported in the status, never raised
         return SolveOutcome.failure(
             "solver_error",
