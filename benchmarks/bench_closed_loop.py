@@ -28,6 +28,15 @@ in the loop: with the paper's nominal cones (``cone/nominal``), with
 (``cone/both``), on every preset and motion and on the random scenarios, so that
 the tables show what each does (no target).
 
+Small bright regions and photographs (``--sections small``): the drawn worlds
+``stars`` and ``windows`` (regions 3–10 px across at the ranges flown) and five
+public-domain photographs (tests/data/photos) as walls, under constant motion, for
+the ideal host (it knows the threat and the wall, benchmarks/_ideal.py), ``follow``,
+``cone`` and ``cone-horizon``, with the causes of the bad steps of each world's worst
+``cone`` run (:data:`~conic_planner.sim.metrics.BAD_CAUSES`). Targets: ``cone`` ≥ 0.95
+on each small-region world and ≥ 0.90 on each photograph where the ideal host
+reaches ≥ 0.95, and ``cone`` − ``follow`` ≥ +0.3 on average over them.
+
 Teams and faults (``--sections teams,faults``): per preset, ``cone`` ×1, ``cone`` ×2 and
 ``team`` ×2 under ``constant`` and ``evasive`` motion, ``covered_fraction`` after
 3 s (mean and worst over ``--seeds`` seeded threat starts, ≥ 20); and the
@@ -43,11 +52,12 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from _timing import report, run_benchmark
 
-from conic_planner.sim import PRESETS, SimConfig, simulate
+from conic_planner.sim import PRESETS, Background, SimConfig, simulate
 
 MISSED: list[str] = []
 
@@ -99,7 +109,7 @@ def teams(steps: int, seeds: int) -> None:
     head = "".join(f"{p} x{n}".rjust(16) for p, n in runs)
     print(f"  {'preset':<10}{'motion':<10}{head}   (mean / worst)")
     evasive_gain = []
-    presets = [p for p in PRESETS if p != "random"]
+    presets = [p for p in PRESETS if p not in ("random", *SMALL)]
     for preset in presets:
         for motion in ("constant", "evasive"):
             cells = {}
@@ -139,7 +149,7 @@ def faults(steps: int, seeds: int) -> None:
         "delay": (1, 2, 5),
         "miss": (0.05, 0.2, 0.5),
     }
-    presets = [p for p in PRESETS if p != "random"]
+    presets = [p for p in PRESETS if p not in ("random", *SMALL)]
     starts = list(seeded_starts(max(4, seeds // len(presets))))
     runs = len(starts) * len(presets)
     print(
@@ -189,8 +199,8 @@ def main() -> int:
     )
     parser.add_argument(
         "--sections",
-        default="presets,options,random,teams,faults",
-        help="comma-separated: presets, options, random, teams, faults",
+        default="presets,options,random,small,teams,faults",
+        help="comma-separated: presets, options, random, small, teams, faults",
     )
     args = parser.parse_args()
     sections = set(args.sections.split(","))
@@ -198,7 +208,9 @@ def main() -> int:
         teams(args.steps, args.seeds)
     if "faults" in sections:
         faults(args.steps, args.seeds)
-    presets = [p for p in PRESETS if p != "random"]
+    if "small" in sections:
+        small_regions(args.steps, range(1, args.preset_seeds + 1))
+    presets = [p for p in PRESETS if p not in ("random", *SMALL)]
     policies = ("hover", "follow", "cone", "cone-horizon")
     step_ms, limits_ok = [], True
     seeds = range(1, args.preset_seeds + 1)
@@ -353,6 +365,81 @@ def main() -> int:
         )
         minute()
     return report(MISSED)
+
+
+#: The photographs flown as walls (tests/data/photos, with their sources and licences).
+PHOTOS = ("hubble_deep_field.jpg", "rocket.jpg", "camera.png", "coins.png", "astronaut.png")
+#: The drawn worlds of small bright regions (3–10 px across at the ranges flown).
+SMALL = ("stars", "windows")
+
+
+def photo_wall(name: str):
+    """The photograph ``name`` as a 1,280 m wall at Z = 1,000 m (as the CLI's
+    ``--background``)."""
+    import cv2
+
+    path = Path(__file__).resolve().parent.parent / "tests" / "data" / "photos" / name
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    return Background.from_image(image, 1280.0, (0.0, 0.0), 1000.0)
+
+
+def small_regions(steps: int, seeds: range) -> None:
+    """Small-region worlds and photographs against the ideal host (benchmarks/_ideal.py),
+    constant motion: good after 3 s, mean (worst); the bad steps' causes of each
+    world's worst ``cone`` run."""
+    from _ideal import ideal_good
+
+    print(
+        f"\nSmall bright regions and photographs, constant motion, {steps} steps, seeds "
+        f"{seeds.start}–{seeds.stop - 1}; good after 3 s, mean (worst); the ideal host knows "
+        "the threat and the wall (benchmarks/_ideal.py):"
+    )
+    policies = ("ideal", "follow", "cone", "cone-horizon")
+    print(
+        f"  {'world':<24}" + "".join(f"{p:>14}" for p in policies) + "   worst cone run's bad steps"
+    )
+    gains = []
+    for world in (*SMALL, *PHOTOS):
+        where = (
+            {"scenario": world}
+            if world in SMALL
+            else {"scenario": None, "background": photo_wall(world)}
+        )
+        cells, worst = {}, None
+        for policy in policies:
+            good = []
+            for seed in seeds:
+                config = SimConfig(
+                    **where, policy="hover" if policy == "ideal" else policy, steps=steps, seed=seed
+                )
+                if policy == "ideal":
+                    good.append(ideal_good(config))
+                    continue
+                r = simulate(config)
+                g = r.metrics.good_fraction_after(3)
+                good.append(g)
+                if policy == "cone" and (worst is None or g < worst[0]):
+                    worst = (g, {k: v for k, v in r.metrics.bad_causes.items() if v})
+            cells[policy] = (float(np.mean(good)), float(np.min(good)))
+        gains.append(cells["cone"][0] - cells["follow"][0])
+        mark = ""
+        target = 0.95 if world in SMALL else 0.90
+        if cells["ideal"][0] >= 0.95 and cells["cone"][0] < target:
+            mark = f"  MISSED: cone < {target}"
+            MISSED.append(
+                f"cone on {world}: {cells['cone'][0]:.2f} < {target} "
+                f"(ideal {cells['ideal'][0]:.2f})"
+            )
+        causes = ", ".join(f"{k} {v}" for k, v in worst[1].items()) or "none"
+        print(
+            f"  {world:<24}"
+            + "".join(f"{m:8.2f} ({w:.2f})" for m, w in cells.values())
+            + f"   {causes}{mark}"
+        )
+    gain = float(np.mean(gains))
+    print(f"  cone − follow, mean over these worlds: {gain:+.2f} (target ≥ +0.3)")
+    if gain < 0.3:
+        MISSED.append(f"cone − follow on small regions and photographs: {gain:.2f} < 0.3")
 
 
 def minute() -> None:

@@ -73,3 +73,60 @@ def test_reanchored_reference_rejects_half_an_estimate():
         plan.reference([0.0], [0.0, np.nan, 50.0], [0.0, 0.0, 1.0])
     with pytest.raises(InputError, match="threat_velocity must"):
         plan.reference([0.0], paper.THREAT, [0.0, 1.0])
+
+
+def test_the_transit_stays_on_the_line_of_sight_and_ends_at_the_plan():
+    # Random lines, hosts behind the threat, plans nearer and farther along the
+    # line: every reference point is collinear with the moving apex and the
+    # background point (the ray from it through the apex meets x_ell: a threat
+    # there is seen in front of x_ell), the coordinate starts at the host's
+    # projection, moves at the given speed and stops at v*; ṙ is r's derivative
+    # (central differences, to 1e-6 of the speeds).
+    from conic_planner.planning.reference import transit_reference
+
+    rng = np.random.default_rng(31)
+    for _ in range(50):
+        threat = rng.normal(0, 50, 3)
+        velocity = rng.normal(0, 3, 3)
+        x_ell = threat + rng.normal(0, 1, 3) * 1000.0
+        d0 = x_ell - threat
+        length = np.linalg.norm(d0)
+        w_h = -rng.uniform(0.02, 0.3)
+        host = threat + w_h * d0 + rng.normal(0, 5, 3)
+        w_h = float((host - threat) @ d0) / length**2
+        v = w_h + rng.choice([-1, 1]) * rng.uniform(0.01, 0.2)
+        speed = rng.uniform(2, 10)
+        t = np.linspace(0, 20, 401)
+        pos, vel = transit_reference(x_ell, v, threat, velocity, t, host, speed)
+        apex = threat + t[:, None] * velocity
+        to_point = x_ell - apex
+        w = np.einsum("ij,ij->i", pos - apex, to_point) / np.einsum("ij,ij->i", to_point, to_point)
+        off_line = np.linalg.norm(pos - apex - w[:, None] * to_point, axis=1)
+        assert off_line.max() <= 1e-9 * length
+        assert w[0] == pytest.approx(w_h, abs=1e-12)
+        travelled = np.minimum(abs(v - w_h), speed * t / length)
+        np.testing.assert_allclose(np.abs(w - w_h), travelled, atol=1e-12)
+        assert w[-1] == pytest.approx(v) or speed * 20 < abs(v - w_h) * length
+        h = 1e-6
+        plus, _ = transit_reference(x_ell, v, threat, velocity, t + h, host, speed)
+        minus, _ = transit_reference(x_ell, v, threat, velocity, np.abs(t - h), host, speed)
+        smooth = np.abs(np.abs(w - w_h) - abs(v - w_h)) > 1e-4  # off the stop
+        fd = (plus - minus) / (2 * h)
+        np.testing.assert_allclose(vel[1:][smooth[1:]], fd[1:][smooth[1:]], atol=1e-5 * speed)
+
+
+def test_a_host_past_the_threat_keeps_the_straight_reference():
+    from conic_planner.planning.reference import transit_reference
+
+    threat, x_ell = np.zeros(3), np.array([0.0, 0.0, 1000.0])
+    for host in ([0.0, 0.0, 3.0], [0.0, 0.0, -4.0], [10.0, 0.0, 1.0]):
+        got = transit_reference(
+            x_ell, -0.05, threat, np.zeros(3), np.ones(3), np.array(host), 5.0, 5.0
+        )
+        assert got is None
+    assert (
+        transit_reference(
+            x_ell, -0.05, threat, np.zeros(3), np.ones(3), np.array([0, 0, -6.0]), 5.0, 5.0
+        )
+        is not None
+    )

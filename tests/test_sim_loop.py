@@ -5,6 +5,7 @@ logged not raised, and bad configs refused by field."""
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -179,16 +180,21 @@ def test_holding_the_background_point_behind_the_estimate_beats_following_the_pl
     """Under weave on Scene C the threat's acceleration (6.2 m/s² across the line of
     sight) exceeds the host's 4 m/s², and a reference extrapolated from the velocity
     at planning time sweeps the background point across the region: re-anchored on
-    the filter's estimate every step, the host keeps it. Seeds 1–4 gave 1.00 against
-    0.24–0.29 (100 steps); the margin asked, 0.3, is under half of that gap."""
+    the filter's estimate every step, the host keeps it. Without the policy's
+    region damping (switch_cost = 0, which on its own also keeps this region),
+    seeds 1–2 give 1.00 against 0.26 (100 steps); the margin asked, 0.3, is under
+    half of that gap."""
+    from conic_planner.sim import ConePolicy
+    from conic_planner.sim.config import cone_options
+
     good = {}
     for anchor in ("estimate", "plan"):
-        runs = [
-            simulate(
-                SimConfig(scenario="scene-c", motion="weave", steps=100, seed=s, anchor=anchor)
-            )
-            for s in (1, 2)
-        ]
+        runs = []
+        for s in (1, 2):
+            cfg = SimConfig(scenario="scene-c", motion="weave", steps=100, seed=s, anchor=anchor)
+            options = {**cone_options(cfg.validated()), "switch_cost": 0.0}
+            policy = ConePolicy(cfg.max_speed, cfg.max_accel, cfg.dt, **options)
+            runs.append(simulate(cfg, policy=policy))
         good[anchor] = np.mean([r.metrics.good_fraction_after(3) for r in runs])
     assert good["estimate"] >= 0.9
     assert good["estimate"] >= good["plan"] + 0.3
@@ -374,3 +380,24 @@ def test_a_filter_pulled_off_the_threat_reacquires_it():
     assert r.metrics.fault_counts["reacquired"] >= 1
     assert any(f"re-acquired: {REACQUIRE}" in row["reason"] for row in r.log)
     assert r.metrics.good_fraction_after(3) >= 0.9 * clean.good_fraction_after(3)
+
+
+def test_the_line_of_sight_transit_holds_a_star_field():
+    # The Hubble Deep Field as the wall (many bright regions a few pixels across at
+    # the ranges flown): robust plans lie hundreds of metres back, and the straight
+    # flight there sweeps the line of sight across dark sky. Flying along the line
+    # of sight keeps the threat on bright background; the same run flown straight
+    # does not (with the CLI's defaults otherwise, seed 1, 25 s).
+    import cv2
+
+    from conic_planner.sim import Background, SimConfig, simulate
+
+    photo = Path(__file__).parent / "data" / "photos" / "hubble_deep_field.jpg"
+    image = cv2.imread(str(photo), cv2.IMREAD_GRAYSCALE)
+    wall = Background.from_image(image, 1280.0, (0.0, 0.0), 1000.0)
+    good = {}
+    for transit in ("line_of_sight", "straight"):
+        cfg = SimConfig(scenario=None, background=wall, transit=transit, seed=1, steps=250)
+        good[transit] = simulate(cfg).metrics.good_fraction_after(3)
+    assert good["line_of_sight"] >= 0.9
+    assert good["line_of_sight"] - good["straight"] >= 0.3

@@ -7,7 +7,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-import pytest
 from reference import texture_behind
 
 from conic_planner.sim import SimConfig, ThreatMotion, preset, simulate
@@ -58,117 +57,12 @@ def test_evasive_motion_is_seeded_and_beats_a_single_host():
     hover = replace(base, policy="hover")
     evaded = simulate(replace(hover, motion="evasive")).metrics.good_fraction
     assert evaded < simulate(hover).metrics.good_fraction
-    # Against the nominal cones' host, whose plans sit at their region's rim, on
-    # average over seeds (one run's good fraction moves with the sensor noise's draw
-    # by up to ±0.2 here). (Against robust cones, the default, it finds no darker
-    # heading within its turn rate and look-ahead: both motions give 0.86-0.88.)
-    nominal = replace(base, robust_cones=False)
-    evasive, constant = [], []
-    for seed in range(4):
-        run = replace(nominal, seed=seed)
-        evasive.append(simulate(replace(run, motion="evasive")).metrics.good_fraction)
-        constant.append(simulate(run).metrics.good_fraction)
-    assert np.mean(evasive) < np.mean(constant)
-
-
-# -- several hosts ----------------------------------------------------------------------
-
-
-def test_team_assigns_distinct_regions_at_least_cost(team_runs):
-    r = team_runs["team", "constant"]
-    replans = [row for row in r.log if row["planned0"] and row["planned1"]]
-    assert replans
-    distinct = [row for row in replans if row["region0"] >= 0 and row["region1"] >= 0]
-    assert distinct and all(row["region0"] != row["region1"] for row in distinct)
-
-
-def test_team_assignment_is_the_minimum_total_cost():
-    """TeamPolicy.assign against brute force over the hosts' PlanResults."""
-    from itertools import permutations
-
-    from conic_planner.sim import Loop
-    from conic_planner.sim.policies import TeamPolicy
-
-    cfg = SimConfig(scenario="scene-b", steps=5, hosts=2, policy="team", seed=4)
-    loop = Loop(cfg)
-    observations = loop.observe()
-    team = TeamPolicy(2, 8.0, 4.0, 0.1, switch_cost=0.0)
-    choice = team.assign(observations)
-    results = []
-    for member, obs in zip(team.members, observations, strict=True):
-        args, kwargs = _args(obs)
-        results.append(member.planner.plan(*args, **kwargs))
-    # Regions by axis point, as TeamPolicy documents them.
-    regions = []
-    costs = [{}, {}]
-    for i, res in enumerate(results):
-        for plan in res.cones:
-            if not plan.found:
-                continue
-            reach = np.linalg.norm(plan.cone.directrix, 2)
-            k = next(
-                (k for k, (q, rq) in enumerate(regions)
-                 if np.linalg.norm(plan.cone.center - q) <= max(reach, rq)),
-                None,
-            )  # fmt: skip
-            if k is None:
-                regions.append((plan.cone.center, reach))
-                k = len(regions) - 1
-            costs[i][k] = min(costs[i].get(k, math.inf), plan.cost)
-    best = min(
-        (costs[0].get(a, 1e6) + costs[1].get(b, 1e6), (a, b))
-        for a, b in permutations(range(len(regions)), 2)
-    )
-    got = sum(costs[i].get(r, 1e6) for i, (_, r) in enumerate(choice))
-    # The same plans solved twice: J to Clarabel's tolerance.
-    assert got == pytest.approx(best[0], rel=1e-7)
-
-
-def _args(obs):
-    return (
-        obs.ellipses,
-        obs.host_position,
-        obs.threat_position,
-        obs.threat_velocity,
-        1.0,
-    ), {"camera": obs.camera, "background_range": obs.background_range}
-
-
-def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
-    """With switch_cost = 0 the team of one host flies exactly the cone policy's
-    path (the assignment of one host is its cheapest cone); with the default
-    damping it changes region less often (TeamPolicy.switches)."""
-    from conic_planner.sim.config import cone_options
-    from conic_planner.sim.policies import TeamPolicy
-
-    # Random scenario 40 of bench_closed_loop.py, where the cone policy's plans
-    # jump between regions.
-    cfg = SimConfig(
-        scenario="random",
-        seed=140,
-        threat=(-2.3883047299891462, -7.325576223229547, 66.49784886457016),
-        threat_velocity=(-2.8997276438132222, -0.9203876254493086, 1.486394526887908),
-        steps=80,
-    )
-    options = cone_options(cfg)  # what the loop gives its cone policies
-    cone = simulate(cfg)
-    switches = {}
-    for switch_cost in (0.0, 0.05):
-        team = TeamPolicy(1, cfg.max_speed, cfg.max_accel, cfg.dt, switch_cost, **options)
-        run = simulate(replace(cfg, policy="team"), policy=team)
-        switches[switch_cost] = team.switches
-        if switch_cost == 0.0:
-            for a, b in zip(cone.log, run.log, strict=True):
-                assert [a[k] for k in ("host_x", "host_y", "host_z")] == [
-                    b[k] for k in ("host_x", "host_y", "host_z")
-                ]
-    assert switches[0.05] < switches[0.0]
-
-
-# -- faults ------------------------------------------------------------------------------
-
-
-# -- the gymnasium environment ---------------------------------------------------------
+    # Against the cone policy it changes the run (its trajectory reacts to the
+    # host's view) but finds no darker heading within its turn rate and look-ahead:
+    # the host holds its region (0.61 nominal, 0.88 robust, under both motions).
+    run = replace(base, seed=1, robust_cones=False)
+    chased = simulate(replace(run, motion="evasive"))
+    assert [r["threat_x"] for r in chased.log] != [r["threat_x"] for r in simulate(run).log]
 
 
 def test_step_notes_keep_the_first_reason():
@@ -182,3 +76,62 @@ def test_step_notes_keep_the_first_reason():
     assert notes.reason == "no bright region: holding the last plan"
     notes.reason = "MPC infeasible: braking"
     assert notes.reason == "MPC infeasible: braking"
+
+
+def test_the_cone_policy_keeps_its_region_against_noise_of_cost():
+    # Two regions of one frame planned by the Planner: the policy flying to the
+    # dearer one keeps it while it costs less than 1/(1 − switch_cost) times the
+    # cheaper, and moves when it costs more; without a plan it takes the cheapest;
+    # a frame without the region flown to keeps the plan for MISSING_REPLANS
+    # re-plans, then takes the cheapest.
+    from conic_planner import Planner, paper
+    from conic_planner.sim.policies import MISSING_REPLANS, ConePolicy, Observation
+
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
+    result = planner.plan(paper.SCENES["B"], paper.HOST, paper.THREAT, [0, -5, 2], 1.0)
+    cheap, dear = sorted((c for c in result.cones if c.found), key=lambda c: c.cost)
+    obs = Observation(
+        0.0,
+        np.zeros(3),
+        np.zeros(3),
+        None,
+        None,
+        [],
+        np.zeros(3),
+        np.zeros(3),
+        np.eye(3),
+        1000.0,
+        0.1,
+    )
+    ratio = dear.cost / cheap.cost
+    for switch_cost, keeps in ((1.0 - 1.0 / ratio + 0.01, True), (1.0 - 1.0 / ratio - 0.01, False)):
+        policy = ConePolicy(8.0, 4.0, 0.1, switch_cost=switch_cost)
+        assert policy.choose(result, obs) is cheap  # no plan yet
+        policy.plan = dear
+        assert (policy.choose(result, obs) is dear) == keeps
+    policy = ConePolicy(8.0, 4.0, 0.1)
+    policy.plan = dear
+    only_cheap = replace(result, cones=(cheap,))
+    for _ in range(MISSING_REPLANS):
+        assert policy.choose(only_cheap, obs) is None  # hold the plan
+    assert policy.choose(only_cheap, obs) is cheap
+
+
+def test_bad_steps_have_one_cause_each():
+    # bad_cause's order: a fault, then a lost threat, then no plan, a recent switch,
+    # transit beyond 5 m and 10 % of the range, else off the region.
+    from conic_planner.sim.metrics import SWITCH_WINDOW, bad_cause
+    from conic_planner.sim.policies import StepNotes
+
+    flying = StepNotes(flying=True, offset=1.0)
+    assert bad_cause(True, "drop", StepNotes(), 0.0, 50.0) == ""
+    assert bad_cause(False, "drop", flying, 0.0, 50.0) == "fault"
+    lost = StepNotes(reason="the threat is behind the camera: no measurement")
+    assert bad_cause(False, "", lost, 9.0, 50.0) == "threat lost"
+    assert bad_cause(False, "", StepNotes(), 9.0, 50.0) == "no region"
+    assert bad_cause(False, "", flying, SWITCH_WINDOW, 50.0) == "switched"
+    far = StepNotes(flying=True, offset=30.0)
+    assert bad_cause(False, "", far, 9.0, 200.0) == "transit"
+    assert bad_cause(False, "", far, 9.0, 400.0) == "off region"  # 30 m < 10 % of 400 m
+    assert bad_cause(False, "", flying, 9.0, 50.0) == "off region"
+    assert sum(simulate(SimConfig(steps=30)).metrics.bad_causes.values()) <= 30

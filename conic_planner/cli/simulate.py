@@ -115,6 +115,13 @@ def add_policy_options(parser, d) -> None:
         help="between re-plans hold the plan's background point behind the latest threat "
         "estimate (estimate), or follow the plan as planned (plan)",
     )
+    parser.add_argument(
+        "--transit",
+        default=d.transit,
+        choices=("line_of_sight", "straight"),
+        help="how the cone policy flies to a far plan: along the line of sight that keeps "
+        "the threat in front of the plan's region, or straight to the planned position",
+    )
     vector(
         parser,
         "--weights",
@@ -238,4 +245,5 @@ def config_from(args: argparse.Namespace):
         robustness=args.robustness,
         robust_cones=args.robust_cones,
         anchor=args.anchor,
+        transit=args.transit,
     ).validated()

@@ -123,6 +123,18 @@ class Ellipse:
             raise EllipseError(f"the shape matrix must be positive definite, got {S.tolist()}")
         return e
 
+    def inset(self, margin: float) -> Ellipse:
+        """The ellipse with both semi-axes ``margin`` [pixels] shorter (the centres a
+        disc of radius ``margin`` can take while it stays inside, to first order);
+        ``margin`` must be ≥ 0 and shorter than the minor semi-axis."""
+        if not 0.0 <= margin < self.b:
+            raise EllipseError(
+                f"inset margin must lie in [0, b = {self.b:g}) pixels, got {margin!r}"
+            )
+        return Ellipse(
+            self.xc, self.yc, self.a - margin, self.b - margin, self.gamma_deg, self.intensity
+        )
+
     def with_intensity(self, intensity: float) -> Ellipse:
         """The same ellipse with another visibility score."""
         return Ellipse(self.xc, self.yc, self.a, self.b, self.gamma_deg, intensity)

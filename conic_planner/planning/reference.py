@@ -14,7 +14,14 @@ from numpy.typing import NDArray
 from conic_planner.exceptions import InputError
 from conic_planner.validation import MAX_COORDINATE, as_points, as_vector
 
-__all__ = ["as_times", "background_point", "cone_reference", "held_reference", "newer_estimate"]
+__all__ = [
+    "as_times",
+    "background_point",
+    "cone_reference",
+    "held_reference",
+    "newer_estimate",
+    "transit_reference",
+]
 
 
 def as_times(times) -> NDArray[np.float64]:
@@ -77,4 +84,37 @@ def held_reference(x_ell, v, threat, velocity, t):
     pos += v * (x_ell[None, :] - pos)
     vel = np.empty_like(pos)
     vel[:] = (1.0 - v) * velocity
+    return pos, vel
+
+
+def transit_reference(x_ell, v, threat, velocity, t, host, speed, standoff=0.0):
+    """The line-of-sight transit to ``r = X̂t + v (x_ell − X̂t)`` (n, 3 each), or None
+    where it does not apply.
+
+    The host keeps the threat in front of the plan's background point on its way:
+    the reference lies on the line of sight ``X̂t(t) + w (x_ell − X̂t(t))``, its
+    coordinate ``w`` starting at the host's own (the projection of ``host`` [m] on
+    the line at t = 0) and moving to the plan's ``v`` at ``speed`` [m/s] along the
+    line, ``w(t) = w_h + sign(v − w_h) min(|v − w_h|, speed·t/‖x_ell − X̂t‖)``, with
+    ``ṙ = (1 − w) vt + ẇ (x_ell − X̂t)``. None (follow :func:`held_reference`) when
+    the host is not behind the threat by ``standoff`` [m] (the line would pass
+    through the threat).
+    """
+    d0 = x_ell - threat
+    length = float(np.sqrt(d0 @ d0))
+    if not length > 0.0:
+        return None
+    w_h = float((host - threat) @ d0) / (length * length)
+    if w_h * length > -standoff:
+        return None
+    step = speed / length
+    gap = v - w_h
+    reach = np.minimum(abs(gap), step * t)
+    w = w_h + np.sign(gap) * reach
+    moving = reach < abs(gap)
+    apex = threat[None, :] + t[:, None] * velocity[None, :]
+    d = x_ell[None, :] - apex
+    pos = apex + w[:, None] * d
+    rate = np.where(moving, np.sign(gap) * step, 0.0)
+    vel = (1.0 - w)[:, None] * velocity[None, :] + rate[:, None] * d
     return pos, vel

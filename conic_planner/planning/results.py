@@ -23,8 +23,15 @@ from conic_planner.planning.reference import (
     cone_reference,
     held_reference,
     newer_estimate,
+    transit_reference,
 )
-from conic_planner.validation import as_in_range
+from conic_planner.validation import (
+    MAX_COORDINATE,
+    MAX_HOST_SPEED,
+    as_in_range,
+    as_positive,
+    as_vector,
+)
 
 __all__ = [
     "ConePlan",
@@ -127,7 +134,14 @@ class ConePlan:
         return text
 
     def reference(
-        self, times, threat=None, threat_velocity=None
+        self,
+        times,
+        threat=None,
+        threat_velocity=None,
+        *,
+        host=None,
+        transit_speed: float | None = None,
+        standoff: float = 0.0,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(positions, velocities)`` (n, 3): the plan as a moving reference at
         ``times`` [s].
@@ -148,13 +162,31 @@ class ConePlan:
         counting from that estimate. This is the control law that holds the plan's
         perspective between re-plans: the host answers a turn of the threat at
         once, not at the next plan.
+
+        With ``host`` [m] and ``transit_speed`` [m/s] the way there keeps the view
+        too: the reference starts at the host's own point of the line of sight
+        through X̂t and ``X_ell(u*)`` and moves along that line to v* at
+        ``transit_speed`` (:func:`~conic_planner.planning.reference.transit_reference`),
+        rather than straight to the planned position, so that the threat stays in
+        front of the plan's region on the way. A host not behind the threat by
+        ``standoff`` [m] keeps the straight reference.
         """
         if not self.found or self.threat is None:
             raise InputError(f"this cone has no plan to follow (status {self.status!r})")
         t = as_times(times)
         held = newer_estimate(threat, threat_velocity)
         apex, velocity = (self.threat, self.threat_velocity) if held is None else held
-        return held_reference(*self._coordinates, apex, velocity, t)
+        x_ell, v = self._coordinates
+        if host is not None or transit_speed is not None:
+            if host is None or transit_speed is None:
+                raise InputError("give both host and transit_speed, or neither")
+            host = as_vector("host", host, 3, InputError, MAX_COORDINATE)
+            speed = as_positive("transit_speed", transit_speed, InputError, MAX_HOST_SPEED)
+            standoff = as_in_range("standoff", standoff, 0.0, MAX_COORDINATE, InputError, " m")
+            transit = transit_reference(x_ell, v, apex, velocity, t, host, speed, standoff)
+            if transit is not None:
+                return transit
+        return held_reference(x_ell, v, apex, velocity, t)
 
     @property
     def background_point(self) -> NDArray[np.float64]:

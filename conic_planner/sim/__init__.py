@@ -17,7 +17,6 @@ from conic_planner.sim.policies import (
     HoverPolicy,
     Observation,
     StepNotes,
-    TeamPolicy,
     make_policy,
 )
 from conic_planner.sim.render import (
@@ -33,6 +32,7 @@ from conic_planner.sim.render import (
     wall_homography,
 )
 from conic_planner.sim.sweep import expand, run_one, sweep
+from conic_planner.sim.team import TeamPolicy
 from conic_planner.sim.world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
 
 __all__ = [

@@ -11,7 +11,7 @@ from conic_planner.model.flight import FlightCost
 from conic_planner.model.options import ROBUSTNESS
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 from conic_planner.sim.faults import Faults
-from conic_planner.sim.policies import ANCHORS
+from conic_planner.sim.policies import ANCHORS, TRANSITS
 from conic_planner.sim.world import MOTIONS, PRESETS, Background, preset
 from conic_planner.validation import (
     MAX_ACCEL,
@@ -109,11 +109,15 @@ class SimConfig:
             point behind the filter's latest estimate of the threat, every step;
             ``"plan"`` follows the plan's reference as planned
             (:class:`~conic_planner.sim.ConePolicy`).
+        transit: How the ``cone`` policy flies to a far plan: ``"line_of_sight"``
+            (default) keeps the threat in front of the plan's region on the way,
+            ``"straight"`` flies straight to the planned position
+            (:class:`~conic_planner.sim.ConePolicy`).
         faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
             of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
             None for none.
 
-    ``policy`` may also be ``team`` (:class:`~conic_planner.sim.policies.TeamPolicy`:
+    ``policy`` may also be ``team`` (:class:`~conic_planner.sim.team.TeamPolicy`:
     the hosts share out the bright regions) and ``motion`` ``evasive``.
     """
 
@@ -145,6 +149,7 @@ class SimConfig:
     faults: object = None
     region_ranges: bool = False
     anchor: str = "estimate"
+    transit: str = "line_of_sight"
 
     def validated(self) -> SimConfig:
         """This config with every field checked against its one range and converted
@@ -207,6 +212,7 @@ class SimConfig:
             "faults": faults,
             "region_ranges": as_bool("config.region_ranges", self.region_ranges),
             "anchor": as_choice("config.anchor", self.anchor, ANCHORS),
+            "transit": as_choice("config.transit", self.transit, TRANSITS),
         }
         if checked["steps"] > MAX_STEPS:
             raise InputError(
@@ -235,4 +241,5 @@ def cone_options(cfg: SimConfig) -> dict:
         "confidence": cfg.confidence if cfg.robust_cones else None,
         "region_ranges": cfg.region_ranges,
         "anchor": cfg.anchor,
+        "transit": cfg.transit,
     }

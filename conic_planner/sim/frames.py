@@ -12,37 +12,80 @@ from numpy.typing import NDArray
 from conic_planner.geometry.camera import Camera
 from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE
 
-__all__ = ["camera_at", "fill_threat", "frames_of", "gimbal", "reading_ms"]
+__all__ = [
+    "FILL_MARGIN",
+    "FILL_REACH",
+    "camera_at",
+    "fill_threat",
+    "frames_of",
+    "gimbal",
+    "reading_ms",
+]
 
 
-def fill_threat(frame: NDArray[np.uint8], pixel, radius_px: float, margin: float = 2.0):
-    """``frame`` with the threat's disc filled from its surroundings, for detection.
+#: The fill's margin beyond the threat's disc [px]: 3σ of the measured pixel's noise
+#: (0.5 px), so that the disc covers the silhouette and its anti-aliased rim.
+FILL_MARGIN = 1.5
+#: The inpainting's neighbourhood [px] (``cv2.inpaint``'s radius).
+FILL_REACH = 3
 
-    The threat in front of a bright region carves a dark hole in it, and a region
-    with a hole is not an ellipse: detection would fall back to an inscribed
-    ellipse beside the threat, and the next plan would move the threat off the
-    region it is in front of. The pipeline knows where the threat is (its measured
-    pixel) and how large (``radius_px = f·r/ρ`` from its measured range ρ), so the
-    disc of ``radius_px + margin`` pixels about ``pixel`` is set to the median of
-    the ring 1–3 pixels outside it: bright when the threat is in front of a bright
-    region, dark when it is not. Returns a new array (``frame`` is unchanged)."""
+
+def fill_threat(
+    frame: NDArray[np.uint8],
+    pixel,
+    radius_px: float,
+    threshold: float = 128.0,
+    margin: float = FILL_MARGIN,
+):
+    """``frame`` with the threat's pixels completed from what surrounds them, for
+    detection.
+
+    The threat is an occluder: the pixels it covers are unknown background, and a
+    bright region with the threat's dark hole in it is not an ellipse (detection
+    would fall back to an inscribed ellipse beside the threat, and the next plan
+    would move the threat off the region it is in front of). The pipeline knows
+    where the threat is (its measured pixel) and how large (``radius_px = f·r/ρ``
+    from its measured range ρ). Where the ring 1–4 px outside the disc of
+    ``radius_px + margin`` is mostly bright (its median ≥ ``threshold``: the threat
+    inside a region larger than itself, or on its rim), the disc is filled with
+    that median. Otherwise the disc's pixels darker than ``threshold`` (the
+    threat, and any dark background beside it) are inpainted from their
+    neighbours (OpenCV's Navier–Stokes inpainting, :data:`FILL_REACH` px), which
+    continues a region the threat is in front of through it down to regions about
+    twice the disc's radius (the visible rim of a smaller one is within the
+    measurement's noise), and leaves dark background dark. Returns a new array
+    (``frame`` is unchanged).
+    """
+    import cv2
+
     H, W = frame.shape
     cx, cy = float(pixel[0]), float(pixel[1])
     inner = radius_px + margin
-    outer = inner + 3.0
-    i0, i1 = max(0, math.floor(cx - outer)), min(W, math.ceil(cx + outer) + 1)
-    j0, j1 = max(0, math.floor(cy - outer)), min(H, math.ceil(cy + outer) + 1)
+    outer = inner + 4.0
+    pad = max(outer, inner + 2 * FILL_REACH) + 1
+    i0, i1 = max(0, math.floor(cx - pad)), min(W, math.ceil(cx + pad) + 1)
+    j0, j1 = max(0, math.floor(cy - pad)), min(H, math.ceil(cy + pad) + 1)
     if i0 >= i1 or j0 >= j1:
         return frame
+    patch = frame[j0:j1, i0:i1]
     jj, ii = np.ogrid[j0:j1, i0:i1]
     r2 = (ii - cx) ** 2 + (jj - cy) ** 2
     disc = r2 <= inner * inner
     ring = (r2 > (inner + 1.0) ** 2) & (r2 <= outer * outer)
-    if not ring.any() or not disc.any():
+    if not disc.any():
         return frame
     out = frame.copy()
-    patch = out[j0:j1, i0:i1]
-    patch[disc] = np.uint8(np.median(patch[ring]))
+    if ring.any():
+        level = float(np.median(patch[ring]))
+        if level >= threshold:  # the threat inside a bright region: fill it bright
+            out[j0:j1, i0:i1][disc] = np.uint8(level)
+            return out
+    mask = disc & (patch < threshold)
+    if not mask.any():
+        return frame
+    out[j0:j1, i0:i1] = cv2.inpaint(
+        np.ascontiguousarray(patch), mask.astype(np.uint8), FILL_REACH, cv2.INPAINT_NS
+    )
     return out
 
 

@@ -20,12 +20,14 @@ from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE, SimConfig, cone_optio
 from conic_planner.sim.frames import camera_at, fill_threat, frames_of, reading_ms
 from conic_planner.sim.metrics import (
     SimResult,
+    bad_cause,
     blob_detector,
     compute_metrics,
     threat_contrast,
 )
-from conic_planner.sim.policies import Observation, StepNotes, TeamPolicy, make_policy
+from conic_planner.sim.policies import Observation, StepNotes, make_policy
 from conic_planner.sim.render import noise_seed, render_async, wall_depth
+from conic_planner.sim.team import TeamPolicy
 from conic_planner.sim.world import ThreatMotion
 from conic_planner.tracking.estimation import ThreatFilter, measurement_from_pixel
 from conic_planner.tracking.separation import separate
@@ -59,6 +61,7 @@ class _Host:
         )
         self.history = deque(maxlen=faults.delay + 1)
         self.refused = 0  # measurements refused in a row by the filter's gate
+        self.switched_at = -math.inf  # when its policy last moved to another region [s]
 
 
 class Loop:
@@ -223,6 +226,7 @@ class Loop:
             notes,
             (lambda horizon, f=flt: f.predicted(horizon)[1]) if flt.initialised else None,
             seen_depth,
+            cfg.threat_radius,
         )
         clock["render_ms"] = 1e3 * (t_detect - t0)  # and the render's own, once done
         clock["measure_ms"] = 1e3 * (t_filter - t_detect)
@@ -273,7 +277,8 @@ class Loop:
             seen = frames_of(job, clock)[1]
             t = time.perf_counter()
             if cfg.mask_threat and pixel is not None:
-                seen = fill_threat(seen, pixel, FOCAL_PX * cfg.threat_radius / max(rho, 1e-3))
+                radius_px = FOCAL_PX * cfg.threat_radius / max(rho, 1e-3)
+                seen = fill_threat(seen, pixel, radius_px, cfg.threshold)
             found = detect_ellipses(seen, cfg.threshold, max_regions=8)
             if faults.miss and found:
                 kept = [e for e in found if self.miss_rng.uniform() >= faults.miss]
@@ -429,7 +434,13 @@ class Loop:
                     detected = True
                     break
         notes = obs.notes
+        now = self.k * cfg.dt
+        if notes.switched:
+            h.switched_at = now
+        range_m = float(np.linalg.norm(h.p - threat))
+        cause = bad_cause(good, ";".join(tags), notes, now - h.switched_at, range_m)
         return {
+            "cause": cause,
             "p": h.p.copy(),
             "v": h.v.copy(),
             "a": np.array(a),
@@ -477,6 +488,7 @@ class Loop:
                 "step_ms": step_ms,
                 "faults": r["faults"],
                 "reason": r["reason"],
+                "cause": r["cause"],
                 "_no_cone": int(r["no_cone"]),
             }
         row: dict = {"t": t}
@@ -501,6 +513,7 @@ class Loop:
                 f"plan_ms{i}": r["plan_ms"],
                 f"faults{i}": r["faults"],
                 f"reason{i}": r["reason"],
+                f"cause{i}": r["cause"],
             }
         positions = np.array([r["p"] for r in rows])
         gaps = [

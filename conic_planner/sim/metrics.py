@@ -15,10 +15,15 @@ from conic_planner.sim.config import SimConfig
 from conic_planner.sim.render import coverage_window
 
 __all__ = [
+    "BAD_CAUSES",
     "HOST_COLUMNS",
     "LOG_COLUMNS",
+    "SWITCH_WINDOW",
+    "TRANSIT_OFFSET",
+    "TRANSIT_SHARE",
     "Metrics",
     "SimResult",
+    "bad_cause",
     "blob_detector",
     "compute_metrics",
     "log_columns",
@@ -54,6 +59,7 @@ LOG_COLUMNS = (
     "step_ms",
     "faults",
     "reason",
+    "cause",
 )
 
 
@@ -79,6 +85,7 @@ HOST_COLUMNS = (
     "plan_ms{i}",
     "faults{i}",
     "reason{i}",
+    "cause{i}",
 )
 
 
@@ -138,6 +145,9 @@ class Metrics:
             ``covered_after`` the same after 1, 3, 5 s.
         host_good_fractions: Each host's own good fraction.
         min_separation: The smallest distance between two hosts [m] (inf for one).
+        bad_causes: Why the steps without good background went bad, counted over
+            every host's steps: ``{cause: steps}`` with the causes of
+            :data:`BAD_CAUSES` (:func:`bad_cause`).
         fault_counts: How many times each fault struck: ``drop``, ``outlier``,
             ``delay`` (steps that had no frame yet), ``miss`` (regions dropped),
             ``rejected`` (measurements the filter's gate refused) and
@@ -171,6 +181,7 @@ class Metrics:
     host_good_fractions: tuple = ()
     min_separation: float = math.inf
     fault_counts: dict = field(default_factory=dict)
+    bad_causes: dict = field(default_factory=dict)
 
     def good_fraction_after(self, t: float) -> float:
         """The good fraction after the first ``t`` seconds (1, 3 or 5)."""
@@ -247,6 +258,46 @@ def threat_contrast(camera, threat, radius, clean: NDArray, centre, radius_px: f
     return (bg - float(patch[inside].mean())) / max(bg, 1.0)
 
 
+#: Why a step had no good background behind the threat, in the order
+#: :func:`bad_cause` tests them.
+BAD_CAUSES = ("fault", "threat lost", "no region", "switched", "transit", "off region")
+
+#: A step within this time [s] after its policy moved to another region counts as
+#: ``switched`` (the host is on its way from the old region to the new).
+SWITCH_WINDOW = 2.0
+
+#: A host farther than this from its plan's reference point [m], or than this
+#: share of its distance to the threat, is ``transit``.
+TRANSIT_OFFSET, TRANSIT_SHARE = 5.0, 0.1
+
+
+def bad_cause(good: bool, faults: str, notes, since_switch: float, range_m: float) -> str:
+    """Why a step went bad ("" for a good step), the first that holds of
+    :data:`BAD_CAUSES`: a fault struck (``faults``: the step's fault tags); the
+    threat was lost (no measurement, or the gate refused it); the policy had no
+    region to fly to (no plan); it moved to another region within
+    :data:`SWITCH_WINDOW` s (``since_switch`` [s]); the host was in transit, farther
+    from its plan's reference than :data:`TRANSIT_OFFSET` m and
+    :data:`TRANSIT_SHARE` of its ``range_m`` to the threat; else it was at its plan
+    and the threat was still off the region (``off region``: the model's error,
+    the region's detected edge, λ)."""
+    if good:
+        return ""
+    reason = notes.reason
+    if faults:
+        return "fault"
+    if "no measurement" in reason or "gate" in reason or "re-acquired" in reason:
+        return "threat lost"
+    if not notes.flying:
+        return "no region"
+    if since_switch <= SWITCH_WINDOW:
+        return "switched"
+    offset = notes.offset
+    if math.isfinite(offset) and offset > max(TRANSIT_OFFSET, TRANSIT_SHARE * range_m):
+        return "transit"
+    return "off region"
+
+
 def compute_metrics(cfg: SimConfig, log: list[dict], counts: dict) -> Metrics:
     n = cfg.hosts
     t = np.array([r["t"] for r in log])
@@ -279,6 +330,7 @@ def compute_metrics(cfg: SimConfig, log: list[dict], counts: dict) -> Metrics:
     first = np.flatnonzero(covered)
     plan_ms = np.array([r["plan_ms"] if n == 1 else r["plan_ms0"] for r in log])
     reasons = [r["reason"] if n == 1 else r["reason0"] for r in log]
+    cause_keys = ["cause"] if n == 1 else [f"cause{i}" for i in range(n)]
     return Metrics(
         good_fraction=float(good.mean()),
         good_after=after(good),
@@ -303,6 +355,9 @@ def compute_metrics(cfg: SimConfig, log: list[dict], counts: dict) -> Metrics:
         host_good_fractions=tuple(float(g.mean()) for g in goods),
         min_separation=(float(min(r["separation"] for r in log)) if n > 1 else math.inf),
         fault_counts=dict(counts),
+        bad_causes={
+            cause: sum(r[key] == cause for r in log for key in cause_keys) for cause in BAD_CAUSES
+        },
     )
 
 

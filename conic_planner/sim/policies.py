@@ -8,6 +8,7 @@ own policy plugs in the same way (any object with ``act``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -19,10 +20,15 @@ from conic_planner.exceptions import InputError
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF, Planner
 from conic_planner.planning.results import ConePlan
 from conic_planner.tracking.control import TrackingMPC
-from conic_planner.validation import as_choice, as_in_range, as_int
+from conic_planner.validation import as_bool, as_choice, as_in_range
 
 __all__ = [
+    "AIMS",
     "ANCHORS",
+    "MISSING_REPLANS",
+    "SWITCH_COST",
+    "TRANSITS",
+    "TRANSIT_SPEED",
     "ConePolicy",
     "FollowPolicy",
     "HoverPolicy",
@@ -34,6 +40,23 @@ __all__ = [
 
 #: What a cone policy's MPC tracks between re-plans (:class:`ConePolicy`).
 ANCHORS = ("estimate", "plan")
+#: How a cone policy's host flies to a far plan (:class:`ConePolicy`).
+TRANSITS = ("line_of_sight", "straight")
+#: The share of its J a cone policy discounts the region it is flying to by when
+#: it re-plans (:meth:`ConePolicy.choose`): the robust cost of a small region
+#: changes by half from frame to frame with its detected size and the filter's
+#: covariance, and a host that follows each cheapest region never arrives.
+SWITCH_COST = 0.5
+#: What a cone policy holds the threat in front of: the plan's background point
+#: X_ell(u*), or the centre of the plan's region (:class:`ConePolicy`).
+AIMS = ("plan", "centre")
+#: Re-plans in a row a cone policy keeps its plan while the region it flies to is
+#: not detected (a small region drops out of single frames on the noise).
+MISSING_REPLANS = 2
+#: The line-of-sight transit's speed along the line, as a share of the per-axis
+#: speed limit (the rest is left for the move across to the line and the threat's
+#: own motion).
+TRANSIT_SPEED = 0.8
 
 
 @dataclass
@@ -48,6 +71,11 @@ class StepNotes:
             <conic_planner.MPCPlan.status>`), "" when it did not run.
         region: The region a team member was assigned, −1 for none.
         reason: Why the step did not go as planned ("" when it did).
+        offset: The host's distance from where its plan's reference is now [m]
+            (NaN without a plan): large while the host flies to a far plan.
+        switched: Whether this step's re-plan moved to another region (its
+            background point more than the region's √(ab) from the last).
+        flying: Whether the host follows a plan this step.
     """
 
     planned: bool = False
@@ -55,6 +83,9 @@ class StepNotes:
     mpc_status: str = ""
     region: int = -1
     reason: str = ""
+    offset: float = math.nan
+    switched: bool = False
+    flying: bool = False
 
     def explain(self, reason: str) -> None:
         """Record ``reason`` unless the step has one already (the first cause stands)."""
@@ -91,6 +122,7 @@ class Observation:
         depth: The frame's depth image [m along the optical axis] (the loop's
             depth camera, :func:`~conic_planner.sim.render.wall_depth`), or None.
         notes: The step's :class:`StepNotes`, which the policy fills in.
+        threat_radius: The threat's radius [m] (a known target size; 0 if unknown).
     """
 
     t: float
@@ -107,6 +139,7 @@ class Observation:
     notes: StepNotes = field(default_factory=StepNotes)
     predicted_covariance: Callable[[float], NDArray[np.float64]] | None = None
     depth: NDArray[np.float64] | None = None
+    threat_radius: float = 0.0
 
     @property
     def detected(self) -> bool:
@@ -243,6 +276,24 @@ class ConePolicy(_Tracker):
     every step, so the host answers a turn of the threat at once (the control law
     that enforces the perspective); ``"plan"`` follows the plan's own reference,
     its apex moving on at the velocity estimated when it was planned.
+
+    ``transit`` says how the host flies to a plan far from it (with ``anchor =
+    "estimate"``): ``"line_of_sight"`` (default) keeps the threat in front of the
+    plan's background point on the way, moving along the line of sight through the
+    latest estimate at :data:`TRANSIT_SPEED` of the speed limit
+    (:meth:`ConePlan.reference <conic_planner.ConePlan.reference>` with ``host``);
+    ``"straight"`` flies straight to the planned position, which sweeps the line
+    of sight across the background on the way.
+
+    Between regions (:meth:`choose`): the region flown to has its J scaled by
+    ``1 − switch_cost`` (default :data:`SWITCH_COST`) and is held through up to
+    :data:`MISSING_REPLANS` re-plans whose frame lacks it; ``transit_weight`` adds
+    the time to get there. With ``inset`` (default) nominal cones are planned on
+    the regions inset by the threat's apparent radius (:meth:`regions`).
+    ``covariance_horizon`` [s] is how far ahead the filter's covariance is taken
+    for the robust cones (default the planner's ΔT, ``prediction``); ``aim =
+    "centre"`` holds the threat in front of the region's centre instead of the
+    plan's background point.
     """
 
     name = "cone"
@@ -263,9 +314,26 @@ class ConePolicy(_Tracker):
         confidence: float | None = 0.95,
         region_ranges: bool = False,
         anchor: str = "estimate",
+        transit: str = "line_of_sight",
+        covariance_horizon: float | None = None,
+        transit_weight: float = 0.0,
+        switch_cost: float = SWITCH_COST,
+        aim: str = "plan",
+        inset: bool = True,
     ):
         super().__init__(max_speed, max_accel, dt)
         self.anchor = as_choice("anchor", anchor, ANCHORS)
+        self.transit = as_choice("transit", transit, TRANSITS)
+        self.covariance_horizon = (
+            None
+            if covariance_horizon is None
+            else as_in_range("covariance_horizon", covariance_horizon, 0.0, 1e3, InputError, " s")
+        )
+        self.transit_weight = as_in_range("transit_weight", transit_weight, 0.0, 1e3)
+        self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1e3)
+        self.aim = as_choice("aim", aim, AIMS)
+        self.missing = 0  # re-plans in a row whose frame lacked the region flown to
+        self.inset = as_bool("inset", inset)
         self.confidence = confidence
         self.region_ranges = bool(region_ranges)
         self.weights = weights
@@ -291,6 +359,24 @@ class ConePolicy(_Tracker):
         if horizon_steps is not None:
             self.name = "cone-horizon"
 
+    def regions(self, obs: Observation) -> list:
+        """The frame's regions as the planner sees them: with ``inset`` each ellipse's
+        semi-axes shortened by the threat's apparent radius ``f·r/ρ`` [px] (r the
+        threat's radius, ρ its estimated range), so that a plan keeps the whole
+        threat, not only its centre, in front of the region; by at most half the
+        minor semi-axis, so that a region smaller than the threat (seen from near)
+        stays a region to fly back from. Nominal cones only: a nominal plan lies on
+        its cone's surface, near the host, where the threat's disc at the current
+        range straddles the region's rim; a robust plan keeps the confidence
+        ellipsoid inside, far larger than the threat at the range it plans for."""
+        robust = self.confidence is not None and obs.predicted_covariance is not None
+        if not self.inset or robust or obs.threat_radius <= 0.0 or obs.camera is None:
+            return list(obs.ellipses)
+        rho = float(np.linalg.norm(obs.threat_position - obs.host_position))
+        cam = obs.camera
+        radius_px = cam.f * min(cam.sx, cam.sy) * obs.threat_radius / max(rho, 1e-3)
+        return [e.inset(min(radius_px, 0.5 * e.b)) for e in obs.ellipses]
+
     def plan_all(self, obs: Observation):
         """Plan every cone of this frame: the :class:`~conic_planner.PlanResult` (or
         ``HorizonResult``), or None (no bright region, bad geometry: the reason is
@@ -298,6 +384,7 @@ class ConePolicy(_Tracker):
         if not obs.ellipses:  # (a dropped frame's reason, if any, is kept)
             obs.notes.explain("no bright region: holding the last plan")
             return None
+        ellipses = self.regions(obs)
         robust = {"background_range": obs.background_range}
         if self.region_ranges and obs.depth is not None and self.horizon_steps is None:
             robust = {"background_ranges": obs.depth}
@@ -305,12 +392,15 @@ class ConePolicy(_Tracker):
             # ΔT ahead: the apex of plan(), and the first step of plan_horizon
             # (applied to every step of the horizon). The frame's λ (or the
             # regions' own) still applies.
-            robust["threat_covariance"] = obs.predicted_covariance(self.prediction)
+            horizon = (
+                self.prediction if self.covariance_horizon is None else self.covariance_horizon
+            )
+            robust["threat_covariance"] = obs.predicted_covariance(horizon)
             robust["confidence"] = self.confidence
         try:
             if self.horizon_steps is None:
                 result = self.planner.plan(
-                    obs.ellipses,
+                    ellipses,
                     obs.host_position,
                     obs.threat_position,
                     obs.threat_velocity,
@@ -320,7 +410,7 @@ class ConePolicy(_Tracker):
                 )
             else:
                 result = self.planner.plan_horizon(
-                    obs.ellipses,
+                    ellipses,
                     obs.threat_position,
                     obs.threat_velocity,
                     self.prediction,
@@ -337,12 +427,78 @@ class ConePolicy(_Tracker):
         obs.notes.plan_status = result.status
         return result
 
+    def centre_reference(self, plan, obs: Observation, times):
+        """The reference that holds the threat in front of the centre of the plan's
+        region (its ellipse's centre on the background plane) at the plan's v*,
+        re-anchored on the latest estimate, along the line of sight on the way."""
+        from conic_planner.planning.reference import held_reference, transit_reference
+
+        p, v = obs.threat_position, obs.threat_velocity
+        x_c = np.asarray(plan.cone.center, float)
+        _, v_star = plan.cone.coordinates(plan.position)
+        t = np.asarray(times, float)
+        if self.transit == "line_of_sight":
+            speed = TRANSIT_SPEED * self.max_speed
+            path = transit_reference(
+                x_c, float(v_star), p, v, t, obs.host_position, speed, self.min_standoff
+            )
+            if path is not None:
+                return path
+        return held_reference(x_c, float(v_star), p, v, t)
+
+    def choose(self, result, obs: Observation):
+        """The plan to fly among ``result``'s optimal cones: the one minimising
+        ``J + w·t_go`` (``transit_weight`` w; t_go [s] the time to the planned
+        position at the speed limit along the worst axis, ``max|X − X_h|/v_max``),
+        where the cone of the region being flown to (its background point within
+        the region's √(ab) of the current plan's) has its J scaled by
+        ``1 − switch_cost``, so that the host does not swap between regions of
+        similar cost on the noise of their detection. With neither (both 0) it is the planner's
+        selection, the cheapest cone. Horizon plans are the planner's selection."""
+        if self.horizon_steps is not None:
+            return result.best
+        found = [c for c in result.cones if c.status == "optimal"]
+        held = self.plan.background_point if isinstance(self.plan, ConePlan) else None
+        if held is not None and self.switch_cost > 0.0:
+            if not any(self._same_region(c, held) for c in found):
+                self.missing += 1
+                if self.missing <= MISSING_REPLANS:  # not seen this frame: hold it
+                    obs.notes.explain("the region flown to is not detected: holding its plan")
+                    return None
+            else:
+                self.missing = 0
+        if not found:
+            return result.best
+        host = obs.host_position
+
+        def total(plan):
+            cost = plan.cost
+            if self.transit_weight:
+                t_go = float(np.max(np.abs(plan.position - host))) / self.max_speed
+                cost += self.transit_weight * t_go
+            if held is not None and self._same_region(plan, held):
+                cost *= 1.0 - self.switch_cost
+            return cost
+
+        return min(found, key=total)
+
+    @staticmethod
+    def _same_region(plan, held) -> bool:
+        """Whether ``plan``'s region is the one whose background point is ``held``
+        (within the region's √(ab) on the background plane)."""
+        reach = plan.cone.equivalent_radius
+        return float(np.linalg.norm(plan.background_point - held)) <= reach
+
     def adopt(self, plan, obs: Observation) -> None:
         """Follow ``plan`` (a :class:`~conic_planner.ConePlan` or ``HorizonPlan``)
         from now on; None keeps the last plan (logged)."""
         if plan is None:
             obs.notes.explain(f"{obs.notes.plan_status}: holding the last plan")
             return
+        old = self.plan
+        if isinstance(old, ConePlan) and isinstance(plan, ConePlan):
+            jump = float(np.linalg.norm(plan.background_point - old.background_point))
+            obs.notes.switched = jump > plan.cone.equivalent_radius
         self.plan = plan
         self.planned_at = obs.t
 
@@ -353,9 +509,22 @@ class ConePolicy(_Tracker):
             return brake(obs)
         plan = self.plan
         since = obs.t - self.planned_at
+        obs.notes.flying = True
+        if isinstance(plan, ConePlan):
+            now = plan.reference([0.0], obs.threat_position, obs.threat_velocity)[0][0]
+            obs.notes.offset = float(np.linalg.norm(now - obs.host_position))
         if self.anchor == "estimate":
             p, v = obs.threat_position, obs.threat_velocity
+            if isinstance(plan, ConePlan) and self.aim == "centre":
+                return self.track(obs, lambda times: self.centre_reference(plan, obs, times))
             if isinstance(plan, ConePlan):
+                if self.transit == "line_of_sight":
+                    along = {
+                        "host": obs.host_position,
+                        "transit_speed": TRANSIT_SPEED * self.max_speed,
+                        "standoff": self.min_standoff,
+                    }
+                    return self.track(obs, lambda times: plan.reference(times, p, v, **along))
                 return self.track(obs, lambda times: plan.reference(times, p, v))
             return self.track(obs, lambda times: plan.reference(times, p, v, since))
         return self.track(obs, lambda times: plan.reference(times + since))
@@ -364,127 +533,14 @@ class ConePolicy(_Tracker):
         if self.steps % self.replan_every == 0:
             result = self.plan_all(obs)
             if result is not None:
-                self.adopt(result.best, obs)
+                self.adopt(self.choose(result, obs), obs)
         self.steps += 1
         return self.follow_plan(obs)
 
 
-class TeamPolicy:
-    """Several hosts share out the bright regions (§V: "coordinate to assign
-    regions of coverage to one another").
-
-    Every ``replan_every`` steps each host plans every cone of its own view
-    (:meth:`ConePolicy.plan_all`). Cones of different hosts are the same
-    background region when their axis points on the background plane (``p0``, the
-    world ellipse's centre) lie within the larger world semi-major axis of the two
-    (the regions overlap). The hosts are then assigned to distinct regions by the
-    minimum-total-cost assignment (``scipy.optimize.linear_sum_assignment`` on the
-    hosts × regions matrix of each host's optimal J, a region the host cannot plan
-    costing :data:`UNPLANNED`); a host with no distinct region left takes its own
-    best. A host's current region costs ``switch_cost`` less than any other (J is
-    normalised, eq. (13): 0.05 is a twentieth of a term), so hosts do not swap
-    regions on noise. Each host then follows its plan with its own MPC.
-
-    Args:
-        hosts: How many hosts.
-        max_speed, max_accel, dt: The hosts' limits and the step.
-        switch_cost: The re-assignment damping (in J).
-        **options: Those of :class:`ConePolicy` (weights, replan_every, ...).
-    """
-
-    name = "team"
-
-    #: The cost of a region a host has no optimal plan for.
-    UNPLANNED = 1e6
-
-    def __init__(self, hosts, max_speed, max_accel, dt, switch_cost: float = 0.05, **options):
-        n = as_int("hosts", hosts, 1)
-        self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1e3)
-        self.members = [ConePolicy(max_speed, max_accel, dt, **options) for _ in range(n)]
-        self.replan_every = self.members[0].replan_every
-        self.regions: list = [None] * n  # each host's assigned region: (p0, reach)
-        self.steps = 0
-        self.switches = 0
-
-    def assign(self, observations) -> list:
-        """Plan every host's cones and share out the regions: per host the
-        :class:`~conic_planner.ConePlan` it adopts (or None) and its region index."""
-        from scipy.optimize import linear_sum_assignment
-
-        regions: list = []  # (p0, reach)
-        entries: dict = {}  # (host, region) -> the cheapest optimal plan
-        own_best = []
-        for i, (member, obs) in enumerate(zip(self.members, observations, strict=True)):
-            result = member.plan_all(obs)
-            own_best.append(None if result is None else result.best)
-            if result is None:
-                continue
-            for plan in result.cones:
-                if not plan.found:
-                    continue
-                p0 = plan.cone.center
-                reach = float(np.linalg.norm(plan.cone.directrix, 2))  # semi-major [m]
-                r = next(
-                    (
-                        k
-                        for k, (q, rk) in enumerate(regions)
-                        if np.linalg.norm(p0 - q) <= max(reach, rk)
-                    ),
-                    None,
-                )
-                if r is None:
-                    regions.append((p0, reach))
-                    r = len(regions) - 1
-                if (i, r) not in entries or plan.cost < entries[i, r].cost:
-                    entries[i, r] = plan
-        n = len(self.members)
-        if not regions:
-            return [(None, -1)] * n
-        C = np.full((n, len(regions)), self.UNPLANNED)
-        for (i, r), plan in entries.items():
-            C[i, r] = plan.cost
-        for i, held in enumerate(self.regions):
-            if held is None:
-                continue
-            for r, (q, rk) in enumerate(regions):
-                same = np.linalg.norm(held[0] - q) <= max(held[1], rk)
-                if not same and C[i, r] < self.UNPLANNED:
-                    C[i, r] += self.switch_cost
-        rows, cols = linear_sum_assignment(C)
-        choice = [(own_best[i], -1) for i in range(n)]
-        for i, r in zip(rows.tolist(), cols.tolist(), strict=True):
-            if (i, r) in entries:
-                choice[i] = (entries[i, r], r)
-        for i, (plan, r) in enumerate(choice):
-            if plan is not None and r < 0:  # its own best: find that plan's region
-                for (j, k), p in entries.items():
-                    if j == i and p is plan:
-                        choice[i] = (plan, k)
-            new = None if choice[i][1] < 0 else regions[choice[i][1]]
-            held = self.regions[i]
-            if held is not None and new is not None:
-                if np.linalg.norm(held[0] - new[0]) > max(held[1], new[1]):
-                    self.switches += 1
-            if new is not None:
-                self.regions[i] = new
-        return choice
-
-    def act_all(self, observations) -> list:
-        """Every host's acceleration [m/s²]: re-assign on re-plan steps, then each
-        host's MPC along its plan."""
-        if self.steps % self.replan_every == 0:
-            for (plan, r), member, obs in zip(
-                self.assign(observations), self.members, observations, strict=True
-            ):
-                obs.notes.region = r
-                member.adopt(plan, obs)
-        self.steps += 1
-        return [m.follow_plan(o) for m, o in zip(self.members, observations, strict=True)]
-
-
 def make_policy(name: str, max_speed: float, max_accel: float, dt: float, **options) -> Policy:
     """A policy by name: ``hover``, ``follow``, ``cone`` or ``cone-horizon`` (one
-    host's; ``team`` is :class:`TeamPolicy`, for all hosts at once)."""
+    host's; ``team`` is :class:`~conic_planner.sim.team.TeamPolicy`, for all hosts at once)."""
     if name == "hover":
         return HoverPolicy()
     if name == "follow":

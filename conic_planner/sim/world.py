@@ -196,17 +196,50 @@ def _random(distance: float, focal_px: float, rng) -> Background:
     return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
 
 
-#: The preset walls, built by :func:`preset`.
-PRESETS = ("scene-a", "scene-b", "scene-c", "gradient", "skyline", "random")
+def _stars(distance: float, focal_px: float, rng) -> Background:
+    """A star field: 300 bright discs (levels 170–255) of 3–10 pixels across as
+    the loop's camera sees the wall from its start, on a dark sky (level 10); a
+    512-texel texture, 2 texels a pixel there."""
+    import cv2
+
+    N = 512
+    texture = np.full((N, N), 10, np.uint8)
+    for _ in range(300):
+        center = (int(rng.integers(0, N) * 16), int(rng.integers(0, N) * 16))
+        radius = int(rng.uniform(3.0, 10.0) * 16)  # diameter 3–10 px = radius 3–10 texels
+        cv2.circle(texture, center, radius, int(rng.integers(170, 256)), -1, cv2.LINE_AA, 4)
+    return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
+
+
+def _windows(distance: float, focal_px: float, rng) -> Background:
+    """Distant lit windows: a dark facade (level 20) with a grid of windows 2–4 by
+    3–6 pixels (as the loop's camera sees the wall from its start), 30 % of them
+    lit (levels 180–255); a 512-texel texture, 2 texels a pixel there."""
+    N = 512
+    texture = np.full((N, N), 20, np.uint8)
+    pitch = 16
+    for j in range(4, N - pitch, pitch):
+        for i in range(4, N - pitch, pitch):
+            if rng.uniform() < 0.3:
+                w, h = 2 * int(rng.integers(2, 5)), 2 * int(rng.integers(3, 7))
+                texture[j : j + h, i : i + w] = int(rng.integers(180, 256))
+    return Background.from_image(texture, 256 * distance / focal_px, (0, 0), distance)
+
+
+#: The preset walls, built by :func:`preset`: the paper's scenes, a gradient, a
+#: skyline, random shapes, and two worlds of small bright regions (``stars``,
+#: ``windows``).
+PRESETS = ("scene-a", "scene-b", "scene-c", "gradient", "skyline", "random", "stars", "windows")
 
 
 def preset(
     name: str, seed: int = 0, distance: float = 1000.0, focal_px: float = 50.0
 ) -> Background:
     """A preset wall at ``Z = distance`` [m]: the paper's Scenes A–C (Fig. 5),
-    ``gradient`` (Fig. 1a), ``skyline`` and ``random`` (seeded), each a 256-pixel
-    texture sized so that a camera of focal length ``focal_px`` [pixels] at the
-    origin looking along +Z sees it whole (the paper's camera: 50)."""
+    ``gradient`` (Fig. 1a), ``skyline``, ``random``, ``stars`` and ``windows``
+    (seeded), each texture sized so that a camera of focal length ``focal_px``
+    [pixels] at the origin looking along +Z sees it whole in 256 pixels (the
+    paper's camera: 50)."""
     if not isinstance(name, str) or name not in PRESETS:
         raise InputError(f"scenario must be one of {PRESETS}, got {name!r}")
     distance = as_positive("distance", distance, InputError, MAX_COORDINATE)
@@ -214,7 +247,13 @@ def preset(
     rng = np.random.default_rng(_seed(seed))
     if name.startswith("scene-"):
         return _paper_scene(name[-1].upper(), distance, focal_px)
-    build = {"gradient": _gradient, "skyline": _skyline, "random": _random}[name]
+    build = {
+        "gradient": _gradient,
+        "skyline": _skyline,
+        "random": _random,
+        "stars": _stars,
+        "windows": _windows,
+    }[name]
     return build(distance, focal_px, rng)
 
 
