@@ -98,6 +98,11 @@ BAD = {
     "sweep: bad value": ["sweep", "{grid:[grid]\ndt = [0.1, -1]\n}"],
     "sweep: not toml": ["sweep", "{grid:[grid\n}"],
     "sweep: missing config": ["sweep", "/nonexistent.toml"],
+    "fly: a camera it cannot open": ["fly", "--connect", "udpin:127.0.0.1:9", "--camera", "usb0"],
+    "fly: rate 0": ["fly", "--connect", "udpin:127.0.0.1:9", "--rate", "0"],
+    "fly: negative duration": ["fly", "--connect", "udpin:127.0.0.1:9", "--duration=-1"],
+    "fly: log in no directory": ["fly", "--connect", "udpin:127.0.0.1:9", "--log", "/no/x.csv"],
+    "fly: unknown policy": ["fly", "--connect", "udpin:127.0.0.1:9", "--policy", "team"],
 }
 
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from conic_planner.cli import detect, plan, reproduce, simulate, sweep
+from conic_planner.cli import detect, fly, plan, reproduce, simulate, sweep
 from conic_planner.cli.common import Parser, join_vectors
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: The subcommands' modules, in the order ``--help`` lists them.
-COMMANDS = (reproduce, detect, plan, simulate, sweep)
+COMMANDS = (reproduce, detect, plan, simulate, sweep, fly)
 
 
 def build_parser() -> Parser:

@@ -33,6 +33,7 @@ from conic_planner.sim.render import (
 )
 from conic_planner.sim.sweep import expand, run_one, sweep
 from conic_planner.sim.team import TeamPolicy
+from conic_planner.sim.vehicle import DoubleIntegrator, Setpoint, Vehicle
 from conic_planner.sim.world import MOTIONS, PRESETS, Background, ThreatMotion, make_motion, preset
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "PRESETS",
     "Background",
     "ConePolicy",
+    "DoubleIntegrator",
     "Faults",
     "FollowPolicy",
     "HoverPolicy",
@@ -49,12 +51,14 @@ __all__ = [
     "Metrics",
     "Observation",
     "RenderJob",
+    "Setpoint",
     "SimConfig",
     "SimResult",
     "StepNotes",
     "TeamPolicy",
     "ThreatMotion",
     "TrackingEnv",
+    "Vehicle",
     "coverage_window",
     "expand",
     "gaussian_noise",

@@ -23,17 +23,19 @@ from conic_planner.sim.metrics import (
     bad_cause,
     blob_detector,
     compute_metrics,
+    step_times,
     threat_contrast,
 )
 from conic_planner.sim.policies import Observation, StepNotes, make_policy
 from conic_planner.sim.render import noise_seed, render_async, wall_depth
 from conic_planner.sim.team import TeamPolicy
+from conic_planner.sim.vehicle import DoubleIntegrator, Setpoint
 from conic_planner.sim.world import ThreatMotion
 from conic_planner.tracking.estimation import ThreatFilter, measurement_from_pixel
 from conic_planner.tracking.separation import separate
 from conic_planner.validation import as_bool
 
-__all__ = ["REACQUIRE", "Loop", "simulate", "step_times"]
+__all__ = ["REACQUIRE", "Loop", "simulate"]
 
 
 #: After this many measurements in a row refused by its gate, a host's filter
@@ -47,12 +49,11 @@ REACQUIRE = 3
 class _Host:
     """One host's state and pipeline: its policy, filter and delayed frames."""
 
-    def __init__(self, index: int, start, policy, faults) -> None:
+    def __init__(self, index: int, vehicle, policy, faults) -> None:
         from collections import deque
 
         self.index = index
-        self.p = np.array(start, dtype=float)
-        self.v = np.zeros(3)
+        self.vehicle = vehicle
         self.policy = policy
         # σa = 3 m/s² lets the filter follow a turning threat (weave motion peaks
         # at about 6 m/s²); a smaller σa lags a turn until the cones point away.
@@ -62,6 +63,16 @@ class _Host:
         self.history = deque(maxlen=faults.delay + 1)
         self.refused = 0  # measurements refused in a row by the filter's gate
         self.switched_at = -math.inf  # when its policy last moved to another region [s]
+
+    @property
+    def p(self):
+        """The host's position [m] (its vehicle's)."""
+        return self.vehicle.position
+
+    @property
+    def v(self):
+        """The host's velocity [m/s] (its vehicle's)."""
+        return self.vehicle.velocity
 
 
 class Loop:
@@ -86,6 +97,9 @@ class Loop:
             frame's first reader, detection or the metrics, waits for it). The
             results are the same either way (the noise's seed is drawn in turn);
             False renders in turn, as the pipeline's order reads.
+        vehicles: The hosts' :class:`~conic_planner.sim.vehicle.Vehicle` (one per
+            host, each starting where the config puts its host); default the
+            simulator's :class:`~conic_planner.sim.vehicle.DoubleIntegrator`.
     """
 
     def __init__(
@@ -94,6 +108,7 @@ class Loop:
         policy=None,
         keep_frames: bool = False,
         render_thread: bool = True,
+        vehicles=None,
     ) -> None:
         if not isinstance(config, SimConfig):
             raise InputError(f"config must be a SimConfig, got {type(config).__name__}")
@@ -139,7 +154,12 @@ class Loop:
             raise InputError("policy must have an act(observation) method")
         offsets = (np.arange(n) - 0.5 * (n - 1)) * 2.0 * cfg.separation
         starts = [np.array(cfg.host, float) + np.array([dx, 0.0, 0.0]) for dx in offsets]
-        self.hosts = [_Host(i, starts[i], policies[i], self.faults) for i in range(n)]
+        if vehicles is None:
+            vehicles = [DoubleIntegrator(s, cfg.max_speed, cfg.max_accel) for s in starts]
+        vehicles = list(vehicles)
+        if len(vehicles) != n or not all(hasattr(v, "command") for v in vehicles):
+            raise InputError(f"vehicles must be {n} Vehicle objects (one per host)")
+        self.hosts = [_Host(i, vehicles[i], policies[i], self.faults) for i in range(n)]
         self.detector = blob_detector()
         self.keep_frames = keep_frames
         self.render_thread = as_bool("render_thread", render_thread)
@@ -238,6 +258,9 @@ class Loop:
         estimate (the true threat before it has one), and the wall's depth along its
         axis [m] (0 when the wall is behind it)."""
         aim = h.filter.position if h.filter.initialised else threat
+        point_at = getattr(h.vehicle, "point_at", None)
+        if point_at is not None:  # a real gimbal (the simulated one is the camera below)
+            point_at(aim)
         try:
             camera = camera_at(h.p, aim)
         except ValueError:  # the threat straight above or below: keep the last view
@@ -362,11 +385,10 @@ class Loop:
             obs0 = observations[0]
             frame0 = frames_of(sensed[0][1], sensed[0][3])[1]
             self.frames.append((frame0, obs0.ellipses, getattr(plan, "index", None)))
-        # The hosts (double integrators, their speed held within the limit), the threat.
+        # The hosts (their vehicles follow the MPC's first step), then the threat.
         for i, h in enumerate(self.hosts):
-            a = accels[i]
-            h.p = h.p + cfg.dt * h.v + 0.5 * cfg.dt**2 * a
-            h.v = np.clip(h.v + cfg.dt * a, -cfg.max_speed, cfg.max_speed)
+            h.vehicle.command(Setpoint(accels[i]))
+            h.vehicle.advance(cfg.dt)
         self.motion.step(cfg.dt, hosts=[h.p for h in self.hosts], wall=self.wall)
         self.k += 1
         self._sensed = None
@@ -573,23 +595,3 @@ def simulate(
             the policy (:class:`Loop`; the same results).
     """
     return Loop(config, policy, keep_frames, render_thread).run(progress)
-
-
-def step_times(clock: dict, plan_ms: float) -> dict:
-    """A host's time columns of one step [ms] from its ``clock`` and its policy's
-    time: the render (on whichever thread), measurement and detection, the filter,
-    the plan, and the step's own time: what ran in turn and the waits for the frame
-    (it renders while the measurement, the filter and the policy run)."""
-    return {
-        "render_ms": clock["render_ms"] + clock["thread_ms"] + clock["finish_ms"],
-        "detect_ms": clock["measure_ms"] + clock["detect_ms"],
-        "filter_ms": clock["filter_ms"],
-        "plan_ms": plan_ms,
-        "step_ms": clock["render_ms"]
-        + clock["finish_ms"]
-        + clock["wait_ms"]
-        + clock["measure_ms"]
-        + clock["detect_ms"]
-        + clock["filter_ms"]
-        + plan_ms,
-    }

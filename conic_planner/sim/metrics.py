@@ -28,6 +28,7 @@ __all__ = [
     "compute_metrics",
     "log_columns",
     "metrics_dict",
+    "step_times",
     "threat_contrast",
 ]
 
@@ -368,3 +369,23 @@ def metrics_dict(metrics: Metrics) -> dict:
     if not math.isfinite(out["min_separation"]):
         out["min_separation"] = None
     return out
+
+
+def step_times(clock: dict, plan_ms: float) -> dict:
+    """A host's time columns of one step [ms] from its ``clock`` and its policy's
+    time: the render (on whichever thread), measurement and detection, the filter,
+    the plan, and the step's own time: what ran in turn and the waits for the frame
+    (it renders while the measurement, the filter and the policy run)."""
+    return {
+        "render_ms": clock["render_ms"] + clock["thread_ms"] + clock["finish_ms"],
+        "detect_ms": clock["measure_ms"] + clock["detect_ms"],
+        "filter_ms": clock["filter_ms"],
+        "plan_ms": plan_ms,
+        "step_ms": clock["render_ms"]
+        + clock["finish_ms"]
+        + clock["wait_ms"]
+        + clock["measure_ms"]
+        + clock["detect_ms"]
+        + clock["filter_ms"]
+        + plan_ms,
+    }

@@ -1,0 +1,285 @@
+"""A MAVLink vehicle for the closed loop: PX4 (offboard) or ArduPilot (guided).
+
+:class:`MavlinkVehicle` implements :class:`~conic_planner.sim.vehicle.Vehicle` over
+pymavlink (``pip install "conic-planner[mavlink]"``; imported only here). It reads
+``HEARTBEAT``, ``LOCAL_POSITION_NED``, ``ATTITUDE`` and
+``GIMBAL_DEVICE_ATTITUDE_STATUS``, and sends ``SET_POSITION_TARGET_LOCAL_NED`` in
+``MAV_FRAME_LOCAL_NED`` (velocity and acceleration, and the position where the
+setpoint gives one; the type mask says which), ``GIMBAL_MANAGER_SET_PITCHYAW``, its
+own ``HEARTBEAT`` (``MAV_TYPE_ONBOARD_CONTROLLER``) at 1 Hz, and the mode command.
+
+**Frames.** The planner's world frame has −Y up and the wall ahead along +Z (for
+``R = I`` the camera looks along +Z). It is fixed to the vehicle's local NED frame at
+connect, with the vehicle's position then as the scenario's host start ``X_0``::
+
+    world = X_0 + W (ned − ned_0),   W = [[0, 1, 0],    x = east
+                                          [0, 0, 1],    y = down
+                                          [1, 0, 0]]    z = north
+
+``W`` is a rotation (a cyclic permutation, det W = +1): the wall lies north of the
+vehicle's start. Velocities and accelerations turn by ``W`` alone.
+
+Nothing here arms the vehicle or takes off unless asked (:meth:`MavlinkVehicle.arm`,
+:meth:`MavlinkVehicle.take_off`); no field sent is ever non-finite.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conic_planner.exceptions import ConicPlannerError, InputError
+from conic_planner.sim.vehicle import Setpoint
+from conic_planner.validation import MAX_COORDINATE, as_positive, as_vector
+
+__all__ = [
+    "ACCEL_ONLY_MASK",
+    "ARDUPILOT_GUIDED",
+    "HEARTBEAT_PERIOD",
+    "PX4_OFFBOARD",
+    "W_NED",
+    "MavlinkVehicle",
+    "VehicleError",
+    "ned_to_world",
+    "type_mask",
+    "world_to_ned",
+]
+
+#: The rotation from local NED to the planner's world frame (module docstring).
+W_NED = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+W_NED.setflags(write=False)
+
+#: Seconds between the companion's own heartbeats.
+HEARTBEAT_PERIOD = 1.0
+#: PX4's custom main mode OFFBOARD (``px4_custom_mode.h``), sent in param 2 of
+#: ``MAV_CMD_DO_SET_MODE`` with ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``.
+PX4_OFFBOARD = 6
+#: ArduCopter's custom mode GUIDED, sent the same way.
+ARDUPILOT_GUIDED = 4
+
+# POSITION_TARGET_TYPEMASK bits (MAVLink common.xml).
+_X, _Y, _Z, _VX, _VY, _VZ, _AX, _AY, _AZ = (1 << k for k in range(9))
+_YAW, _YAW_RATE = 1024, 2048
+#: A setpoint of acceleration alone (position and velocity ignored, no yaw).
+ACCEL_ONLY_MASK = _X | _Y | _Z | _VX | _VY | _VZ | _YAW | _YAW_RATE
+
+
+class VehicleError(ConicPlannerError):
+    """The vehicle did not answer as the protocol expects (no heartbeat within the
+    wait, a refused mode command)."""
+
+
+def ned_to_world(ned, ned0, start) -> NDArray[np.float64]:
+    """A local NED position [m] in the planner's world frame (module docstring)."""
+    return np.asarray(start, float) + W_NED @ (np.asarray(ned, float) - np.asarray(ned0, float))
+
+
+def world_to_ned(world, ned0, start) -> NDArray[np.float64]:
+    """A world position [m] in local NED, the inverse of :func:`ned_to_world`."""
+    return np.asarray(ned0, float) + W_NED.T @ (np.asarray(world, float) - np.asarray(start, float))
+
+
+def type_mask(setpoint: Setpoint) -> int:
+    """The ``SET_POSITION_TARGET_LOCAL_NED`` type mask of ``setpoint``: acceleration
+    always, velocity and position where given; yaw and yaw rate ignored."""
+    mask = _YAW | _YAW_RATE
+    if setpoint.position is None:
+        mask |= _X | _Y | _Z
+    if setpoint.velocity is None:
+        mask |= _VX | _VY | _VZ
+    return mask
+
+
+class MavlinkVehicle:
+    """A PX4 or ArduPilot vehicle over MAVLink, as the loop's host.
+
+    Args:
+        url: A pymavlink connection string: ``udpin:0.0.0.0:14540`` (PX4's SITL
+            and companion links), ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, or a
+            serial device (with ``baud``).
+        start: X_0, the scenario's host start in the planner's world frame [m].
+        wait: Seconds to wait for the vehicle's heartbeat, then :class:`VehicleError`.
+        baud: The serial link's baud rate.
+        system, component: This companion's MAVLink ids.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        start=(0.0, 0.0, 0.0),
+        wait: float = 10.0,
+        baud: int = 57600,
+        system: int = 1,
+        component: int = 191,
+    ) -> None:
+        import os
+
+        os.environ.setdefault("MAVLINK20", "1")  # the gimbal protocol v2 is MAVLink 2
+        from pymavlink import mavutil  # the [mavlink] extra, imported only here
+
+        if not isinstance(url, str) or not url:
+            raise InputError(f"url must be a pymavlink connection string, got {url!r}")
+        self.start = as_vector("start", start, 3, InputError, MAX_COORDINATE).copy()
+        wait = as_positive("wait", wait, InputError, 3600.0)
+        self.mavutil = mavutil
+        self.link = mavutil.mavlink_connection(
+            url, baud=baud, source_system=system, source_component=component, dialect="common"
+        )
+        self.last_heartbeat = -math.inf
+        self.autopilot = None
+        self.ned0 = None
+        self.ned = np.zeros(3)
+        self.ned_velocity = np.zeros(3)
+        self.attitude = None  # (roll, pitch, yaw) [rad]
+        self.gimbal = None  # the gimbal device's quaternion (w, x, y, z)
+        self.sent: list = []  # (time, type mask, ned position, ned velocity, ned acceleration)
+        self.t0 = time.monotonic()
+        deadline = self.t0 + wait
+        while time.monotonic() < deadline:
+            self.service()
+            if self.autopilot is not None and self.ned0 is not None:
+                return
+            time.sleep(0.01)
+        self.link.close()
+        raise VehicleError(
+            f"no heartbeat and local position from a vehicle on {url} within {wait:g} s"
+        )
+
+    # -- reading ----------------------------------------------------------------------
+
+    def service(self) -> None:
+        """Send the heartbeat when due and read every message waiting."""
+        now = time.monotonic()
+        if now - self.last_heartbeat >= HEARTBEAT_PERIOD:
+            m = self.mavutil.mavlink
+            self.link.mav.heartbeat_send(
+                m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE
+            )
+            self.last_heartbeat = now
+        while (msg := self.link.recv_match(blocking=False)) is not None:
+            self.read(msg)
+
+    def read(self, msg) -> None:
+        """Take in one received message."""
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.get_srcComponent() != self.link.source_component:
+            if msg.autopilot != self.mavutil.mavlink.MAV_AUTOPILOT_INVALID:
+                self.autopilot = msg.autopilot
+                self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+        elif kind == "LOCAL_POSITION_NED":
+            ned = np.array([msg.x, msg.y, msg.z], float)
+            vel = np.array([msg.vx, msg.vy, msg.vz], float)
+            if np.all(np.isfinite(ned)) and np.all(np.isfinite(vel)):
+                if self.ned0 is None:
+                    self.ned0 = ned.copy()
+                self.ned, self.ned_velocity = ned, vel
+        elif kind == "ATTITUDE":
+            self.attitude = (msg.roll, msg.pitch, msg.yaw)
+        elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            self.gimbal = tuple(msg.q)
+        elif kind == "COMMAND_ACK":
+            self.last_ack = (msg.command, msg.result)
+
+    @property
+    def position(self) -> NDArray[np.float64]:
+        """The vehicle's position in the planner's world frame [m]."""
+        return ned_to_world(self.ned, self.ned0, self.start)
+
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        """The vehicle's velocity in the planner's world frame [m/s]."""
+        return W_NED @ self.ned_velocity
+
+    # -- commanding -------------------------------------------------------------------
+
+    def command(self, setpoint: Setpoint) -> None:
+        """Send ``setpoint`` (world frame) as ``SET_POSITION_TARGET_LOCAL_NED``."""
+        a = np.asarray(setpoint.acceleration, float)
+        fields = [a] + [
+            np.asarray(x, float) for x in (setpoint.velocity, setpoint.position) if x is not None
+        ]
+        if any(f.shape != (3,) or not np.all(np.isfinite(f)) for f in fields):
+            raise InputError("a setpoint's fields must be 3 finite numbers each")
+        ned_a = W_NED.T @ a
+        ned_v = np.zeros(3) if setpoint.velocity is None else W_NED.T @ setpoint.velocity
+        ned_p = (
+            np.zeros(3)
+            if setpoint.position is None
+            else world_to_ned(setpoint.position, self.ned0, self.start)
+        )
+        mask = type_mask(setpoint)
+        ms = int(1e3 * (time.monotonic() - self.t0)) & 0xFFFFFFFF
+        self.link.mav.set_position_target_local_ned_send(
+            ms,
+            *self.target,
+            self.mavutil.mavlink.MAV_FRAME_LOCAL_NED,
+            mask,
+            *ned_p,
+            *ned_v,
+            *ned_a,
+            0.0,
+            0.0,
+        )
+        self.sent.append((time.monotonic() - self.t0, mask, ned_p, ned_v, ned_a))
+
+    def point_gimbal(self, pitch: float, yaw: float) -> None:
+        """``GIMBAL_MANAGER_SET_PITCHYAW``: pitch and yaw [rad] (NED, yaw from north)."""
+        if not (math.isfinite(pitch) and math.isfinite(yaw)):
+            raise InputError("gimbal pitch and yaw must be finite")
+        self.link.mav.gimbal_manager_set_pitchyaw_send(
+            *self.target, 0, 0, float(pitch), float(yaw), math.nan, math.nan
+        )
+
+    def point_at(self, target) -> None:
+        """Point the gimbal at ``target`` (world frame [m]) from the vehicle's
+        position: its NED direction's pitch (up positive) and yaw (from north)."""
+        d = W_NED.T @ (np.asarray(target, float) - self.position)
+        if not np.all(np.isfinite(d)) or not np.any(d):
+            return
+        yaw = math.atan2(d[1], d[0])
+        pitch = math.atan2(-d[2], math.hypot(d[0], d[1]))
+        self.point_gimbal(pitch, yaw)
+
+    def hold(self, seconds: float, rate: float) -> None:
+        """Stream zero-acceleration setpoints at ``rate`` [Hz] for ``seconds``: what
+        PX4 needs to see before it accepts offboard."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.command(Setpoint(np.zeros(3), np.zeros(3)))
+            self.advance(1.0 / rate)
+
+    def set_mode(self, timeout: float = 3.0) -> bool:
+        """Ask for offboard (PX4) or guided (ArduPilot), by the heartbeat's autopilot,
+        with ``MAV_CMD_DO_SET_MODE``; True when the ``COMMAND_ACK`` accepts it."""
+        m = self.mavutil.mavlink
+        mode = PX4_OFFBOARD if self.autopilot == m.MAV_AUTOPILOT_PX4 else ARDUPILOT_GUIDED
+        return self.command_long(
+            m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode, timeout=timeout
+        )
+
+    def command_long(self, command: int, *params: float, timeout: float = 3.0) -> bool:
+        """Send ``COMMAND_LONG`` and wait for its ``COMMAND_ACK``: True if accepted."""
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self.last_ack = None
+        self.link.mav.command_long_send(*self.target, command, 0, *p)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.service()
+            if self.last_ack is not None and self.last_ack[0] == command:
+                return self.last_ack[1] == self.mavutil.mavlink.MAV_RESULT_ACCEPTED
+            time.sleep(0.01)
+        return False
+
+    def advance(self, dt: float) -> None:
+        """Wait ``dt`` seconds of real time, serving the link meanwhile."""
+        end = time.monotonic() + as_positive("dt", dt)
+        while (left := end - time.monotonic()) > 0:
+            self.service()
+            time.sleep(min(left, 0.005))
+        self.service()
+
+    def close(self) -> None:
+        self.link.close()

@@ -1,0 +1,178 @@
+"""``conic_planner.mavlink`` against a peer speaking MAVLink over real UDP sockets:
+a simulated autopilot (pymavlink on the loopback) that sends its heartbeat and
+local position, integrates the accelerations it is sent, and acknowledges commands."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+from pymavlink import mavutil
+
+from conic_planner.mavlink import (
+    ACCEL_ONLY_MASK,
+    PX4_OFFBOARD,
+    W_NED,
+    MavlinkVehicle,
+    VehicleError,
+    ned_to_world,
+    world_to_ned,
+)
+from conic_planner.sim.vehicle import Setpoint
+
+M = mavutil.mavlink
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Autopilot(threading.Thread):
+    """A PX4-like peer: position ``ned0`` at start, a double integrator on the
+    accelerations of the setpoints it receives, a heartbeat at 2 Hz, the local
+    position at 50 Hz; it records what it receives."""
+
+    def __init__(self, port: int, ned0=(10.0, 20.0, -5.0), autopilot=M.MAV_AUTOPILOT_PX4):
+        super().__init__(daemon=True)
+        self.link = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="common"
+        )
+        self.p = np.array(ned0, float)
+        self.v = np.zeros(3)
+        self.a = np.zeros(3)
+        self.autopilot = autopilot
+        self.received: list = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        last_beat, last = 0.0, time.monotonic()
+        while not self.stop.is_set():
+            now = time.monotonic()
+            dt, last = now - last, now
+            self.v += dt * self.a
+            self.p += dt * self.v
+            if now - last_beat > 0.5:
+                self.link.mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, self.autopilot, 0, 0, 4)
+                last_beat = now
+            self.link.mav.local_position_ned_send(int(now * 1e3) & 0xFFFFFFFF, *self.p, *self.v)
+            while (msg := self.link.recv_match(blocking=False)) is not None:
+                self.received.append(msg)
+                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                    self.a = np.array([msg.afx, msg.afy, msg.afz])
+                elif msg.get_type() == "COMMAND_LONG":
+                    self.link.mav.command_ack_send(msg.command, M.MAV_RESULT_ACCEPTED)
+            time.sleep(0.02)
+        self.link.close()
+
+    def of(self, kind: str) -> list:
+        return [m for m in self.received if m.get_type() == kind]
+
+
+@pytest.fixture
+def autopilot():
+    port = free_port()
+    peer = Autopilot(port)
+    peer.start()
+    vehicle = MavlinkVehicle(f"udpin:127.0.0.1:{port}", start=(1.0, 2.0, 3.0), wait=10.0)
+    yield peer, vehicle
+    vehicle.close()
+    peer.stop.set()
+    peer.join(2.0)
+
+
+def test_the_frames_are_a_rotation_and_each_others_inverse():
+    # W is proper (det +1, orthonormal); world -Y is up (NED down is +y); the round
+    # trip is the identity on random points.
+    np.testing.assert_allclose(W_NED @ W_NED.T, np.eye(3))
+    assert np.linalg.det(W_NED) == pytest.approx(1.0)
+    np.testing.assert_array_equal(W_NED @ [0, 0, -1.0], [0, -1.0, 0])  # up is -Y
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        ned0, start, x = rng.normal(0, 100, (3, 3))
+        np.testing.assert_allclose(ned_to_world(world_to_ned(x, ned0, start), ned0, start), x)
+
+
+def test_it_connects_and_speaks_as_a_companion(autopilot):
+    peer, vehicle = autopilot
+    # The vehicle's position at connect is the scenario's host start.
+    np.testing.assert_allclose(vehicle.position, [1.0, 2.0, 3.0], atol=0.05)
+    assert vehicle.autopilot == M.MAV_AUTOPILOT_PX4
+    vehicle.advance(1.2)
+    beats = peer.of("HEARTBEAT")
+    assert beats and all(b.type == M.MAV_TYPE_ONBOARD_CONTROLLER for b in beats)
+    # A world acceleration along +X (east) arrives as NED (0, a, 0), acceleration only.
+    vehicle.command(Setpoint(np.array([1.5, 0.0, 0.0])))
+    vehicle.advance(0.3)
+    (target,) = peer.of("SET_POSITION_TARGET_LOCAL_NED")[-1:]
+    assert target.coordinate_frame == M.MAV_FRAME_LOCAL_NED
+    assert target.type_mask == ACCEL_ONLY_MASK
+    assert (target.afx, target.afy, target.afz) == pytest.approx((0.0, 1.5, 0.0))
+    # With velocity and position the mask uses them; the position in local NED.
+    vehicle.command(Setpoint(np.zeros(3), np.array([0, 0, 2.0]), np.array([1.0, 2.0, 13.0])))
+    vehicle.advance(0.2)
+    target = peer.of("SET_POSITION_TARGET_LOCAL_NED")[-1]
+    assert target.type_mask == M.POSITION_TARGET_TYPEMASK_YAW_IGNORE | (
+        M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+    )
+    assert (target.x, target.y, target.z) == pytest.approx((20.0, 20.0, -5.0), abs=0.01)
+    assert (target.vx, target.vy, target.vz) == pytest.approx((2.0, 0.0, 0.0))
+    # Offboard for PX4: DO_SET_MODE with the custom main mode, acknowledged.
+    assert vehicle.set_mode()
+    (mode,) = [c for c in peer.of("COMMAND_LONG") if c.command == M.MAV_CMD_DO_SET_MODE]
+    assert (mode.param1, mode.param2) == (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_OFFBOARD)
+    with pytest.raises(ValueError):
+        vehicle.command(Setpoint(np.array([np.inf, 0.0, 0.0])))
+
+
+def test_the_world_position_follows_the_vehicle(autopilot):
+    # Commanded east at 2 m/s² for 0.5 s, the peer's own integration: the vehicle
+    # reports its NED motion turned into the world frame (+X), to the position's
+    # 50 Hz sampling (the peer moves ≤ 2 cm between reports).
+    peer, vehicle = autopilot
+    vehicle.command(Setpoint(np.array([2.0, 0.0, 0.0])))
+    vehicle.advance(0.5)
+    vehicle.command(Setpoint(np.zeros(3)))
+    vehicle.advance(0.1)
+    moved = vehicle.position - [1.0, 2.0, 3.0]
+    np.testing.assert_allclose(moved, W_NED @ (peer.p - [10.0, 20.0, -5.0]), atol=0.05)
+    assert moved[0] > 0.1 and abs(moved[1]) < 0.02 and abs(moved[2]) < 0.02
+
+
+def test_no_heartbeat_is_an_error_within_the_wait():
+    t0 = time.monotonic()
+    with pytest.raises(VehicleError, match="no heartbeat"):
+        MavlinkVehicle(f"udpin:127.0.0.1:{free_port()}", wait=0.5)
+    assert time.monotonic() - t0 < 2.0
+
+
+def test_the_closed_loop_flies_the_autopilot(autopilot):
+    # Software in the loop: the simulator's frames drawn from the vehicle's reported
+    # position, the cone policy's MPC steps sent as setpoints, 10 steps of 0.1 s in
+    # real time. Every step sends one setpoint, and the log's host is the vehicle's.
+    from conic_planner.sim import Loop, SimConfig
+
+    peer, vehicle = autopilot
+    cfg = SimConfig(host=(1.0, 2.0, 3.0), steps=10)
+    loop = Loop(cfg, vehicles=[vehicle])
+    before = len(peer.of("SET_POSITION_TARGET_LOCAL_NED"))
+    # The row holds the position at the step's start; the vehicle then flies one
+    # step, at most max_accel · 1 s · ΔT (it starts at rest), plus 5 cm of the
+    # position's 50 Hz sampling.
+    reach = cfg.max_accel * 1.0 * cfg.dt + 0.05
+    for _ in range(10):
+        row = loop.step()
+        logged = [row["host_x"], row["host_y"], row["host_z"]]
+        np.testing.assert_allclose(logged, vehicle.position, atol=reach)
+    vehicle.advance(0.1)
+    assert len(peer.of("SET_POSITION_TARGET_LOCAL_NED")) - before == 10
+    assert len(vehicle.sent) == 10 and all(np.all(np.isfinite(s[4])) for s in vehicle.sent)
+    # The gimbal is pointed every step, at finite angles.
+    aims = peer.of("GIMBAL_MANAGER_SET_PITCHYAW")
+    assert len(aims) >= 10 and all(np.isfinite([g.pitch, g.yaw]).all() for g in aims)
