@@ -162,14 +162,12 @@ def test_the_closed_loop_flies_the_autopilot(autopilot):
     cfg = SimConfig(host=(1.0, 2.0, 3.0), steps=10)
     loop = Loop(cfg, vehicles=[vehicle])
     before = len(peer.of("SET_POSITION_TARGET_LOCAL_NED"))
-    # The row holds the position at the step's start; the vehicle then flies one
-    # step, at most max_accel · 1 s · ΔT (it starts at rest), plus 5 cm of the
-    # position's 50 Hz sampling.
-    reach = cfg.max_accel * 1.0 * cfg.dt + 0.05
+    # The vehicle's reports are read while it waits out each step (advance), so the
+    # row's host is exactly what the vehicle reported when the step began.
     for _ in range(10):
+        reported = vehicle.position.copy()
         row = loop.step()
-        logged = [row["host_x"], row["host_y"], row["host_z"]]
-        np.testing.assert_allclose(logged, vehicle.position, atol=reach)
+        assert [row["host_x"], row["host_y"], row["host_z"]] == reported.tolist()
     vehicle.advance(0.1)
     assert len(peer.of("SET_POSITION_TARGET_LOCAL_NED")) - before == 10
     assert len(vehicle.sent) == 10 and all(np.all(np.isfinite(s[4])) for s in vehicle.sent)
