@@ -40,7 +40,10 @@ def report(missed: list[str]) -> int:
 RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results"
 
 #: Console annotations that stay out of the docs (targets are the console's).
-TARGET = re.compile(r"\s*\((?:target|targets)[^)]*\)|\s*target [^,;]*(?:met|MISSED)[^;]*")
+TARGET = re.compile(
+    r"\s*\((?:target|targets)[^)]*\)|\s*target [^,;]*(?:met|MISSED)[^;]*|\s+MISSED:.*$"
+    r"|\s+≤[^\n]*(?:met|MISSED)$|\s+target$"
+)
 
 
 def machine() -> str:
@@ -102,6 +105,7 @@ def run_benchmark(main, script: str, title: str) -> int:
         lines = [TARGET.sub("", line).rstrip() for line in buffer.getvalue().splitlines()]
         lines = [line for line in lines if not line.startswith(("targets missed", "all targets"))]
         intro = (module.__doc__ or "").split("\n", 1)[1].strip()
+        intro = re.sub(r"\s*Targets?:.*?(?=\n\n|\Z)", "", intro, flags=re.S)
         args = " ".join(["python", f"benchmarks/{script}", *sys.argv[1:], "--write-docs"])
         page = [
             f"# {title}",

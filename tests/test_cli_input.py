@@ -4,6 +4,7 @@ before any long work starts."""
 
 from __future__ import annotations
 
+import json
 import time
 
 import cv2
@@ -33,7 +34,7 @@ def grid(tmp_path_factory):
 
 
 PLAN = ["plan", "{frame}", "--threat", "0,0,50"]
-SIM = ["simulate", "--steps", "3", "--quiet", "--policy", "hover"]
+SIM = ["simulate", "--steps", "3", "--quiet", "--json", "--policy", "hover"]
 
 
 def expand(args, frame):
@@ -57,7 +58,14 @@ def test_vectors_take_a_leading_minus(typed, flag, value, frame, capsys):
     out, err = capsys.readouterr()
     assert spaced in (0, 1), err
     assert main(expand([*typed, f"{flag}={value}"], frame)) == spaced
-    assert capsys.readouterr().out == out
+    again = capsys.readouterr().out
+    if typed[0] == "simulate":  # the same run: its metrics but the times
+        timed = ("ms_", "_ms")
+        out, again = (
+            {k: v for k, v in json.loads(o).items() if not any(s in k for s in timed)}
+            for o in (out, again)
+        )
+    assert again == out
 
 
 BAD = {
