@@ -251,6 +251,29 @@ class MavlinkVehicle:
             self.command(Setpoint(np.zeros(3), np.zeros(3)))
             self.advance(1.0 / rate)
 
+    def arm(self, timeout: float = 3.0) -> bool:
+        """Arm (``MAV_CMD_COMPONENT_ARM_DISARM``, param 1 = 1); True when the
+        ``COMMAND_ACK`` accepts it. Never called unless asked (``fly --arm``)."""
+        return self.command_long(
+            self.mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, timeout=timeout
+        )
+
+    def take_off(self, altitude: float, rate: float, timeout: float = 30.0) -> bool:
+        """Climb ``altitude`` [m] above the connect position by position setpoints
+        in ``MAV_FRAME_LOCAL_NED`` (the same message the loop streams, so it works
+        in PX4's offboard and ArduPilot's guided mode alike), at ``rate`` [Hz],
+        until within 0.3 m of it; True when reached within ``timeout`` [s]."""
+        altitude = as_positive("altitude", altitude, InputError, 1e3)
+        target_ned = self.ned0 + np.array([0.0, 0.0, -altitude])
+        target = ned_to_world(target_ned, self.ned0, self.start)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.command(Setpoint(np.zeros(3), np.zeros(3), target))
+            self.advance(1.0 / rate)
+            if abs(self.ned[2] - target_ned[2]) < 0.3:
+                return True
+        return False
+
     def set_mode(self, timeout: float = 3.0) -> bool:
         """Ask for offboard (PX4) or guided (ArduPilot), by the heartbeat's autopilot,
         with ``MAV_CMD_DO_SET_MODE``; True when the ``COMMAND_ACK`` accepts it."""

@@ -68,3 +68,42 @@ def test_fly_without_a_vehicle_exits_3_with_one_line(capsys):
     code = main(["fly", "--connect", f"udpin:127.0.0.1:{free_port()}", "--wait", "0.5"])
     err = capsys.readouterr().err
     assert code == 3 and err.startswith("error: no heartbeat") and err.count("\n") == 1
+
+
+def test_fly_arms_and_takes_off_only_with_arm(capsys):
+    # With --arm: DO_SET_MODE, then ARM_DISARM(1), then position setpoints that climb
+    # the peer 3 m (NED z falls by 3) before the loop's acceleration setpoints.
+    from conic_planner.cli import main
+
+    port = free_port()
+    peer = Autopilot(port)
+    peer.start()
+    try:
+        code = main(
+            [
+                "fly",
+                "--connect",
+                f"udpin:127.0.0.1:{port}",
+                "--duration",
+                "0.5",
+                "--rate",
+                "10",
+                "--quiet",
+                "--arm",
+                "--takeoff-altitude",
+                "3",
+            ]
+        )
+    finally:
+        peer.stop.set()
+        peer.join(2.0)
+    assert code == 0, capsys.readouterr().err
+    commands = [c.command for c in peer.of("COMMAND_LONG")]
+    assert commands == [M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_COMPONENT_ARM_DISARM]
+    climbs = [
+        m
+        for m in peer.of("SET_POSITION_TARGET_LOCAL_NED")
+        if not m.type_mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE
+    ]
+    assert climbs and all(m.z == pytest.approx(-5.0 - 3.0) for m in climbs)
+    assert peer.p[2] < -5.0 - 2.0  # it climbed (up is −z in NED)

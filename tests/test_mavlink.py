@@ -66,6 +66,10 @@ class Autopilot(threading.Thread):
                 self.received.append(msg)
                 if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
                     self.a = np.array([msg.afx, msg.afy, msg.afz])
+                    if not msg.type_mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
+                        # a position setpoint: a critically damped approach to it
+                        target = np.array([msg.x, msg.y, msg.z])
+                        self.a = 4.0 * (target - self.p) - 4.0 * self.v
                 elif msg.get_type() == "COMMAND_LONG":
                     self.link.mav.command_ack_send(msg.command, M.MAV_RESULT_ACCEPTED)
             time.sleep(0.02)

@@ -25,7 +25,8 @@ def add_parser(sub) -> None:
         help="fly the tracking loop on a PX4 or ArduPilot vehicle over MAVLink",
         description="Connect to a vehicle over MAVLink, stream setpoints, request offboard "
         "(PX4) or guided (ArduPilot), and fly the cone policy; the frames are drawn by the "
-        "renderer from the vehicle's reported pose (software in the loop). Never arms.",
+        "renderer from the vehicle's reported pose (software in the loop). It arms and takes "
+        "off only with --arm.",
     )
     parser.add_argument(
         "--connect",
@@ -57,6 +58,18 @@ def add_parser(sub) -> None:
     parser.add_argument(
         "--wait", type=float, default=10.0, help="seconds to wait for the vehicle's heartbeat"
     )
+    parser.add_argument(
+        "--arm",
+        action="store_true",
+        help="arm the vehicle and take off to --takeoff-altitude before flying (otherwise "
+        "arm and take off from the ground station first: fly never does it unasked)",
+    )
+    parser.add_argument(
+        "--takeoff-altitude",
+        type=float,
+        default=10.0,
+        help="with --arm: the climb above the connect position, by position setpoints [m]",
+    )
     parser.add_argument("--log", metavar="FILE.csv", help="write one row per step")
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
@@ -79,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if not 0.5 <= args.rate <= 100.0:
         return error(f"--rate must lie in [0.5, 100] Hz, got {args.rate:g}")
+    if not 0.0 < args.takeoff_altitude <= 1000.0:
+        return error(f"--takeoff-altitude must lie in (0, 1000] m, got {args.takeoff_altitude:g}")
     if not 0.0 < args.duration <= 3600.0:
         return error(f"--duration must lie in (0, 3600] s, got {args.duration:g}")
     problem = check_output(args.log, "the log")
@@ -111,6 +126,13 @@ def run(args: argparse.Namespace) -> int:
         if not vehicle.set_mode():
             print("error: the vehicle refused offboard/guided mode", file=sys.stderr)
             return EXIT_NO_VEHICLE
+        if args.arm:
+            if not vehicle.arm():
+                print("error: the vehicle refused to arm", file=sys.stderr)
+                return EXIT_NO_VEHICLE
+            if not vehicle.take_off(args.takeoff_altitude, args.rate):
+                print("error: the take-off did not reach its altitude in 30 s", file=sys.stderr)
+                return EXIT_NO_VEHICLE
         loop = Loop(cfg, vehicles=[vehicle])
         first = len(vehicle.sent)
         with Progress(cfg.steps, f"fly {cfg.policy}", quiet=args.quiet) as progress:
