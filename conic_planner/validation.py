@@ -25,6 +25,8 @@ MAX_COORDINATE = 1e7
 MAX_SPEED = 1e4
 #: Accepted prediction step ΔT and loop or MPC step [s].
 MIN_DT, MAX_DT = 1e-6, 1e4
+#: Most steps of one horizon plan (:meth:`~conic_planner.Planner.plan_horizon`).
+MAX_HORIZON_STEPS = 200
 #: Largest accepted host speed and acceleration limits [m/s, m/s²] (per axis).
 MAX_HOST_SPEED, MAX_ACCEL = 1e5, 1e5
 #: Accepted background range λ [m].

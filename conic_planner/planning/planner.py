@@ -55,8 +55,11 @@ from conic_planner.socp.solvers import SolveOutcome, SolverSet
 from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_DT,
+    MAX_HORIZON_STEPS,
+    MAX_HOST_SPEED,
     MAX_RANGE,
     MAX_SPEED,
+    MIN_DT,
     MIN_RANGE,
     as_choice,
     as_in_range,
@@ -134,8 +137,7 @@ class Planner:
         self._base_options = ExtendedOptions(self.robustness, self.flight_cost, None)
         self.background_range = None if background_range is None else _check_range(background_range)
         self.weights = Weights.coerce(weights)
-        if refs is None:
-            refs = References()
+        refs = References() if refs is None else refs
         if not isinstance(refs, References):
             raise WeightsError(
                 f"refs must be a conic_planner.References, got {type(refs).__name__}"
@@ -409,11 +411,11 @@ class Planner:
             lam = max((r for r in ranges if r is not None), default=lam)
         host = _host(cam, host)
         threat, velocity, _, _ = self._check_threat(cam, lam, threat, threat_velocity, 0.0)
-        dt = as_in_range("dt", dt, 1e-6, MAX_DT, GeometryError, " s")
+        dt = as_in_range("dt", dt, MIN_DT, MAX_DT, GeometryError, " s")
         steps = as_int("steps", steps, 1)
-        if steps > 200:
-            raise InputError(f"steps must be at most 200, got {steps}")
-        max_speed = as_positive("max_speed", max_speed, InputError, 1e5)
+        if steps > MAX_HORIZON_STEPS:
+            raise InputError(f"steps must be at most {MAX_HORIZON_STEPS}, got {steps}")
+        max_speed = as_positive("max_speed", max_speed, InputError, MAX_HOST_SPEED)
         w_e = (
             DEFAULT_ENTRY_WEIGHT
             if entry_weight is None
