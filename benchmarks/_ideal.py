@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from conic_planner import TrackingMPC
-from conic_planner.planning.reference import transit_reference
+from conic_planner.planning.reference import held_reference, transit_reference
 from conic_planner.sim import Loop, SimConfig
 
 #: How far inside its bright region the ideal point lies [texels].
@@ -55,8 +55,7 @@ def ideal_good(cfg: SimConfig) -> float:
         w = -reach / float(np.linalg.norm(x_b - p))
         path = transit_reference(x_b, w, p, v, times, host.p, 0.8 * cfg.max_speed)
         if path is None:
-            apex = p + times[:, None] * v
-            path = (apex + w * (x_b - apex), np.tile((1 - w) * v, (len(times), 1)))
+            path = held_reference(x_b, w, p, v, times)
         plan = rng_mpc.solve(host.p, host.v, *path)
         a = plan.first_accel if plan.found else -host.v / cfg.dt
         loop.step({0: a})

@@ -135,6 +135,7 @@ class MavlinkVehicle:
         self.ned_velocity = np.zeros(3)
         self.attitude = None  # (roll, pitch, yaw) [rad]
         self.gimbal = None  # the gimbal device's quaternion (w, x, y, z)
+        self.last_ack = None  # (command, result) of the last COMMAND_ACK
         self.sent: list = []  # (time, type mask, ned position, ned velocity, ned acceleration)
         self.t0 = time.monotonic()
         deadline = self.t0 + wait

@@ -16,6 +16,7 @@ __all__ = [
     "HelpFormatter",
     "Parser",
     "Progress",
+    "add_detection_options",
     "check_output",
     "check_overlay",
     "detect_in",
@@ -235,7 +236,8 @@ def read_depth(path_text: str):
 
 
 def check_overlay(path_text: str | None) -> int | None:
-    """None if the overlay can be written there, else the exit code (2)."""
+    """None if the overlay can be written there (an image extension, and
+    :func:`check_output`), else the exit code (2)."""
     if path_text is None:
         return None
     from pathlib import Path
@@ -246,9 +248,28 @@ def check_overlay(path_text: str | None) -> int | None:
             f"cannot write the overlay to {path}: unknown image extension "
             f"{path.suffix or '(none)'}; use one of {', '.join(OVERLAY_FORMATS)}"
         )
-    if not path.parent.is_dir():
-        return error(f"cannot write the overlay to {path}: no such directory {path.parent}")
-    return None
+    problem = check_output(path_text, "the overlay")
+    return None if problem is None else error(problem)
+
+
+def add_detection_options(parser) -> None:
+    """``--threshold``, ``--method`` and ``--metric``: the options :func:`detect_in`
+    reads (``detect`` and ``plan``)."""
+    parser.add_argument(
+        "--threshold", type=float, default=128.0, help="score a pixel needs to be bright (0-255)"
+    )
+    parser.add_argument(
+        "--method",
+        choices=("moments", "canny"),
+        default="moments",
+        help="sub-pixel moments of the largest inscribed ellipse, or the paper's Canny + fit",
+    )
+    parser.add_argument(
+        "--metric",
+        choices=("intensity", "clutter"),
+        default="intensity",
+        help="grayscale intensity (the paper's) or clutter-penalised intensity",
+    )
 
 
 def write_overlay(path_text: str, image, ellipses) -> int | None:

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from conic_planner.cli.common import check_overlay, detect_in, read_image, write_overlay
+from conic_planner.cli.common import (
+    add_detection_options,
+    check_overlay,
+    detect_in,
+    read_image,
+    write_overlay,
+)
 
 # The library (NumPy, Clarabel, OpenCV, cvxpy) is imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
@@ -15,25 +21,11 @@ def add_parser(sub) -> None:
     """Add the subcommand to ``sub`` (argparse's subparsers)."""
     parser = sub.add_parser("detect", help="detect bright elliptic regions in a PNG or JPEG image")
     parser.add_argument("image", help="path of the image (PNG or JPEG; 8-bit gray or colour)")
-    parser.add_argument(
-        "--threshold", type=float, default=128.0, help="score a pixel needs to be bright (0-255)"
-    )
     parser.add_argument("--json", action="store_true", help="print the ellipses as JSON")
     parser.add_argument(
         "--overlay", metavar="OUT.png", help="write the image with the ellipses drawn and numbered"
     )
-    parser.add_argument(
-        "--method",
-        choices=("moments", "canny"),
-        default="moments",
-        help="sub-pixel moments of the largest inscribed ellipse, or the paper's Canny + fit",
-    )
-    parser.add_argument(
-        "--metric",
-        choices=("intensity", "clutter"),
-        default="intensity",
-        help="grayscale intensity (the paper's) or clutter-penalised intensity",
-    )
+    add_detection_options(parser)
     parser.set_defaults(func=run)
 
 

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from conic_planner.cli.common import (
+    add_detection_options,
     detect_in,
     error,
     numbers,
@@ -76,18 +77,7 @@ def add_model_options(parser) -> None:
         default=DEFAULT_MIN_STANDOFF,
         help="σ, the least distance kept from the predicted threat [m]",
     )
-    parser.add_argument(
-        "--threshold", type=float, default=128.0, help="score a pixel needs to be bright (0-255)"
-    )
-    parser.add_argument(
-        "--method", choices=("moments", "canny"), default="moments", help="region detector"
-    )
-    parser.add_argument(
-        "--metric",
-        choices=("intensity", "clutter"),
-        default="intensity",
-        help="grayscale intensity (the paper's) or clutter-penalised intensity",
-    )
+    add_detection_options(parser)
     parser.add_argument(
         "--robustness",
         choices=("axial", "cross_section"),

@@ -23,7 +23,6 @@ from conic_planner.tracking.control import TrackingMPC
 from conic_planner.validation import as_bool, as_choice, as_in_range
 
 __all__ = [
-    "AIMS",
     "ANCHORS",
     "MISSING_REPLANS",
     "SWITCH_COST",
@@ -47,9 +46,6 @@ TRANSITS = ("line_of_sight", "straight")
 #: changes by half from frame to frame with its detected size and the filter's
 #: covariance, and a host that follows each cheapest region never arrives.
 SWITCH_COST = 0.5
-#: What a cone policy holds the threat in front of: the plan's background point
-#: X_ell(u*), or the centre of the plan's region (:class:`ConePolicy`).
-AIMS = ("plan", "centre")
 #: Re-plans in a row a cone policy keeps its plan while the region it flies to is
 #: not detected (a small region drops out of single frames on the noise).
 MISSING_REPLANS = 2
@@ -291,9 +287,7 @@ class ConePolicy(_Tracker):
     the time to get there. With ``inset`` (default) nominal cones are planned on
     the regions inset by the threat's apparent radius (:meth:`regions`).
     ``covariance_horizon`` [s] is how far ahead the filter's covariance is taken
-    for the robust cones (default the planner's ΔT, ``prediction``); ``aim =
-    "centre"`` holds the threat in front of the region's centre instead of the
-    plan's background point.
+    for the robust cones (default the planner's ΔT, ``prediction``).
     """
 
     name = "cone"
@@ -318,7 +312,6 @@ class ConePolicy(_Tracker):
         covariance_horizon: float | None = None,
         transit_weight: float = 0.0,
         switch_cost: float = SWITCH_COST,
-        aim: str = "plan",
         inset: bool = True,
     ):
         super().__init__(max_speed, max_accel, dt)
@@ -331,7 +324,6 @@ class ConePolicy(_Tracker):
         )
         self.transit_weight = as_in_range("transit_weight", transit_weight, 0.0, 1e3)
         self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1e3)
-        self.aim = as_choice("aim", aim, AIMS)
         self.missing = 0  # re-plans in a row whose frame lacked the region flown to
         self.inset = as_bool("inset", inset)
         self.confidence = confidence
@@ -427,25 +419,6 @@ class ConePolicy(_Tracker):
         obs.notes.plan_status = result.status
         return result
 
-    def centre_reference(self, plan, obs: Observation, times):
-        """The reference that holds the threat in front of the centre of the plan's
-        region (its ellipse's centre on the background plane) at the plan's v*,
-        re-anchored on the latest estimate, along the line of sight on the way."""
-        from conic_planner.planning.reference import held_reference, transit_reference
-
-        p, v = obs.threat_position, obs.threat_velocity
-        x_c = np.asarray(plan.cone.center, float)
-        _, v_star = plan.cone.coordinates(plan.position)
-        t = np.asarray(times, float)
-        if self.transit == "line_of_sight":
-            speed = TRANSIT_SPEED * self.max_speed
-            path = transit_reference(
-                x_c, float(v_star), p, v, t, obs.host_position, speed, self.min_standoff
-            )
-            if path is not None:
-                return path
-        return held_reference(x_c, float(v_star), p, v, t)
-
     def choose(self, result, obs: Observation):
         """The plan to fly among ``result``'s optimal cones: the one minimising
         ``J + w·t_go`` (``transit_weight`` w; t_go [s] the time to the planned
@@ -515,8 +488,6 @@ class ConePolicy(_Tracker):
             obs.notes.offset = float(np.linalg.norm(now - obs.host_position))
         if self.anchor == "estimate":
             p, v = obs.threat_position, obs.threat_velocity
-            if isinstance(plan, ConePlan) and self.aim == "centre":
-                return self.track(obs, lambda times: self.centre_reference(plan, obs, times))
             if isinstance(plan, ConePlan):
                 if self.transit == "line_of_sight":
                     along = {
