@@ -345,3 +345,43 @@ def test_nearest_point_of_a_ball_and_a_half_space_against_cvxpy(rng):
         assert np.linalg.norm(got - centre) <= radius * (1 + 1e-12)
         assert n @ got <= offset + 1e-12
         assert np.linalg.norm(got - X) == pytest.approx(problem.value, rel=1e-6, abs=1e-7)
+
+
+def test_check_horizon_limits_takes_the_package_limits():
+    from conic_planner.planning.horizon import check_horizon_limits
+    from conic_planner.validation import MAX_HORIZON_STEPS, MAX_HOST_SPEED
+
+    assert check_horizon_limits(0.5, 3, 4.0, None) == (0.5, 3, 4.0, DEFAULT_ENTRY_WEIGHT)
+    assert check_horizon_limits(0.5, MAX_HORIZON_STEPS, MAX_HOST_SPEED, 7.0)[1:] == (
+        MAX_HORIZON_STEPS,
+        MAX_HOST_SPEED,
+        7.0,
+    )
+    with pytest.raises(InputError, match="steps must be at most"):
+        check_horizon_limits(0.5, MAX_HORIZON_STEPS + 1, 4.0, None)
+    with pytest.raises(InputError, match="max_speed"):
+        check_horizon_limits(0.5, 3, MAX_HOST_SPEED * 2, None)
+    with pytest.raises(InputError, match="entry_weight"):
+        check_horizon_limits(0.5, 3, 4.0, -1.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_horizon_regions_put_step_k_apex_at_the_prediction(seed):
+    """Each region's k-th cone has its apex at Xt + k ΔT vt and is the cone
+    Planner.cones builds for that prediction (an independent route to the same cone)."""
+    from conic_planner.planning.horizon import horizon_regions
+
+    rng = np.random.default_rng(seed)
+    s = random_scenario(rng, n_ellipses=3)
+    planner = Planner(s.camera, s.background_range)
+    dt, steps = 0.4, 5
+    velocity = np.asarray(s.threat_velocity, float)
+    regions = horizon_regions(
+        s.camera, s.ellipses, s.background_range, None, np.asarray(s.threat), velocity, dt, steps
+    )
+    assert len(regions) == len(s.ellipses)
+    for k in range(1, steps + 1):
+        expected = planner.cones(s.ellipses, s.threat, velocity, k * dt)
+        for region, cone in zip(regions, expected, strict=True):
+            np.testing.assert_allclose(region[k - 1].apex, s.threat + k * dt * velocity, atol=1e-12)
+            np.testing.assert_allclose(region[k - 1].soc_matrix, cone.soc_matrix, rtol=1e-12)

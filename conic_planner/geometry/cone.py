@@ -90,6 +90,46 @@ def check_ellipses(ellipses: object) -> list[Ellipse]:
     return items
 
 
+def _world_ellipses(ellipses, origin, J) -> list[tuple]:
+    """Per image ellipse, its world ellipse on the background plane ``origin + J x``:
+    ``(e, p0, M⁺'s two rows, √(ab) [m], p0 and M read-only)``, eq. (5)–(6)."""
+    (j00, j01), (j10, j11), (j20, j21) = J.tolist()
+    o0, o1, o2 = origin.tolist()
+    # J⁺ = (JᵀJ)⁻¹ Jᵀ (2x3), written out.
+    g00 = j00 * j00 + j10 * j10 + j20 * j20
+    g01 = j00 * j01 + j10 * j11 + j20 * j21
+    g11 = j01 * j01 + j11 * j11 + j21 * j21
+    det = g00 * g11 - g01 * g01
+    i00, i01, i11 = g11 / det, -g01 / det, g00 / det
+    p00, p01, p02 = i00 * j00 + i01 * j01, i00 * j10 + i01 * j11, i00 * j20 + i01 * j21
+    p10, p11, p12 = i01 * j00 + i11 * j01, i01 * j10 + i11 * j11, i01 * j20 + i11 * j21
+    # √(ab) of the world ellipse: det(MᵀM)^{1/4} = √(ab)_pixels · det(JᵀJ)^{1/4}.
+    world_scale = det**0.25
+    worlds = []
+    for e in ellipses:
+        g = math.radians(e.gamma_deg)
+        c, s = math.cos(g), math.sin(g)
+        cc, ss, cs = c * c, s * s, c * s
+        # A = R(γ)ᵀ diag(a, b) R(γ) and A⁻¹ (the same with 1/a, 1/b), eq. (5).
+        A00, A01, A11 = e.a * cc + e.b * ss, (e.b - e.a) * cs, e.a * ss + e.b * cc
+        ia, ib = 1.0 / e.a, 1.0 / e.b
+        B00, B01, B11 = ia * cc + ib * ss, (ib - ia) * cs, ia * ss + ib * cc
+        # p0 = origin + J x_c and M = J A (3x2).
+        x, y = e.xc, e.yc
+        p0 = (o0 + j00 * x + j01 * y, o1 + j10 * x + j11 * y, o2 + j20 * x + j21 * y)
+        M = (
+            (j00 * A00 + j01 * A01, j00 * A01 + j01 * A11),
+            (j10 * A00 + j11 * A01, j10 * A01 + j11 * A11),
+            (j20 * A00 + j21 * A01, j20 * A01 + j21 * A11),
+        )
+        # M⁺ = A⁻¹ J⁺: exact for any ellipse aspect ratio.
+        m0 = (B00 * p00 + B01 * p10, B00 * p01 + B01 * p11, B00 * p02 + B01 * p12)
+        m1 = (B01 * p00 + B11 * p10, B01 * p01 + B11 * p11, B01 * p02 + B11 * p12)
+        radius = math.sqrt(e.a * e.b) * world_scale
+        worlds.append((e, p0, m0, m1, radius, _readonly(p0), _readonly(M)))
+    return worlds
+
+
 @dataclass(slots=True, eq=False)
 class ConeBatch:
     """The cones of k ellipses that share one camera, λ and apex.
@@ -167,81 +207,44 @@ class ConeBatch:
             apex_arr = as_vector("apex", apex, 3, GeometryError, MAX_COORDINATE)
             checked.append((apex_arr, check_between(camera, apex_arr, lam, name)))
         origin, J = camera.plane_map(lam)
-        (j00, j01), (j10, j11), (j20, j21) = J.tolist()
-        o0, o1, o2 = origin.tolist()
         n = camera.R[2].tolist()
-        # J⁺ = (JᵀJ)⁻¹ Jᵀ (2x3), written out.
-        g00 = j00 * j00 + j10 * j10 + j20 * j20
-        g01 = j00 * j01 + j10 * j11 + j20 * j21
-        g11 = j01 * j01 + j11 * j11 + j21 * j21
-        det = g00 * g11 - g01 * g01
-        i00, i01, i11 = g11 / det, -g01 / det, g00 / det
-        p00, p01, p02 = i00 * j00 + i01 * j01, i00 * j10 + i01 * j11, i00 * j20 + i01 * j21
-        p10, p11, p12 = i01 * j00 + i11 * j01, i01 * j10 + i11 * j11, i01 * j20 + i11 * j21
-        # √(ab) of the world ellipse: det(MᵀM)^{1/4} = √(ab)_pixels · det(JᵀJ)^{1/4}.
-        world_scale = det**0.25
+        worlds = _world_ellipses(ellipses, origin, J)
         normal = _readonly(n)
-        worlds = []  # per ellipse: p0, M⁺'s rows, √(ab), and the read-only arrays
-        for e in ellipses:
-            g = math.radians(e.gamma_deg)
-            c, s = math.cos(g), math.sin(g)
-            cc, ss, cs = c * c, s * s, c * s
-            # A = R(γ)ᵀ diag(a, b) R(γ) and A⁻¹ (the same with 1/a, 1/b), eq. (5).
-            A00, A01, A11 = e.a * cc + e.b * ss, (e.b - e.a) * cs, e.a * ss + e.b * cc
-            ia, ib = 1.0 / e.a, 1.0 / e.b
-            B00, B01, B11 = ia * cc + ib * ss, (ib - ia) * cs, ia * ss + ib * cc
-            # p0 = origin + J x_c and M = J A (3x2).
-            x, y = e.xc, e.yc
-            p0 = (o0 + j00 * x + j01 * y, o1 + j10 * x + j11 * y, o2 + j20 * x + j21 * y)
-            M = (
-                (j00 * A00 + j01 * A01, j00 * A01 + j01 * A11),
-                (j10 * A00 + j11 * A01, j10 * A01 + j11 * A11),
-                (j20 * A00 + j21 * A01, j20 * A01 + j21 * A11),
+        return [
+            cls._of_apex(worlds, apex_arr.tolist(), lam - depth, lam, n, normal)
+            for apex_arr, depth in checked
+        ]
+
+    @classmethod
+    def _of_apex(cls, worlds, apex, D, lam, n, normal) -> ConeBatch:
+        """The batch of one apex over the world ellipses of :func:`_world_ellipses`;
+        ``D = nᵀd`` is the apex's distance to the background plane, the same for every cone."""
+        a0, a1, a2 = apex
+        apex_ro = _readonly(apex)
+        cones, soc_rows, axes, radii, intensities = [], [], [], [], []
+        for e, p0, m0, m1, radius, p0_ro, M_ro in worlds:
+            d = (p0[0] - a0, p0[1] - a1, p0[2] - a2)
+            # H = D M⁺ − (M⁺ d) nᵀ.
+            w0 = m0[0] * d[0] + m0[1] * d[1] + m0[2] * d[2]
+            w1 = m1[0] * d[0] + m1[1] * d[1] + m1[2] * d[2]
+            H = (
+                D * m0[0] - w0 * n[0],
+                D * m0[1] - w0 * n[1],
+                D * m0[2] - w0 * n[2],
+                D * m1[0] - w1 * n[0],
+                D * m1[1] - w1 * n[1],
+                D * m1[2] - w1 * n[2],
             )
-            # M⁺ = A⁻¹ J⁺: exact for any ellipse aspect ratio.
-            m0 = (B00 * p00 + B01 * p10, B00 * p01 + B01 * p11, B00 * p02 + B01 * p12)
-            m1 = (B01 * p00 + B11 * p10, B01 * p01 + B11 * p11, B01 * p02 + B11 * p12)
-            radius = math.sqrt(e.a * e.b) * world_scale
-            worlds.append((e, p0, m0, m1, radius, _readonly(p0), _readonly(M)))
-        batches = []
-        for apex_arr, depth in checked:
-            a0, a1, a2 = apex = apex_arr.tolist()
-            D = lam - depth  # nᵀd, the same for every cone
-            apex_ro = _readonly(apex)
-            cones, soc_rows, axes, radii, intensities = [], [], [], [], []
-            for e, p0, m0, m1, radius, p0_ro, M_ro in worlds:
-                d = (p0[0] - a0, p0[1] - a1, p0[2] - a2)
-                # H = D M⁺ − (M⁺ d) nᵀ.
-                w0 = m0[0] * d[0] + m0[1] * d[1] + m0[2] * d[2]
-                w1 = m1[0] * d[0] + m1[1] * d[1] + m1[2] * d[2]
-                H = (
-                    D * m0[0] - w0 * n[0],
-                    D * m0[1] - w0 * n[1],
-                    D * m0[2] - w0 * n[2],
-                    D * m1[0] - w1 * n[0],
-                    D * m1[1] - w1 * n[1],
-                    D * m1[2] - w1 * n[2],
-                )
-                soc_rows.append(H)
-                axes.append(d)
-                radii.append(radius)
-                intensities.append(e.intensity)
-                cone = EllipticCone(
-                    apex_ro,
-                    p0_ro,
-                    M_ro,
-                    normal,
-                    lam,
-                    e.intensity,
-                    _readonly(H).reshape(2, 3),
-                    radius,
-                )
-                cone.__dict__["plane_distance"] = D  # known here; the cached property's slot
-                cones.append(cone)
-            batches.append(
-                cls(cones, tuple(apex), tuple(n), lam, D, soc_rows, axes, radii, intensities)
+            soc_rows.append(H)
+            axes.append(d)
+            radii.append(radius)
+            intensities.append(e.intensity)
+            cone = EllipticCone(
+                apex_ro, p0_ro, M_ro, normal, lam, e.intensity, _readonly(H).reshape(2, 3), radius
             )
-        return batches
+            cone.__dict__["plane_distance"] = D  # known here; the cached property's slot
+            cones.append(cone)
+        return cls(cones, tuple(apex), tuple(n), lam, D, soc_rows, axes, radii, intensities)
 
     def __len__(self) -> int:
         return len(self.cones)

@@ -118,17 +118,18 @@ def solve_extended(
         raise InputError(
             f"solvers must be a conic_planner.socp.solvers.RowSolvers, got {type(solvers).__name__}"
         )
+    outcome = solve_program(program, solvers)
     unc = options.uncertainty
-    infeasible = ""
-    if unc is not None:
+    if unc is not None and outcome.status == "infeasible":
         R = robust_bound(geometry, unc, cone.normal)[0]
-        infeasible = (
+        message = (
             f"no position in this cone keeps every apex of the threat's confidence "
             f"ellipsoid (κ = {unc.kappa:.3g}) in front of the region: seen on the "
             f"background plane the uncertainty is R = {R:.3g} of the region's size"
             + (" (≥ 1: the robust set is empty)" if R >= 1.0 else "")
         )
-    return solve_program(program, solvers, infeasible)
+        outcome = replace(outcome, message=message)
+    return outcome
 
 
 def plan_extended_cone(

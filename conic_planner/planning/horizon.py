@@ -37,9 +37,10 @@ import time
 
 import numpy as np
 
-from conic_planner.exceptions import GeometryError
-from conic_planner.geometry.cone import ConeGeometry
+from conic_planner.exceptions import GeometryError, InputError
+from conic_planner.geometry.cone import ConeBatch, ConeGeometry
 from conic_planner.geometry.kernels import cross_speed
+from conic_planner.geometry.regions import region_batches
 from conic_planner.model.costs import (
     cost_term_values,
     present_terms,
@@ -53,13 +54,24 @@ from conic_planner.planning.results import HorizonPlan, HorizonResult, select_be
 from conic_planner.socp.program import Program, cone_program, length_scale
 from conic_planner.socp.rows import horizon_layout, horizon_rows
 from conic_planner.socp.solvers import clarabel_settings, reciprocal_scales, solve_once
+from conic_planner.validation import (
+    MAX_DT,
+    MAX_HORIZON_STEPS,
+    MAX_HOST_SPEED,
+    MIN_DT,
+    as_in_range,
+    as_int,
+    as_positive,
+)
 
 __all__ = [
     "DEFAULT_ENTRY_WEIGHT",
     "SPEED_REPAIR",
+    "check_horizon_limits",
     "check_horizon_model",
     "horizon_problem",
     "horizon_program",
+    "horizon_regions",
     "nearest_in_ball_and_halfspace",
     "solve_horizon",
     "within_limits",
@@ -263,6 +275,40 @@ def numpy_horizon_cost(
         )
         total += total_of(present, terms)
     return total / N + entry_weight / refs.d_ref * float(np.sum(slacks))
+
+
+def check_horizon_limits(dt, steps, max_speed, entry_weight):
+    """``(ΔT [s], N, v_max [m/s], w_e)`` of a horizon plan, checked against the
+    package's limits (:data:`~conic_planner.validation.MIN_DT`,
+    :data:`~conic_planner.validation.MAX_HORIZON_STEPS`,
+    :data:`~conic_planner.validation.MAX_HOST_SPEED`); ``entry_weight=None`` is
+    :data:`DEFAULT_ENTRY_WEIGHT`."""
+    dt = as_in_range("dt", dt, MIN_DT, MAX_DT, GeometryError, " s")
+    steps = as_int("steps", steps, 1)
+    if steps > MAX_HORIZON_STEPS:
+        raise InputError(f"steps must be at most {MAX_HORIZON_STEPS}, got {steps}")
+    max_speed = as_positive("max_speed", max_speed, InputError, MAX_HOST_SPEED)
+    w_e = (
+        DEFAULT_ENTRY_WEIGHT
+        if entry_weight is None
+        else as_positive("entry_weight", entry_weight, InputError, 1e9)
+    )
+    return dt, steps, max_speed, w_e
+
+
+def horizon_regions(camera, ellipses, lam, ranges, threat, velocity, dt: float, steps: int):
+    """Per region, its cones at the predicted apexes ``X̂t + k ΔT vt``, k = 1..N, on
+    the plane λ (``ranges`` None) or on each region's λ_i; a region without a cone
+    is its ``(status, message)``."""
+    apexes = [threat + k * dt * velocity for k in range(1, steps + 1)]
+    names = [f"predicted threat at step {k}" for k in range(1, steps + 1)]
+    if ranges is None:
+        batches = ConeBatch.build_many(camera, ellipses, lam, apexes, names)
+        return [tuple(b.cones[i] for b in batches) for i in range(len(ellipses))]
+    return [
+        r if isinstance(r, tuple) else tuple(b.cones[0] for b in r)
+        for r in region_batches(camera, ellipses, ranges, apexes, names)
+    ]
 
 
 def solve_horizon(

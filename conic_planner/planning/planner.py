@@ -47,7 +47,7 @@ from conic_planner.model.options import ROBUSTNESS, ExtendedOptions, extended_te
 from conic_planner.model.uncertainty import ApexUncertainty, robust_margin
 from conic_planner.planning.batch import plan_batch
 from conic_planner.planning.extended import plan_extended_cone
-from conic_planner.planning.horizon import DEFAULT_ENTRY_WEIGHT, solve_horizon
+from conic_planner.planning.horizon import check_horizon_limits, horizon_regions, solve_horizon
 from conic_planner.planning.plans import make_plan
 from conic_planner.planning.results import ConePlan, PlanResult, select_best
 from conic_planner.socp.program import cone_program
@@ -55,16 +55,12 @@ from conic_planner.socp.solvers import SolveOutcome, SolverSet
 from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_DT,
-    MAX_HORIZON_STEPS,
-    MAX_HOST_SPEED,
     MAX_RANGE,
     MAX_SPEED,
-    MIN_DT,
     MIN_RANGE,
     as_choice,
     as_in_range,
     as_int,
-    as_positive,
     as_scalar,
     as_vector,
 )
@@ -331,14 +327,9 @@ class Planner:
         else:
             if background_range is not None:
                 raise InputError("pass background_range or background_ranges, not both")
-            cam = self._frame(camera, 1.0)[0]
-            ellipses = check_ellipses(ellipses)
-            ranges = region_ranges(ellipses, background_ranges)
-            valid = [r for r in ranges if r is not None]
-            lam = max(valid) if valid else self._frame(cam, None)[1]
-            host = _host(cam, host)
-            threat, velocity, _, apex = self._check_threat(cam, lam, threat, threat_velocity, dt)
-            plans = self._plan_regions(cam, ellipses, ranges, host, threat, velocity, apex, options)
+            plans, apex = self._plan_regions(
+                camera, ellipses, background_ranges, host, threat, threat_velocity, dt, options
+            )
         best_index, status, message = select_best(plans)
         return PlanResult(
             cones=plans,
@@ -404,34 +395,15 @@ class Planner:
         if background_ranges is not None and background_range is not None:
             raise InputError("pass background_range or background_ranges, not both")
         cam, lam = self._frame(camera, background_range)
+        ellipses = check_ellipses(ellipses)
         ranges = None
         if background_ranges is not None:
-            ellipses = check_ellipses(ellipses)
             ranges = region_ranges(ellipses, background_ranges)
             lam = max((r for r in ranges if r is not None), default=lam)
         host = _host(cam, host)
         threat, velocity, _, _ = self._check_threat(cam, lam, threat, threat_velocity, 0.0)
-        dt = as_in_range("dt", dt, MIN_DT, MAX_DT, GeometryError, " s")
-        steps = as_int("steps", steps, 1)
-        if steps > MAX_HORIZON_STEPS:
-            raise InputError(f"steps must be at most {MAX_HORIZON_STEPS}, got {steps}")
-        max_speed = as_positive("max_speed", max_speed, InputError, MAX_HOST_SPEED)
-        w_e = (
-            DEFAULT_ENTRY_WEIGHT
-            if entry_weight is None
-            else as_positive("entry_weight", entry_weight, InputError, 1e9)
-        )
-        ellipses = check_ellipses(ellipses)
-        apexes = [threat + k * dt * velocity for k in range(1, steps + 1)]
-        names = [f"predicted threat at step {k}" for k in range(1, steps + 1)]
-        if ranges is None:
-            batches = ConeBatch.build_many(cam, ellipses, lam, apexes, names)
-            regions = [tuple(b.cones[i] for b in batches) for i in range(len(ellipses))]
-        else:
-            regions = [
-                r if isinstance(r, tuple) else tuple(b.cones[0] for b in r)
-                for r in region_batches(cam, ellipses, ranges, apexes, names)
-            ]
+        dt, steps, max_speed, w_e = check_horizon_limits(dt, steps, max_speed, entry_weight)
+        regions = horizon_regions(cam, ellipses, lam, ranges, threat, velocity, dt, steps)
         return solve_horizon(
             self, regions, host, threat, velocity, dt, steps, max_speed, w_e, t_start, options
         )
@@ -526,8 +498,18 @@ class Planner:
             ApexUncertainty.check_confidence(confidence)
         return self._base_options
 
-    def _plan_regions(self, cam, ellipses, ranges, host, threat, velocity, apex, options):
-        """One cone per ellipse, each on its own background plane λ_i."""
+    def _plan_regions(
+        self, camera, ellipses, background_ranges, host, threat, velocity, dt, options
+    ):
+        """One cone per ellipse, each on its own background plane λ_i: the plans and
+        the predicted apex, whose check uses the largest λ_i."""
+        cam = self._frame(camera, 1.0)[0]
+        ellipses = check_ellipses(ellipses)
+        ranges = region_ranges(ellipses, background_ranges)
+        valid = [r for r in ranges if r is not None]
+        lam = max(valid) if valid else self._frame(cam, None)[1]
+        host = _host(cam, host)
+        threat, velocity, _, apex = self._check_threat(cam, lam, threat, velocity, dt)
         plans = []
         for i, region in enumerate(region_batches(cam, ellipses, ranges, [apex], [PREDICTED])):
             if isinstance(region, tuple):  # (status, message): no cone
@@ -539,7 +521,7 @@ class Planner:
             else:
                 (plan,) = self._plan_extended(batch.cones, host, threat, velocity, options)
             plans.append(replace(plan, index=i))
-        return tuple(plans)
+        return tuple(plans), apex
 
     def _plan_extended(self, cones, host, threat, velocity, options) -> tuple[ConePlan, ...]:
         """Every cone's plan under options beyond the paper's model

@@ -109,11 +109,11 @@ class ConeRows:
         or a sequence of :attr:`n` numbers), which lie in one cone of ``kind``
         (e.g. ``clarabel.SecondOrderConeT``) of their count."""
         for c, k in rows:
-            if not isinstance(c, dict):
+            if type(c) is not dict:
                 dense = np.asarray(c, dtype=float)
                 if dense.shape != (self.n,):
                     raise InputError(f"a row's c must have {self.n} entries, got {dense.shape}")
-                c = {j: float(v) for j, v in enumerate(dense) if v != 0.0}
+                c = {j: v for j, v in enumerate(dense.tolist()) if v != 0.0}
             self.c.append(c)
             self.b.append(float(k))
         self.cones.append(kind(len(rows)))
@@ -132,11 +132,11 @@ class ConeRows:
 
     def matrix(self) -> NDArray[np.float64]:
         """A (m × n, dense): row i is −cᵢ."""
-        A = np.zeros((len(self.c), self.n))
-        for i, row in enumerate(self.c):
+        A = [[0.0] * self.n for _ in self.c]
+        for A_i, row in zip(A, self.c, strict=True):
             for j, v in row.items():
-                A[i, j] -= v
-        return A
+                A_i[j] -= v
+        return np.array(A, dtype=float).reshape(len(self.c), self.n)
 
     def dense_data(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(A_data, b)``: every entry of A in column-major (CSC) order, zeros
@@ -329,10 +329,9 @@ class _Builder:
 
     def on_y(self, k: int, vec) -> dict[int, float]:
         base = k * self.width
-        return {base + i: float(v) for i, v in enumerate(vec) if v != 0.0}
-
-    def has(self, name: str) -> bool:
-        return name in self.col
+        if isinstance(vec, np.ndarray):
+            vec = vec.tolist()
+        return {base + i: v for i, v in enumerate(vec) if v != 0.0}
 
     def move(self, k: int, vec) -> tuple[dict[int, float], float]:
         """``vecᵀ(Y_k − Y_{k−1})`` as a row (``Y_{−1}`` the host)."""
@@ -342,29 +341,37 @@ class _Builder:
             return row, -float(np.dot(vec, yh))
         return combine((1.0, row), (-1.0, self.on_y(k - 1, vec))), 0.0
 
+    def unit_moves(self, k: int) -> list[tuple[dict[int, float], float]]:
+        """The three rows ``Y_k − Y_{k−1}`` (:meth:`move` of the unit vectors)."""
+        base = k * self.width
+        if k == 0:
+            yh = ((self.host - self.origin) / self.L).tolist()
+            return [({base + i: 1.0}, -yh[i]) for i in range(3)]
+        prev = base - self.width
+        return [({base + i: 1.0, prev + i: -1.0}, 0.0) for i in range(3)]
+
     def step(self, k: int, threat, max_step) -> None:
         """Step k's rows: its distance, its cone, its robust condition and rate."""
         c = self.cones[k]
         n = np.asarray(c.normal, float)
         A_k = (np.asarray(c.apex, float) - self.origin) / self.L
         nA = float(n @ A_k)
-        slack = self.var(k, "slack") if self.has("slack") else {}
+        slack = self.var(k, "slack") if "slack" in self.col else {}
         if max_step is not None:
             self.nonneg.append((self.var(k, "move", -1.0), max_step / self.L))
         if slack:
             self.nonneg.append((slack, 0.0))
         self.nonneg.append((self.on_y(k, -n), nA - self.sigma / self.L))  # stand-off
         block = []
-        if self.has("move"):
-            unit = np.eye(3)
-            rows = [(self.var(k, "move"), 0.0)] + [self.move(k, unit[i]) for i in range(3)]
+        if "move" in self.col:
+            rows = [(self.var(k, "move"), 0.0), *self.unit_moves(k)]
             block.append((SOC, rows, "move ‖Y_k − Y_{k−1}‖ ≤ t_k (eq. (9))"))
         if self.flight is not None:
             block.append(self.flight_rows(k))
         block.append(self.cone_rows(k, c, A_k, nA, slack))
         if self.robust is not None:
             block += self.robust_rows(k, A_k, nA, slack)
-        if self.has("rate_ratio"):
+        if "rate_ratio" in self.col:
             block += self.rate_rows(k, c, threat)
         self.socs += block
 
@@ -390,7 +397,7 @@ class _Builder:
         if self.on_axis:
             self.zero += soc
         head = combine((1.0, self.on_y(k, -n)), (1.0, slack))
-        if self.has("cone_norm"):
+        if "cone_norm" in self.col:
             margin = combine((1.0, head), (-1.0, self.var(k, "cone_norm")))
             self.nonneg.append((margin, nA))
             return SOC, [(self.var(k, "cone_norm"), 0.0), *soc], "cone norm ‖H(Y − A)‖ ≤ m"
@@ -406,7 +413,7 @@ class _Builder:
         margin = combine((1.0, self.on_y(k, -n)), (-1.0, self.var(k, "cone_norm")), (1.0, slack))
         row = combine((gl, margin), (-R, t_row))
         const = gl * nA - R * (t_const + 1.0 + eps)
-        if not self.has("reciprocal"):
+        if "reciprocal" not in self.col:
             self.nonneg.append((row, const))
             return []
         psi = self.var(k, "reciprocal")
@@ -421,11 +428,11 @@ class _Builder:
     def rate_rows(self, k: int, c, threat):
         """``r ≥ ‖Y − B‖`` and ``ρ (1 − κ r) ≥ 1`` as ``(ρ + 1 − κ r, 2, ρ − 1 + κ r) ∈
         SOC`` (eq. (11), κ = L/λ)."""
-        B = (threat - self.origin) / self.L
-        unit = np.eye(3)
+        B = ((threat - self.origin) / self.L).tolist()
         r, rho = self.var(k, "threat_distance"), self.var(k, "rate_ratio")
         kappa = self.L / c.background_range
-        distance = [(r, 0.0)] + [(self.on_y(k, unit[i]), -float(B[i])) for i in range(3)]
+        base = k * self.width
+        distance = [(r, 0.0)] + [({base + i: 1.0}, -B[i]) for i in range(3)]
         ratio = [
             (combine((1.0, rho), (-kappa, r)), 1.0),
             ({}, 2.0),
@@ -458,7 +465,7 @@ class _Builder:
             self.q[k * self.width : k * self.width + 3] += g * n
             dark = (refs.I_ref - c.intensity) / refs.I_ref
             self.constant += (w.robustness + w.visibility * dark) / N - g * nA
-            if self.has("rate_ratio"):
+            if "rate_ratio" in self.col:
                 self.q[self.column(k, "rate_ratio")] += w.rate * speed / refs.v_ref / N
             if entry_weight is not None:
                 self.q[self.column(k, "slack")] += entry_weight / refs.d_ref * L

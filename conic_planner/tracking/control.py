@@ -212,8 +212,6 @@ class TrackingMPC:
         min_altitude: float | None = None,
         speed_norm: bool = False,
     ) -> None:
-        import scipy.sparse as sp
-
         self.dt = as_in_range("dt", dt, MIN_DT, MAX_DT, InputError, " s")
         self.horizon = N = as_int("horizon", horizon, 1)
         if N > 1000:
@@ -235,10 +233,21 @@ class TrackingMPC:
         )
         self.speed_norm = as_bool("speed_norm", speed_norm)
         self._D, self._h = speed_polytope()
-        T, n3 = self.dt, 3 * N
+        self.P, self.A = self._matrices()
+        self._solver = None
+        self._ipm = None  # Clarabel's form of the QP (see _interior_point), made once
+        self._bounds_for = None  # the bounds of the QP as given (see _bounds)
+
+    def _matrices(self):
+        """The QP's fixed ``P`` and ``A`` (scipy CSC): the weights, then the dynamics,
+        the velocity and acceleration boxes, the altitude floor and the speed polytope."""
+        import scipy.sparse as sp
+
+        N, T = self.horizon, self.dt
+        n3 = 3 * N
         I3 = sp.identity(3, format="csc")
         W = np.eye(3) + (self.climb_weight - 1.0) * np.outer(self.up, self.up)
-        self.P = sp.block_diag(
+        P = sp.block_diag(
             [
                 2.0 * self.accel_weight * sp.kron(sp.identity(N), sp.csc_matrix(W)),
                 2.0 * self.velocity_weight * sp.identity(n3),
@@ -277,10 +286,7 @@ class TrackingMPC:
                     ]
                 )
             )
-        self.A = sp.vstack(rows, format="csc")
-        self._solver = None
-        self._ipm = None  # Clarabel's form of the QP (see _interior_point), made once
-        self._bounds_for = None  # the bounds of the QP as given (see _bounds)
+        return P, sp.vstack(rows, format="csc")
 
     # -- the QP ---------------------------------------------------------------------
 
