@@ -3,7 +3,8 @@
 :class:`MavlinkVehicle` implements :class:`~conic_planner.sim.vehicle.Vehicle` over
 pymavlink (``pip install "conic-planner[mavlink]"``; imported only here). It reads
 ``HEARTBEAT``, ``LOCAL_POSITION_NED``, ``ATTITUDE`` and
-``GIMBAL_DEVICE_ATTITUDE_STATUS``, and sends ``SET_POSITION_TARGET_LOCAL_NED`` in
+``GIMBAL_DEVICE_ATTITUDE_STATUS`` (and ``DISTANCE_SENSOR``, the threat's range
+for a real camera), and sends ``SET_POSITION_TARGET_LOCAL_NED`` in
 ``MAV_FRAME_LOCAL_NED`` (velocity and acceleration, and the position where the
 setpoint gives one; the type mask says which), ``GIMBAL_MANAGER_SET_PITCHYAW``, its
 own ``HEARTBEAT`` (``MAV_TYPE_ONBOARD_CONTROLLER``) at 1 Hz, and the mode command.
@@ -39,6 +40,8 @@ __all__ = [
     "ACCEL_ONLY_MASK",
     "ARDUPILOT_GUIDED",
     "HEARTBEAT_PERIOD",
+    "HEARTBEAT_TIMEOUT",
+    "POSITION_TIMEOUT",
     "PX4_OFFBOARD",
     "W_NED",
     "MavlinkVehicle",
@@ -54,6 +57,10 @@ W_NED.setflags(write=False)
 
 #: Seconds between the companion's own heartbeats.
 HEARTBEAT_PERIOD = 1.0
+#: The fail-safe's limits [s]: a local position older than this, or no heartbeat
+#: from the vehicle for this long, is a lost link (:meth:`MavlinkVehicle.loss`).
+POSITION_TIMEOUT = 0.5
+HEARTBEAT_TIMEOUT = 1.5
 #: PX4's custom main mode OFFBOARD (``px4_custom_mode.h``), sent in param 2 of
 #: ``MAV_CMD_DO_SET_MODE`` with ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``.
 PX4_OFFBOARD = 6
@@ -128,7 +135,9 @@ class MavlinkVehicle:
         self.link = mavutil.mavlink_connection(
             url, baud=baud, source_system=system, source_component=component, dialect="common"
         )
-        self.last_heartbeat = -math.inf
+        self.last_heartbeat = -math.inf  # the companion's own, last sent
+        self.vehicle_heartbeat = -math.inf  # the vehicle's, last received
+        self.position_time = -math.inf  # the last LOCAL_POSITION_NED received
         self.autopilot = None
         self.ned0 = None
         self.ned = np.zeros(3)
@@ -136,6 +145,7 @@ class MavlinkVehicle:
         self.attitude = None  # (roll, pitch, yaw) [rad]
         self.gimbal = None  # the gimbal device's quaternion (w, x, y, z)
         self.last_ack = None  # (command, result) of the last COMMAND_ACK
+        self.distance = None  # (range [m], time) of the last valid DISTANCE_SENSOR
         self.sent: list = []  # (time, type mask, ned position, ned velocity, ned acceleration)
         self.t0 = time.monotonic()
         deadline = self.t0 + wait
@@ -170,6 +180,7 @@ class MavlinkVehicle:
             if msg.autopilot != self.mavutil.mavlink.MAV_AUTOPILOT_INVALID:
                 self.autopilot = msg.autopilot
                 self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+                self.vehicle_heartbeat = time.monotonic()
         elif kind == "LOCAL_POSITION_NED":
             ned = np.array([msg.x, msg.y, msg.z], float)
             vel = np.array([msg.vx, msg.vy, msg.vz], float)
@@ -177,12 +188,37 @@ class MavlinkVehicle:
                 if self.ned0 is None:
                     self.ned0 = ned.copy()
                 self.ned, self.ned_velocity = ned, vel
+                self.position_time = time.monotonic()
         elif kind == "ATTITUDE":
             self.attitude = (msg.roll, msg.pitch, msg.yaw)
         elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
             self.gimbal = tuple(msg.q)
         elif kind == "COMMAND_ACK":
             self.last_ack = (msg.command, msg.result)
+        elif kind == "DISTANCE_SENSOR":
+            # current_distance [cm]; a reading outside the sensor's own
+            # [min_distance, max_distance] is no reading.
+            if msg.min_distance <= msg.current_distance <= msg.max_distance:
+                self.distance = (msg.current_distance / 100.0, time.monotonic())
+
+    def loss(self) -> str:
+        """Why the link counts as lost now ("" while it holds): a local position
+        older than :data:`POSITION_TIMEOUT`, or no vehicle heartbeat for
+        :data:`HEARTBEAT_TIMEOUT`."""
+        now = time.monotonic()
+        if now - self.vehicle_heartbeat > HEARTBEAT_TIMEOUT:
+            return f"no heartbeat from the vehicle for {now - self.vehicle_heartbeat:.2f} s"
+        if now - self.position_time > POSITION_TIMEOUT:
+            return f"the vehicle's local position is {now - self.position_time:.2f} s old"
+        return ""
+
+    def range(self) -> float | None:
+        """The latest ``DISTANCE_SENSOR`` range [m] (a rangefinder on the gimbal,
+        along the camera's axis), or None when there is none younger than
+        :data:`POSITION_TIMEOUT`."""
+        if self.distance is None or time.monotonic() - self.distance[1] > POSITION_TIMEOUT:
+            return None
+        return self.distance[0]
 
     @property
     def position(self) -> NDArray[np.float64]:
@@ -245,11 +281,14 @@ class MavlinkVehicle:
         self.point_gimbal(pitch, yaw)
 
     def hold(self, seconds: float, rate: float) -> None:
-        """Stream zero-acceleration setpoints at ``rate`` [Hz] for ``seconds``: what
-        PX4 needs to see before it accepts offboard."""
+        """Stream the hold setpoint at ``rate`` [Hz] for ``seconds``: zero velocity
+        and acceleration at the last known position. Before offboard it is the
+        stream PX4 needs to see; after a loss, the end or an interrupt it stops the
+        vehicle where it is."""
+        here = self.position.copy()
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self.command(Setpoint(np.zeros(3), np.zeros(3)))
+            self.command(Setpoint(np.zeros(3), np.zeros(3), here))
             self.advance(1.0 / rate)
 
     def arm(self, timeout: float = 3.0) -> bool:

@@ -50,6 +50,11 @@ class Autopilot(threading.Thread):
         self.autopilot = autopilot
         self.received: list = []
         self.stop = threading.Event()
+        # Switches a test flips: stop the position or the heartbeat (a lost link),
+        # and a rangefinder reading [cm] to send with DISTANCE_SENSOR.
+        self.send_position = True
+        self.send_heartbeat = True
+        self.distance_cm: int | None = None
 
     def run(self) -> None:
         last_beat, last = 0.0, time.monotonic()
@@ -58,10 +63,15 @@ class Autopilot(threading.Thread):
             dt, last = now - last, now
             self.v += dt * self.a
             self.p += dt * self.v
-            if now - last_beat > 0.5:
+            ms = int(now * 1e3) & 0xFFFFFFFF
+            if now - last_beat > 0.5 and self.send_heartbeat:
                 self.link.mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, self.autopilot, 0, 0, 4)
                 last_beat = now
-            self.link.mav.local_position_ned_send(int(now * 1e3) & 0xFFFFFFFF, *self.p, *self.v)
+            if self.send_position:
+                self.link.mav.local_position_ned_send(ms, *self.p, *self.v)
+            if self.distance_cm is not None:
+                # min 20 cm, max 400 m, a laser, pointing forward (orientation 0)
+                self.link.mav.distance_sensor_send(ms, 20, 40000, self.distance_cm, 0, 0, 0, 0)
             while (msg := self.link.recv_match(blocking=False)) is not None:
                 self.received.append(msg)
                 if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
@@ -178,3 +188,51 @@ def test_the_closed_loop_flies_the_autopilot(autopilot):
     # The gimbal is pointed every step, at finite angles.
     aims = peer.of("GIMBAL_MANAGER_SET_PITCHYAW")
     assert len(aims) >= 10 and all(np.isfinite([g.pitch, g.yaw]).all() for g in aims)
+
+
+def test_a_silent_position_or_heartbeat_is_a_loss_within_its_timeout(autopilot):
+    from conic_planner.mavlink import HEARTBEAT_TIMEOUT, POSITION_TIMEOUT
+
+    peer, vehicle = autopilot
+    vehicle.advance(0.3)
+    assert vehicle.loss() == ""
+    peer.send_position = False
+    t0 = time.monotonic()
+    while not vehicle.loss() and time.monotonic() - t0 < 3.0:
+        vehicle.advance(0.05)
+    waited = time.monotonic() - t0
+    assert "local position" in vehicle.loss()
+    # the position stops within the peer's 20 ms period; read every 50 ms
+    assert POSITION_TIMEOUT <= waited + 0.03 <= POSITION_TIMEOUT + 0.2
+    peer.send_position = True
+    vehicle.advance(0.2)
+    assert vehicle.loss() == ""
+    peer.send_heartbeat = False
+    t0 = time.monotonic()
+    while not vehicle.loss() and time.monotonic() - t0 < 4.0:
+        vehicle.advance(0.05)
+    assert "no heartbeat" in vehicle.loss()
+    # the last heartbeat came up to 0.5 s before the switch (the peer's 2 Hz)
+    assert HEARTBEAT_TIMEOUT - 0.55 <= time.monotonic() - t0 <= HEARTBEAT_TIMEOUT + 0.2
+
+
+def test_distance_sensor_gives_the_range_in_metres_within_its_limits(autopilot):
+    peer, vehicle = autopilot
+    assert vehicle.range() is None
+    peer.distance_cm = 4321
+    vehicle.advance(0.2)
+    assert vehicle.range() == pytest.approx(43.21)
+    peer.distance_cm = 10  # below the sensor's 20 cm minimum: no reading
+    vehicle.advance(0.8)
+    assert vehicle.range() is None  # and the last valid one has gone stale
+
+
+def test_hold_stops_the_vehicle_where_it_is(autopilot):
+    peer, vehicle = autopilot
+    here = vehicle.position.copy()
+    vehicle.hold(0.3, 10.0)
+    target = peer.of("SET_POSITION_TARGET_LOCAL_NED")[-1]
+    assert (target.vx, target.vy, target.vz, target.afx, target.afy, target.afz) == (0,) * 6
+    np.testing.assert_allclose(
+        (target.x, target.y, target.z), world_to_ned(here, vehicle.ned0, vehicle.start), atol=1e-4
+    )

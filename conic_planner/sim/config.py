@@ -13,6 +13,7 @@ from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 from conic_planner.sim.faults import Faults
 from conic_planner.sim.policies import ANCHORS, TRANSITS
 from conic_planner.sim.world import MOTIONS, PRESETS, Background, preset
+from conic_planner.tracking.estimation import ThreatFilter
 from conic_planner.validation import (
     MAX_ACCEL,
     MAX_COORDINATE,
@@ -32,11 +33,13 @@ __all__ = [
     "FOCAL_PX",
     "IMAGE_SIZE",
     "MAX_HOSTS",
+    "MAX_REGIONS",
     "MAX_STEPS",
     "MAX_THREAT_RADIUS",
     "POLICIES",
     "SimConfig",
     "cone_options",
+    "host_filter",
 ]
 
 #: Most steps of one run: the log keeps a row of about 1 kB per step in memory
@@ -54,6 +57,9 @@ FOCAL_PX = 200.0
 
 
 IMAGE_SIZE = (256, 256)
+
+#: The most regions detected per frame (the largest first).
+MAX_REGIONS = 8
 
 
 #: The policies a :class:`SimConfig` names.
@@ -243,3 +249,10 @@ def cone_options(cfg: SimConfig) -> dict:
         "anchor": cfg.anchor,
         "transit": cfg.transit,
     }
+
+
+def host_filter() -> ThreatFilter:
+    """A host's threat filter. σa = 3 m/s² lets it follow a turning threat (weave
+    motion peaks at about 6 m/s²); a smaller σa lags a turn until the cones point
+    away."""
+    return ThreatFilter(accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999)

@@ -16,7 +16,14 @@ from collections.abc import Callable
 import numpy as np
 
 from conic_planner.exceptions import InputError
-from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE, SimConfig, cone_options
+from conic_planner.sim.config import (
+    FOCAL_PX,
+    IMAGE_SIZE,
+    MAX_REGIONS,
+    SimConfig,
+    cone_options,
+    host_filter,
+)
 from conic_planner.sim.frames import camera_at, fill_threat, frames_of, reading_ms
 from conic_planner.sim.metrics import (
     SimResult,
@@ -29,9 +36,9 @@ from conic_planner.sim.metrics import (
 from conic_planner.sim.policies import Observation, StepNotes, make_policy
 from conic_planner.sim.render import noise_seed, render_async, wall_depth
 from conic_planner.sim.team import TeamPolicy
-from conic_planner.sim.vehicle import DoubleIntegrator, Setpoint
+from conic_planner.sim.vehicle import DoubleIntegrator, first_step
 from conic_planner.sim.world import ThreatMotion
-from conic_planner.tracking.estimation import ThreatFilter, measurement_from_pixel
+from conic_planner.tracking.estimation import measurement_from_pixel
 from conic_planner.tracking.separation import separate
 from conic_planner.validation import as_bool
 
@@ -55,11 +62,7 @@ class _Host:
         self.index = index
         self.vehicle = vehicle
         self.policy = policy
-        # σa = 3 m/s² lets the filter follow a turning threat (weave motion peaks
-        # at about 6 m/s²); a smaller σa lags a turn until the cones point away.
-        self.filter = ThreatFilter(
-            accel_std=3.0, measurement_std=1.0, initial_velocity_std=5.0, gate=0.9999
-        )
+        self.filter = host_filter()
         self.history = deque(maxlen=faults.delay + 1)
         self.refused = 0  # measurements refused in a row by the filter's gate
         self.switched_at = -math.inf  # when its policy last moved to another region [s]
@@ -302,7 +305,7 @@ class Loop:
             if cfg.mask_threat and pixel is not None:
                 radius_px = FOCAL_PX * cfg.threat_radius / max(rho, 1e-3)
                 seen = fill_threat(seen, pixel, radius_px, cfg.threshold)
-            found = detect_ellipses(seen, cfg.threshold, max_regions=8)
+            found = detect_ellipses(seen, cfg.threshold, max_regions=MAX_REGIONS)
             if faults.miss and found:
                 kept = [e for e in found if self.miss_rng.uniform() >= faults.miss]
                 if len(kept) < len(found):
@@ -387,7 +390,7 @@ class Loop:
             self.frames.append((frame0, obs0.ellipses, getattr(plan, "index", None)))
         # The hosts (their vehicles follow the MPC's first step), then the threat.
         for i, h in enumerate(self.hosts):
-            h.vehicle.command(Setpoint(accels[i]))
+            h.vehicle.command(first_step(h.p, h.v, accels[i], cfg.dt, cfg.max_speed))
             h.vehicle.advance(cfg.dt)
         self.motion.step(cfg.dt, hosts=[h.p for h in self.hosts], wall=self.wall)
         self.k += 1

@@ -23,7 +23,7 @@ from conic_planner.validation import (
     as_vector,
 )
 
-__all__ = ["DoubleIntegrator", "Setpoint", "Vehicle"]
+__all__ = ["DoubleIntegrator", "Setpoint", "Vehicle", "first_step"]
 
 
 @dataclass(frozen=True)
@@ -104,3 +104,13 @@ class DoubleIntegrator:
         dt = as_positive("dt", dt)
         self.p = self.p + dt * self.v + 0.5 * dt**2 * self.a
         self.v = np.clip(self.v + dt * self.a, -self.max_speed, self.max_speed)
+
+
+def first_step(p, v, a, dt: float, max_speed: float) -> Setpoint:
+    """The setpoint of one step of ΔT [s] from position ``p`` [m] and velocity ``v``
+    [m/s] under the acceleration ``a`` [m/s²] (already within the limits): the
+    double integrator's ``v₁ = clip(v + ΔT a, ±max_speed)`` and
+    ``p₁ = p + ΔT v + ½ΔT² a``, the state the MPC plans one step ahead."""
+    a = np.asarray(a, dtype=float)
+    velocity = np.clip(v + dt * a, -max_speed, max_speed)
+    return Setpoint(a, velocity, p + dt * v + 0.5 * dt * dt * a)
