@@ -8,7 +8,9 @@ project's 2-core machine:
 - uniform noise (0–255, threshold 128): ≤ 10 ms at 256² and ≤ 150 ms at 1920×1080;
 - Scene B (256²) ≤ 0.6 ms and 1920×1080 with 4 regions ≤ 5 ms, i.e. within 10×
   and 6× of the floor;
-- a cluttered frame with ``max_regions=4`` costs about what its best regions cost.
+- a cluttered frame with ``max_regions=4`` costs about what its best regions cost;
+- every frame of at least three of the shipped photographs (at 256² and at full
+  size) within 10× the floor.
 
 The paper's Canny route is timed on the regular frames for comparison. Every
 target missed is named on its line and again at the end.
@@ -26,6 +28,10 @@ from conic_planner import Ellipse, detect_ellipses, paper
 from conic_planner.fixtures.synthetic import render_ellipses
 
 PHOTOS = Path(__file__).resolve().parents[1] / "tests" / "data" / "photos"
+#: Every frame of a photograph (at 256² and full size) within this factor of the floor.
+PHOTO_FACTOR = 10.0
+#: Photographs all of whose frames must meet PHOTO_FACTOR.
+PHOTOS_NEEDED = 3
 
 
 def u8(img):
@@ -112,16 +118,10 @@ def frames():
     ]
     for path in sorted(PHOTOS.glob("*.*g")):
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        out.append(
-            (
-                f"photo {path.stem} {img.shape[1]}x{img.shape[0]}",
-                img,
-                None,
-                None,
-                {"color_order": "bgr"},
-                5,
-            )
-        )
+        small = cv2.resize(img, (256, 256), interpolation=cv2.INTER_AREA)
+        for frame, repeat in ((small, 20), (img, 5)):
+            name = f"photo {path.stem} {frame.shape[1]}x{frame.shape[0]}"
+            out.append((name, frame, None, PHOTO_FACTOR, {"color_order": "bgr"}, repeat))
     return out
 
 
@@ -129,6 +129,7 @@ def main() -> int:
     print(f"{'frame':<32}{'moments':>11}{'floor':>10}{'x floor':>9}{'canny':>11}  target")
     missed = []
     last = None
+    photos: dict[str, bool] = {}
     for name, img, target, factor, kwargs, repeat in frames():
         img = last if img is None else img
         last = img
@@ -141,7 +142,12 @@ def main() -> int:
             )
             canny = f"{t:8.3f}ms"
         mark = ""
-        if target is not None:
+        if name.startswith("photo"):
+            ok = detect_ms <= factor * floor
+            stem = name.split()[1]
+            photos[stem] = photos.get(stem, True) and ok
+            mark = f"≤ {factor:g}x floor: " + ("met" if ok else "MISSED")
+        elif target is not None:
             ok = detect_ms <= target
             mark = f"≤ {target:g} ms: " + ("met" if ok else f"MISSED: {name}")
             if factor is not None:
@@ -155,6 +161,13 @@ def main() -> int:
             f"{name:<32}{detect_ms:9.3f}ms{floor:8.3f}ms"
             f"{detect_ms / floor:8.1f}x{canny:>11}  {mark}"
         )
+    good = sorted(stem for stem, ok in photos.items() if ok)
+    print(
+        f"photographs with every frame ≤ {PHOTO_FACTOR:g}x the floor: {len(good)} of "
+        f"{len(photos)} ({', '.join(good) or 'none'}; target ≥ {PHOTOS_NEEDED})"
+    )
+    if len(good) < PHOTOS_NEEDED:
+        missed.append(f"photographs ≤ {PHOTO_FACTOR:g}x the floor ({len(good)} < {PHOTOS_NEEDED})")
     return report(missed)
 
 

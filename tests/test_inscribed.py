@@ -87,7 +87,8 @@ def test_inscribed_search_against_an_exhaustive_one():
     # criterion (the largest ellipse whose interior holds no edge midpoint, centred
     # on a region pixel) over a coarse grid: ~400 centres × 12 orientations × 6
     # aspects. Its edge points are the independent loops' set, each point once.
-    from conic_planner.detection.inscribed import edge_points, inscribed_ellipse
+    from conic_planner.detection.inscribed import edge_points
+    from conic_planner.detection.search import inscribed_ellipse
 
     rng = np.random.default_rng(3)
     ratios = []

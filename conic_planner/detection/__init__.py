@@ -31,9 +31,10 @@ from numpy.typing import ArrayLike
 
 from conic_planner.detection.canny import detect_canny
 from conic_planner.detection.image import Metric, detection_score, prepare_image, score_map
-from conic_planner.detection.inscribed import inscribed_ellipse, shrink_to_pass
+from conic_planner.detection.inscribed import distance_to_outside, shrink_to_pass
 from conic_planner.detection.moments import is_region_ellipse, moment_fit
-from conic_planner.detection.regions import label_regions, region_intensity
+from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions, region_intensity
+from conic_planner.detection.search import inscribed_ellipses
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.ellipse import Ellipse
 from conic_planner.validation import as_bool, as_choice, as_in_range, as_int, as_positive, as_scalar
@@ -41,13 +42,6 @@ from conic_planner.validation import as_bool, as_choice, as_in_range, as_int, as
 __all__ = ["MIN_PASS_FRACTION", "detect_ellipses", "prepare_image", "score_map"]
 
 _METHODS = ("moments", "canny")
-
-#: Every ellipse the moments method returns has at least this share of the pixel
-#: centres inside it passing the threshold (or ``inscribed_fraction``, if lower).
-#: The sub-pixel fit of a sharp-edged ellipse runs through partly covered
-#: boundary pixels, some of which fall below the threshold; it is shrunk (both
-#: semi-axes by the same amount) where fewer than this pass.
-MIN_PASS_FRACTION = 0.95
 
 
 def detect_ellipses(
@@ -130,23 +124,41 @@ def detect_ellipses(
 
 def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction, strict):
     guarantee = min(MIN_PASS_FRACTION, fraction)
-    out = []
-    for reg in label_regions(score, threshold, min_area, max_regions):
-        e = level = None
-        fit = moment_fit(reg)
+    regions = label_regions(score, threshold, min_area, max_regions)
+    fits: list = [None] * len(regions)
+    for k, reg in enumerate(regions):
+        # The moment fit only where the region may be an ellipse (a cheap test).
+        fit = moment_fit(reg) if reg.may_be_ellipse() else None
         if fit is not None and fit.sharp:
             core = is_region_ellipse(fit, reg, fraction)
             if core is not None:
                 need = fraction if strict else guarantee
-                e, passed, level = fit.ellipse, fit.pass_share, core
+                e, passed = fit.ellipse, fit.pass_share
                 if passed < need:
                     e, passed = shrink_to_pass(e, reg.mask, need)
-        if e is None:
-            found = inscribed_ellipse(reg.region, fraction, min_axis)
-            if found is None:
-                continue
-            e, passed = found
-            level = region_intensity(e, reg.mask, reg.score)
+                fits[k] = (e, passed, core)
+    # Every other region's inscribed ellipse, searched together, on the distance
+    # transform of the whole frame (a region's pixel is nearest to a pixel outside
+    # it at one that does not pass).
+    rest = [k for k, f in enumerate(fits) if f is None]
+    if rest:
+        dist = distance_to_outside(regions[rest[0]].frame_mask)
+        found = inscribed_ellipses(
+            [regions[k].region for k in rest],
+            fraction,
+            min_axis,
+            [regions[k].cut(dist) for k in rest],
+            [regions[k].moments for k in rest],
+        )
+        for k, got in zip(rest, found, strict=True):
+            if got is not None:
+                e, passed = got
+                fits[k] = (e, passed, region_intensity(e, regions[k].mask, regions[k].score))
+    out = []
+    for reg, fit in zip(regions, fits, strict=True):
+        if fit is None:
+            continue
+        e, passed, level = fit
         if e.b < min_axis or e.area < min_area or passed < guarantee:
             continue
         out.append(reg.to_image(e, level))

@@ -1,30 +1,31 @@
-"""The largest inscribed ellipse of a thresholded region, in bounded time.
+"""The largest inscribed ellipse of a thresholded region: its criterion and parts.
 
 For a region that is not a sharp-edged ellipse (a skyline, a gradient, a blob
 with a hole, a smooth-edged blob, a region cut by the image border) the detector
 returns the largest-area ellipse whose pixel centres pass the threshold, so that
 a line of sight through it lands on good background.
 
-The search works on the region's *edge points*, halfway between each pixel
+The criterion works on the region's *edge points*, halfway between each pixel
 outside the region and each of its 8 neighbours inside. For a centre c, an
 orientation θ and an aspect ``e^{2ρ}``, the largest admissible scale is
 ``t² = min_q (u² e^{−2ρ} + v² e^{2ρ})`` over the edge points q (u, v their
-offsets from c along the axes), and the area is ``π t²``. Its cost is bounded:
+offsets from c along the axes), and the area is ``π t²``: the product of the
+candidate's row (:func:`weight_rows`) with the points' :func:`features`. The
+search (:mod:`conic_planner.detection.search`, all regions of a frame at once) is
+bounded:
 
-1. one distance transform of the region's ROI gives the largest inscribed disc
-   (radius r0, centre c0). An ellipse of semi-minor axis b holds a disc of radius
-   b, so a region with ``r0 − ½ < min_axis`` is dropped, and no ellipse with
-   ``a/b ≤`` :data:`ASPECT_MAX` reaches farther than ``ASPECT_MAX · r0`` from its
-   centre: only the edge points in that window around the candidate centres
-   count, whatever the region's size;
+1. the distance transform gives the largest inscribed disc (radius r0, centre
+   c0). An ellipse of semi-minor axis b holds a disc of radius b, so a region with
+   ``r0 ≤ min_axis`` is dropped, and no ellipse with ``a/b ≤`` :data:`ASPECT_MAX`
+   reaches farther than ``ASPECT_MAX · r0`` from its centre: only the edge points
+   in that window around the candidate centres count, whatever the region's size;
 2. a fixed grid of candidates (2 centres × 8 orientations × 4 aspects, from the
    region's own moments) is scored at once;
 3. a pattern search refines the best, at most :data:`MAX_ITERATIONS` rounds of 8
-   moves, each round one matrix product of the candidates' quadratic forms
-   with the features of the window's edge points;
-4. a bisection on a common shrink of both semi-axes (at most 12 steps, each a
-   pass over the ellipse's bounding box) makes sure that ``fraction`` of the
-   pixel centres inside pass.
+   moves;
+4. a bisection on a common shrink of both semi-axes (:func:`shrink_to_pass`, at
+   most 12 steps, each a pass over the ellipse's bounding box) makes sure that
+   ``fraction`` of the pixel centres inside pass.
 """
 
 from __future__ import annotations
@@ -36,7 +37,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from conic_planner.detection.regions import pass_fraction
-from conic_planner.exceptions import EllipseError
 from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
@@ -47,9 +47,10 @@ __all__ = [
     "clearance_scores",
     "distance_to_outside",
     "edge_points",
-    "inscribed_ellipse",
+    "features",
     "quadratic_forms",
     "shrink_to_pass",
+    "weight_rows",
 ]
 
 #: Largest axis ratio a/b searched. It bounds the search window (see the module
@@ -111,145 +112,6 @@ def edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
     return np.column_stack([x, y])
 
 
-def inscribed_ellipse(
-    region: NDArray[np.bool_], fraction: float, min_axis: float
-) -> tuple[Ellipse, float] | None:
-    """The largest inscribed ellipse of ``region`` (array coordinates) and the share
-    of its pixel centres in ``region``, or None when the region cannot hold one of
-    semi-minor axis ≥ ``min_axis`` pixels.
-
-    At least ``fraction`` of the pixel centres inside the result are in ``region``
-    whenever a shrink of under half its semi-minor axis achieves it.
-    """
-    H, W = region.shape
-    dist = distance_to_outside(region)
-    j0, i0 = np.unravel_index(int(np.argmax(dist)), dist.shape)
-    r0 = float(dist[j0, i0])  # distance to the nearest pixel centre outside
-    if r0 - 0.5 < min_axis:
-        return None  # a line, a speck, a thin ring: no ellipse of b ≥ min_axis fits
-    centres = [(float(i0), float(j0))]
-    theta_m, rho_m = 0.0, 0.0
-    m = cv2.moments(region.view(np.uint8), binaryImage=True)
-    if m["m00"] > 0:
-        fx, fy = m["m10"] / m["m00"], m["m01"] / m["m00"]
-        cov = [[m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]]]
-        cov.append([cov[0][1], m["mu02"] / m["m00"] + 1 / 12])
-        try:
-            shape = Ellipse.from_shape((0.0, 0.0), cov)
-            theta_m = math.radians(shape.gamma_deg)
-            rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
-        except EllipseError:
-            pass
-        jf, i_f = round(fy), round(fx)
-        if 0 <= jf < H and 0 <= i_f < W and dist[jf, i_f] >= 0.5 * r0:
-            centres.append((fx, fy))
-    # The window: no admissible ellipse reaches beyond ASPECT_MAX · r0 of its
-    # centre. Search a window of a quarter of that first; only if the ellipse found
-    # comes near the window's edge (which counts as region edge) widen it.
-    full = ASPECT_MAX * r0 + 2.0
-    for reach in (min(4.0 * r0 + 2.0, full), full):
-        best, best_t2, limit = _search(region, centres, reach, r0, theta_m, rho_m)
-        if best_t2 <= 0.0 or math.sqrt(best_t2) * math.exp(abs(best[2])) < limit - 1.0:
-            break
-    if best_t2 <= 0.0:
-        return None
-    t = math.sqrt(best_t2) * (1.0 - 1e-9)
-    cx, cy, rho, theta = best
-    a, b = t * math.exp(rho), t * math.exp(-rho)
-    if a < b:
-        a, b, theta = b, a, theta + math.pi / 2
-    if b < min_axis:
-        return None
-    gamma = (math.degrees(theta) + 90.0) % 180.0 - 90.0
-    e = Ellipse(cx, cy, a, b, gamma if gamma != -90.0 else 90.0, 0.0)
-    # Edge points bound the ellipse to within a pixel's leak; make sure.
-    e, passed = shrink_to_pass(e, region, fraction)
-    return (e, passed) if e.b >= min_axis else None
-
-
-def _search(region, centres, reach, r0, theta_m, rho_m):
-    """Grid and pattern search for the largest inscribed ellipse within ``reach``
-    pixels of the candidate centres: ``(params, t², limit)``, ``limit`` the
-    distance from the best centre to the nearest window edge not on the array's
-    own border."""
-    H, W = region.shape
-    xs, ys = [c[0] for c in centres], [c[1] for c in centres]
-    wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
-    wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
-    edge = edge_points(region[wj0:wj1, wi0:wi1])
-    # Coordinates about the first centre, so that the expanded quadratic form loses
-    # no precision to large pixel coordinates.
-    x0, y0 = xs[0], ys[0]
-    feats = _features(edge[:, 0] + (wi0 - x0), edge[:, 1] + (wj0 - y0))
-
-    on_region = _region_test(region)
-
-    def t2(params, phi) -> list[float]:
-        """t² of each candidate ``(cx, cy, ρ, θ)`` (:func:`clearance_scores`)."""
-        rows = [v for p in params for v in _weight_row(p, x0, y0)]
-        ok = [on_region(p[0], p[1]) and abs(p[2]) <= _RHO_MAX for p in params]
-        return clearance_scores(rows, phi, ok)
-
-    grid = [
-        (cx, cy, rho, theta_m + k * math.pi / 8)
-        for cx, cy in centres
-        for rho in sorted({0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)})
-        for k in range(1 if rho == 0.0 else 8)
-    ]
-    scores = t2(grid, feats)
-    k = max(range(len(scores)), key=scores.__getitem__)
-    best, best_t2 = list(grid[k]), scores[k]
-    # The pattern search moves the ellipse by a fraction of its size: only the edge
-    # points within twice its scale can bound it. The final value is over all.
-    keep = quadratic_forms(np.array([_weight_row(best, x0, y0)]), feats)[0] <= 4.0 * max(
-        best_t2, r0 * r0
-    )
-    phi = np.ascontiguousarray(feats[:, keep])
-    steps = [0.5 * r0, 0.5 * r0, 0.25, 0.2]
-    for _ in range(MAX_ITERATIONS):
-        scores, trial = _round(best, steps, phi, on_region, x0, y0)
-        k = max(range(8), key=scores.__getitem__)
-        if scores[k] > best_t2 * (1.0 + 1e-9):
-            best, best_t2 = trial[k], scores[k]
-        else:
-            steps = [0.5 * v for v in steps]
-            if steps[0] < STEP_TOLERANCE:
-                break
-    best_t2 = t2([best], feats)[0]
-    cx, cy = best[0], best[1]
-    cuts = [
-        cx - wi0 if wi0 > 0 else math.inf,
-        wi1 - 1 - cx if wi1 < W else math.inf,
-        cy - wj0 if wj0 > 0 else math.inf,
-        wj1 - 1 - cy if wj1 < H else math.inf,
-    ]
-    return best, best_t2, min(cuts)
-
-
-def _round(best, steps, phi, on_region, x0: float, y0: float):
-    """One round of the pattern search: the 8 moves of ``best`` by ±``steps`` and
-    their t² (:func:`clearance_scores`). A move of the centre keeps the form's P, Q, R; a
-    move of ρ or θ keeps the centre, which is on the region."""
-    P, Q, R = _weight_row(best, x0, y0)[:3]
-    trial, rows, ok = [], [], []
-    for sign in (1.0, -1.0):
-        for axis in (0, 1):
-            p = best.copy()
-            p[axis] += sign * steps[axis]
-            dx, dy = p[0] - x0, p[1] - y0
-            gx, gy = P * dx + Q * dy, Q * dx + R * dy
-            trial.append(p)
-            rows += (P, Q, R, gx, gy, gx * dx + gy * dy)
-            ok.append(on_region(p[0], p[1]))
-        for axis in (2, 3):
-            p = best.copy()
-            p[axis] += sign * steps[axis]
-            trial.append(p)
-            rows += _weight_row(p, x0, y0)
-            ok.append(abs(p[2]) <= _RHO_MAX)
-    return clearance_scores(rows, phi, ok), trial
-
-
 def clearance_scores(rows: list[float], phi, ok) -> list[float]:
     """t² of the candidates whose :func:`_weight_row` are ``rows`` (one after
     another, 6 numbers each): the least form over the edge points' features
@@ -289,20 +151,7 @@ def quadratic_forms(rows: NDArray[np.float64], phi: NDArray[np.float64], least: 
     return np.concatenate(blocks)
 
 
-def _region_test(region: NDArray[np.bool_]):
-    """``on_region(cx, cy)``: whether the pixel nearest ``(cx, cy)`` (clamped to the
-    array) is in ``region``, read from its bytes (a search asks it hundreds of
-    times)."""
-    H, W = region.shape
-    flat = region.tobytes()
-
-    def on_region(cx: float, cy: float) -> bool:
-        return flat[min(max(round(cy), 0), H - 1) * W + min(max(round(cx), 0), W - 1)] != 0
-
-    return on_region
-
-
-def _features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.float64]:
+def features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.float64]:
     """The columns ``(x², 2xy, y², −2x, −2y, 1)`` of the points ``(dx, dy)`` (6 × N):
     the quadratic form of any ellipse at every point is then one matrix product
     (:func:`_weight_row`)."""
@@ -311,7 +160,7 @@ def _features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.fl
 
 def _weight_row(params, x0: float, y0: float) -> tuple[float, ...]:
     """The row that gives ``u² e^{−2ρ} + v² e^{2ρ}`` for the ellipse ``(cx, cy, ρ, θ)``
-    from :func:`_features` of points taken about ``(x0, y0)``: the form
+    from :func:`features` of points taken about ``(x0, y0)``: the form
     ``P dx² + 2Q dx dy + R dy²`` of the rotated axes, expanded about the ellipse's
     centre."""
     cx, cy, rho, theta = params
@@ -323,6 +172,20 @@ def _weight_row(params, x0: float, y0: float) -> tuple[float, ...]:
     dx, dy = cx - x0, cy - y0
     gx, gy = P * dx + Q * dy, Q * dx + R * dy
     return (P, Q, R, gx, gy, gx * dx + gy * dy)
+
+
+def weight_rows(params, x0, y0) -> NDArray[np.float64]:
+    """:func:`_weight_row` of each candidate of an array ``(..., 4)`` about
+    ``(x0, y0)`` (broadcast): ``(..., 6)``."""
+    cx, cy, rho, theta = params[..., 0], params[..., 1], params[..., 2], params[..., 3]
+    c, s = np.cos(theta), np.sin(theta)
+    alpha, beta = np.exp(-2.0 * rho), np.exp(2.0 * rho)
+    P = alpha * c * c + beta * s * s
+    Q = (beta - alpha) * c * s
+    R = alpha * s * s + beta * c * c
+    dx, dy = cx - x0, cy - y0
+    gx, gy = P * dx + Q * dy, Q * dx + R * dy
+    return np.stack([P, Q, R, gx, gy, gx * dx + gy * dy], axis=-1)
 
 
 def shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> tuple[Ellipse, float]:

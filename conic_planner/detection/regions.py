@@ -11,6 +11,8 @@ from numpy.typing import NDArray
 from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
+    "ELLIPSE_SCREEN",
+    "MIN_PASS_FRACTION",
     "Region",
     "label_regions",
     "pass_fraction",
@@ -18,6 +20,20 @@ __all__ = [
     "region_intensity",
     "threshold_mask",
 ]
+
+
+#: Every ellipse the moments method returns has at least this share of the pixel
+#: centres inside it passing the threshold (or ``inscribed_fraction``, if lower).
+#: The sub-pixel fit of a sharp-edged ellipse runs through partly covered
+#: boundary pixels, some of which fall below the threshold; it is shrunk (both
+#: semi-axes by the same amount) where fewer than this pass.
+MIN_PASS_FRACTION = 0.95
+
+
+#: The moment fit is tried only on regions whose outer contour lies within this
+#: many pixels of their moment ellipse's boundary (:meth:`Region.may_be_ellipse`);
+#: the fit itself then allows one pixel each way.
+ELLIPSE_SCREEN = 3.0
 
 
 class Region:
@@ -34,7 +50,7 @@ class Region:
     #: more), and one more pixel keeps that ring off the ROI's own edge.
     PAD = 5
 
-    def __init__(self, score, mask8, bbox, first):
+    def __init__(self, score, mask8, bbox, first, contour=None):
         H, W = score.shape
         x, y, w, h = (int(v) for v in bbox)
         self.touches_border = x == 0 or y == 0 or x + w == W or y + h == H
@@ -45,10 +61,78 @@ class Region:
         self.score = np.asarray(score[j0:j1, i0:i1], dtype=np.float32)
         mask_roi = mask8[j0:j1, i0:i1]
         self.mask = mask_roi.view(bool)
+        self.frame_mask = mask8.view(bool)  # the whole frame's, shared
+        self.box = (slice(j0, j1), slice(i0, i1))
         # Label the ROI alone: the region is the component through its first pixel.
-        _, labels = cv2.connectedComponents(mask_roi, connectivity=8)
-        self.region = labels == labels[first[1] - j0, first[0] - i0]
+        count, labels = cv2.connectedComponents(mask_roi, connectivity=8, ltype=cv2.CV_32S)
+        own = labels[first[1] - j0, first[0] - i0]
+        self.region = labels == own
         self.area = int(np.count_nonzero(self.region))
+        # The outer contour's points (x, y) in ROI coordinates, when known.
+        self.contour = None if contour is None else contour.reshape(-1, 2) - (i0, j0)
+        self.moments = None  # the region's cv2.moments, once computed
+        self.inner: list = []
+        if count > 2:  # other components in the ROI: some may be islands in its holes
+            self._find_inner(mask_roi, (first[0] - i0, first[1] - j0), (x - i0, y - j0, w, h))
+
+    def _find_inner(self, mask_roi, first, box) -> None:
+        """The components inside this region's box (ROI coordinates) other than
+        itself (through ``first``), as ``(bbox, first pixel)`` in image
+        coordinates: islands in its holes (outer contours leave them out) or
+        regions in its concavities."""
+        x, y, w, h = box
+        i0, j0 = self.offset
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(
+            mask_roi, connectivity=8, ltype=cv2.CV_32S
+        )
+        own = labels[first[1], first[0]]
+        for k in np.flatnonzero(
+            (stats[:, 0] >= x)
+            & (stats[:, 1] >= y)
+            & (stats[:, 0] + stats[:, 2] <= x + w)
+            & (stats[:, 1] + stats[:, 3] <= y + h)
+        ).tolist():
+            if k in (0, own):
+                continue
+            kx, ky, kw, kh, karea = (int(v) for v in stats[k, :5])
+            kfirst = kx + int(np.argmax(labels[ky, kx : kx + kw] == k))
+            self.inner.append(((kx + i0, ky + j0, kw, kh), (kfirst + i0, ky + j0), karea))
+
+    def cut(self, frame: NDArray) -> NDArray:
+        """``frame`` (an array of the image's size) cut to this region's ROI."""
+        return frame[self.box]
+
+    def may_be_ellipse(self) -> bool:
+        """False when the region surely is not an ellipse to within a pixel: a point
+        of its outer contour lies more than :data:`ELLIPSE_SCREEN` pixels from the
+        boundary of the region's own moment ellipse. A cheap test before the moment
+        fit (without a contour, True).
+
+        ``√ℓ`` of the moment ellipse's form ℓ changes by at most 1/b per pixel (b
+        its semi-minor axis), so a point with ``b·|√ℓ − 1| > d`` is more than d
+        pixels from the boundary.
+        """
+        if self.contour is None:
+            return True
+        if self.touches_border:
+            return False  # the moment fit takes no region cut by the border
+        m = self.moments = cv2.moments(self.region.view(np.uint8), binaryImage=True)
+        n = m["m00"]
+        if n <= 0:
+            return False
+        # The shape matrix S = 4 Σ (Sheppard's 1/12 pixel² in Σ) and S⁻¹.
+        sxx = 4.0 * (m["mu20"] / n + 1.0 / 12.0)
+        syy = 4.0 * (m["mu02"] / n + 1.0 / 12.0)
+        sxy = 4.0 * m["mu11"] / n
+        det = sxx * syy - sxy * sxy
+        if not det > 0.0:
+            return False
+        half = 0.5 * (sxx + syy)
+        b = math.sqrt(max(half - math.sqrt(max(half * half - det, 0.0)), 0.0))
+        d = self.contour - (m["m10"] / n, m["m01"] / n)
+        dx, dy = d[:, 0], d[:, 1]
+        level = (syy * dx * dx - 2.0 * sxy * dx * dy + sxx * dy * dy) / det
+        return bool(b * float(np.max(np.abs(np.sqrt(level) - 1.0))) <= ELLIPSE_SCREEN)
 
     @property
     def free(self) -> NDArray[np.bool_]:
@@ -83,24 +167,32 @@ def label_regions(
 
     With ``max_regions``, only the best that many are kept, by ``area × mean
     score`` (their order stays the raster order). The outer contours (OpenCV's
-    ``findContours``, islands inside holes included) give each region's box and
-    first pixel; each region is then labelled within its own ROI, so no pass
-    over the whole frame is made beyond the threshold and the contours.
+    ``findContours``) give each region's box and first pixel; each region is then
+    labelled within its own ROI, which also finds the islands in its holes (the
+    outer contours leave them out), so no pass over the whole frame is made beyond
+    the threshold and the contours.
     """
     mask8 = threshold_mask(score, threshold)
     contours, _ = cv2.findContours(mask8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    candidates = []
+    todo = []
     for c in contours:
         bbox = cv2.boundingRect(c)
         if bbox[2] * bbox[3] < min_area:
             continue  # the region lies inside its box: it is smaller still
-        candidates.append((int(c[0, 0, 1]), int(c[0, 0, 0]), bbox))
-    candidates.sort()  # raster order of the first pixel (findContours starts there)
+        todo.append((bbox, (int(c[0, 0, 0]), int(c[0, 0, 1])), c))
+    seen = {first for _, first, _ in todo}
     regions = []
-    for y, x, bbox in candidates:
-        reg = Region(score, mask8, bbox, (x, y))
+    while todo:
+        bbox, first, contour = todo.pop()
+        reg = Region(score, mask8, bbox, first, contour)
+        reg.first = first
         if reg.area >= max(min_area, 1):
             regions.append(reg)
+        for box, inner_first, area in reg.inner:
+            if inner_first not in seen and area >= max(min_area, 1):
+                seen.add(inner_first)
+                todo.append((box, inner_first, None))
+    regions.sort(key=lambda r: (r.first[1], r.first[0]))  # raster order of the first pixel
     if max_regions is not None and len(regions) > max_regions:
         merit = [float(np.sum(r.score, where=r.region)) for r in regions]  # area × mean
         best = sorted(np.argsort(merit, kind="stable")[::-1][:max_regions])

@@ -1,0 +1,411 @@
+"""The inscribed search (:mod:`conic_planner.detection.inscribed`) of every region
+of a frame at once.
+
+Per region it takes what a few calls of OpenCV give: the largest value of the
+distance transform and where it is, the moments, the edge midpoints of the
+window. The candidates of all regions are then scored together: the grid in one
+stacked product per group of regions with a similar number of edge points, and
+each round of the pattern search in one stacked product per group, for every
+region still searching. The Python work grows with the passes, not with
+regions × candidates × rounds.
+
+Each stacked product is cut into blocks of at most
+:data:`~conic_planner.detection.inscribed.BLOCK_ROWS` candidates ×
+:data:`~conic_planner.detection.inscribed.BLOCK_COLUMNS` points per region:
+OpenBLAS runs a larger one on threads that then spin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from conic_planner.detection.inscribed import (
+    ASPECT_MAX,
+    BLOCK_COLUMNS,
+    BLOCK_ROWS,
+    MAX_ITERATIONS,
+    STEP_TOLERANCE,
+    distance_to_outside,
+    features,
+    shrink_to_pass,
+    weight_rows,
+)
+from conic_planner.detection.regions import MIN_PASS_FRACTION, pass_fraction
+from conic_planner.exceptions import EllipseError
+from conic_planner.geometry.ellipse import Ellipse
+
+__all__ = [
+    "GRID_SIZE",
+    "KEEP_POINTS",
+    "VERIFY_ROUNDS",
+    "inscribed_ellipse",
+    "inscribed_ellipses",
+    "least_forms",
+    "window_edges",
+]
+
+_RHO_MAX = 0.5 * math.log(ASPECT_MAX)
+#: A point no candidate reaches: it pads a region's points to its group's count.
+_FAR = features(np.array([1e6]), np.array([1e6]))[:, 0]
+#: The pattern search scores at most this many edge points per region, those of
+#: least form at its start (:meth:`_Batch.kept`).
+KEEP_POINTS = 384
+#: Candidates of the grid: 2 centres × (1 + 3 aspects × 8 orientations).
+GRID_SIZE = 50
+#: Rounds between checks of the pattern search's best over all points.
+VERIFY_ROUNDS = 8
+
+
+def window_edges(region_u8: NDArray[np.uint8]) -> NDArray[np.float64]:
+    """:func:`~conic_planner.detection.inscribed.edge_points` of a 0/1 uint8 region
+    by OpenCV's compare and ``findNonZero``: the same points, in the order row
+    pairs, column pairs, 2 × 2 blocks (each in raster order)."""
+    f = cv2.copyMakeBorder(region_u8, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    rows = cv2.findNonZero(cv2.compare(f[1:-1, :-1], f[1:-1, 1:], cv2.CMP_NE))
+    cols = cv2.findNonZero(cv2.compare(f[:-1, 1:-1], f[1:, 1:-1], cv2.CMP_NE))
+    diag = cv2.compare(f[:-1, :-1], f[1:, 1:], cv2.CMP_NE)
+    anti = cv2.compare(f[:-1, 1:], f[1:, :-1], cv2.CMP_NE)
+    blocks = cv2.findNonZero(cv2.bitwise_or(diag, anti))
+    # Index k of a comparison is the pair k, k + 1 of the framed array: x (or y)
+    # = k − ½ in the region's coordinates.
+    parts = [
+        found.reshape(-1, 2) + shift
+        for found, shift in ((rows, (-0.5, 0.0)), (cols, (0.0, -0.5)), (blocks, (-0.5, -0.5)))
+        if found is not None
+    ]
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+class _Start:
+    """One region's start: its largest disc (centre, radius r0), the candidate
+    centres, and the orientation and aspect of its moments."""
+
+    def __init__(self, region: NDArray[np.bool_], dist: NDArray[np.float32], moments) -> None:
+        self.region = region
+        self.region_u8 = region.view(np.uint8)
+        _, r0, _, (i0, j0) = cv2.minMaxLoc(dist, self.region_u8)
+        self.r0 = float(r0)  # distance to the nearest pixel centre outside
+        self.disc = (float(i0), float(j0))
+        self.centres = [self.disc]
+        self.theta_m = self.rho_m = 0.0
+        H, W = region.shape
+        m = moments if moments is not None else cv2.moments(self.region_u8, binaryImage=True)
+        if m["m00"] > 0:
+            fx, fy = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            cov = [[m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]]]
+            cov.append([cov[0][1], m["mu02"] / m["m00"] + 1 / 12])
+            try:
+                shape = Ellipse.from_shape((0.0, 0.0), cov)
+                self.theta_m = math.radians(shape.gamma_deg)
+                self.rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
+            except EllipseError:
+                pass
+            jf, i_f = round(fy), round(fx)
+            if 0 <= jf < H and 0 <= i_f < W and region[jf, i_f] and dist[jf, i_f] >= 0.5 * r0:
+                self.centres.append((fx, fy))
+        self.x0, self.y0 = self.centres[0]
+
+    def grid(self) -> list[tuple[float, float, float, float]]:
+        """The grid ``(cx, cy, ρ, θ)``: each centre × the aspects 0, ½, 1 and 1½ of
+        the moments' ρ × 8 orientations (one for a circle)."""
+        rho_m = self.rho_m
+        return [
+            (cx, cy, rho, self.theta_m + k * math.pi / 8)
+            for cx, cy in self.centres
+            for rho in sorted({0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)})
+            for k in range(1 if rho == 0.0 else 8)
+        ]
+
+    def window(self, reach: float) -> NDArray[np.float64]:
+        """The features (6 × P, about the first centre) of the edge points of the
+        region cut to ``reach`` pixels around its centres (the cut counts as edge)."""
+        H, W = self.region.shape
+        xs, ys = [c[0] for c in self.centres], [c[1] for c in self.centres]
+        wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
+        wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
+        self.box = (wi0, wi1, wj0, wj1)
+        edge = window_edges(np.ascontiguousarray(self.region_u8[wj0:wj1, wi0:wi1]))
+        return features(edge[:, 0] + (wi0 - self.x0), edge[:, 1] + (wj0 - self.y0))
+
+    def near_edge(self, best, t2: float) -> bool:
+        """Whether the ellipse ``best`` of scale² ``t2`` reaches within a pixel of
+        the window's edge, where that is not the region array's own."""
+        H, W = self.region.shape
+        wi0, wi1, wj0, wj1 = self.box
+        cx, cy = best[0], best[1]
+        cuts = [
+            cx - wi0 if wi0 > 0 else math.inf,
+            wi1 - 1 - cx if wi1 < W else math.inf,
+            cy - wj0 if wj0 > 0 else math.inf,
+            wj1 - 1 - cy if wj1 < H else math.inf,
+        ]
+        return math.sqrt(t2) * math.exp(abs(best[2])) >= min(cuts) - 1.0
+
+
+def grouped(counts: list[int]) -> list[tuple[NDArray[np.intp], int]]:
+    """Indices grouped by their padded count (the next power of 2 of each count):
+    ``(indices, padded count)``. A region's padding depends on its own count alone,
+    so its products, and so its result, do not depend on the other regions."""
+    groups: dict[int, list[int]] = {}
+    for i, n in enumerate(counts):
+        groups.setdefault(1 << (max(n, 1) - 1).bit_length(), []).append(i)
+    return [(np.array(g), size) for size, g in groups.items()]
+
+
+def stacked(feats: list[NDArray[np.float64]], size: int) -> NDArray[np.float64]:
+    """``feats`` (each 6 × P_i, P_i ≤ ``size``) padded with far points to one array
+    n × 6 × ``size``."""
+    out = np.empty((len(feats), 6, size))
+    out[:] = _FAR[None, :, None]
+    for i, f in enumerate(feats):
+        out[i, :, : f.shape[1]] = f
+    return out
+
+
+def least_forms(rows: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``min_p rows[g, c] · phi[g, :, p]`` for g regions × c candidates, in blocks
+    of at most BLOCK_ROWS × BLOCK_COLUMNS per region."""
+    G, C, _ = rows.shape
+    out = np.full((G, C), np.inf)
+    for i in range(0, C, BLOCK_ROWS):
+        part = out[:, i : i + BLOCK_ROWS]
+        r = rows[:, i : i + BLOCK_ROWS]
+        for j in range(0, phi.shape[2], BLOCK_COLUMNS):
+            np.minimum(part, np.matmul(r, phi[:, :, j : j + BLOCK_COLUMNS]).min(axis=2), out=part)
+    return out
+
+
+class _Batch:
+    """The regions searched together, their points grouped by count."""
+
+    def __init__(self, starts: list[_Start], feats: list[NDArray[np.float64]], min_axis: float):
+        self.starts, self.feats, self.min_axis = starts, feats, min_axis
+        self.n = len(starts)
+        self.x0 = np.array([s.x0 for s in starts])
+        self.y0 = np.array([s.y0 for s in starts])
+        self.r0 = np.array([s.r0 for s in starts])
+        masks = [s.region for s in starts]
+        self.widths = np.array([m.shape[1] for m in masks])
+        self.heights = np.array([m.shape[0] for m in masks])
+        self.offsets = np.cumsum([0] + [m.size for m in masks[:-1]])
+        self.flat = np.concatenate([m.ravel() for m in masks])
+        self.groups = [
+            (g, stacked([feats[i] for i in g], size))
+            for g, size in grouped([f.shape[1] for f in feats])
+        ]
+
+    def t2(self, params, valid=None) -> NDArray[np.float64]:
+        """t² of candidates ``params`` (n × C × 4, all regions) over each region's
+        window points, 0 where not admissible (:meth:`admissible`)."""
+        out = np.zeros(params.shape[:2])
+        for members, phi in self.groups:
+            rows = weight_rows(params[members], self.x0[members, None], self.y0[members, None])
+            out[members] = least_forms(rows, phi)
+        return self.admissible(params, out, valid)
+
+    def admissible(self, params, t2, valid=None, idx=None) -> NDArray[np.float64]:
+        """``t2`` with 0 for each candidate whose centre is off its region's pixels
+        (the ellipse would sit in a hole) or off the array, whose aspect is past
+        ASPECT_MAX, whose semi-minor axis would be under ``min_axis``, or not
+        ``valid``; ``idx`` the regions of the rows (default all)."""
+        if idx is None:
+            idx = np.arange(self.n)
+        np.maximum(t2, 0.0, out=t2)
+        W, H = self.widths[idx, None], self.heights[idx, None]
+        fi, fj = np.rint(params[..., 0]), np.rint(params[..., 1])
+        ok = (fi >= 0) & (fi <= W - 1) & (fj >= 0) & (fj <= H - 1)
+        ci = np.clip(fi, 0, W - 1).astype(np.intp)
+        cj = np.clip(fj, 0, H - 1).astype(np.intp)
+        ok &= self.flat[self.offsets[idx, None] + cj * W + ci]
+        rho = np.abs(params[..., 2])
+        ok &= rho <= _RHO_MAX
+        ok &= t2 * np.exp(-2.0 * rho) >= self.min_axis**2
+        if valid is not None:
+            ok &= valid
+        t2[~ok] = 0.0
+        return t2
+
+    def kept(self, best, best_t2, which) -> None:
+        """For the regions ``which``: the points within twice the scale of
+        ``best`` (the pattern search's moves are a fraction of its size: the points
+        farther out cannot bound them before nearer ones do), at most
+        :data:`KEEP_POINTS` of them, the least form first, into :attr:`phi`
+        (n × 6 × KEEP_POINTS, padded)."""
+        if not hasattr(self, "phi"):
+            self.phi = np.empty((self.n, 6, KEEP_POINTS))
+        rows = weight_rows(best[:, None, :], self.x0[:, None], self.y0[:, None])[:, 0, :]
+        bound = 4.0 * np.maximum(best_t2, self.r0 * self.r0)
+        for i in np.flatnonzero(which):
+            f = self.feats[i]
+            level = rows[i] @ f
+            near = np.flatnonzero(level <= bound[i])
+            if near.size > KEEP_POINTS:
+                near = np.sort(near[np.argpartition(level[near], KEEP_POINTS - 1)[:KEEP_POINTS]])
+            self.phi[i] = _FAR[:, None]
+            self.phi[i, :, : near.size] = f[:, near]
+
+
+def _grid(batch: _Batch):
+    """The best grid candidate of each region (the first of the best) and its t²."""
+    grids = [s.grid() for s in batch.starts]
+    C = GRID_SIZE  # one size whatever the regions, so that each region's products are its own
+    params = np.empty((batch.n, C, 4))
+    valid = np.zeros((batch.n, C), bool)
+    for i, g in enumerate(grids):
+        params[i, : len(g)] = g
+        params[i, len(g) :] = g[0]
+        valid[i, : len(g)] = True
+    t2 = batch.t2(params, valid=valid)
+    k = np.argmax(t2, axis=1)
+    rows = np.arange(batch.n)
+    return params[rows, k], t2[rows, k]
+
+
+def _rounds(batch: _Batch, best, best_t2) -> None:
+    """The pattern search of every region at once, in place on ``best`` and
+    ``best_t2``: each round the 8 moves of each region still searching (centre,
+    ρ, θ by ± its steps) on its kept points; a better move is taken (the first of
+    the best), else the region's steps are halved, until its centre step falls
+    under STEP_TOLERANCE or MAX_ITERATIONS rounds have run.
+
+    Every :data:`VERIFY_ROUNDS` rounds and at the end each region's best is
+    checked over all its window's points: a region whose kept points let it move
+    where a point left out binds goes back to its last checked best, with its
+    steps halved and its kept points chosen afresh there."""
+    steps = np.column_stack(
+        [0.5 * batch.r0, 0.5 * batch.r0, np.full(batch.n, 0.25), np.full(batch.n, 0.2)]
+    )
+    moves = np.zeros((8, 4))
+    for k, (sign, axis) in enumerate((sg, ax) for sg in (1.0, -1.0) for ax in range(4)):
+        moves[k, axis] = sign
+    active = np.ones(batch.n, bool)
+    checked, checked_t2 = best.copy(), best_t2.copy()
+    batch.kept(best, best_t2, active)
+    for round_ in range(1, MAX_ITERATIONS + 1):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        _round(batch, idx, batch.phi[idx], moves, best, best_t2, steps, active)
+        if round_ % VERIFY_ROUNDS == 0 or not active.any() or round_ == MAX_ITERATIONS:
+            true = batch.t2(best[:, None, :])[:, 0]
+            off = true < best_t2 * (1.0 - 1e-9)
+            good = ~off
+            checked[good], checked_t2[good] = best[good], true[good]
+            best_t2[good] = true[good]
+            if off.any():
+                best[off], best_t2[off] = checked[off], checked_t2[off]
+                steps[off] *= 0.5
+                active[off] = steps[off, 0] >= STEP_TOLERANCE
+                batch.kept(best, best_t2, off)
+    best[:], best_t2[:] = checked, checked_t2
+
+
+def _round(batch, idx, phi, moves, best, best_t2, steps, active) -> None:
+    """One round of :func:`_rounds` for the regions ``idx`` on their points ``phi``."""
+    trial = best[idx, None, :] + moves[None, :, :] * steps[idx, None, :]
+    rows = weight_rows(trial, batch.x0[idx, None], batch.y0[idx, None])
+    t2 = batch.admissible(trial, least_forms(rows, phi), idx=idx)
+    k = np.argmax(t2, axis=1)
+    top = t2[np.arange(idx.size), k]
+    better = top > best_t2[idx] * (1.0 + 1e-9)
+    up = idx[better]
+    best[up] = trial[better, k[better]]
+    best_t2[up] = top[better]
+    down = idx[~better]
+    steps[down] *= 0.5
+    active[down[steps[down, 0] < STEP_TOLERANCE]] = False
+
+
+def _search(starts: list[_Start], reaches: list[float], min_axis: float, init=None):
+    """Grid (or ``init``, each region's start), pattern search and the t² over
+    every window point: ``(best, t²)``."""
+    batch = _Batch(starts, [s.window(r) for s, r in zip(starts, reaches, strict=True)], min_axis)
+    if init is None:
+        best, best_t2 = _grid(batch)
+    else:
+        best = np.array(init, dtype=float)
+        best_t2 = batch.t2(best[:, None, :])[:, 0]
+    _rounds(batch, best, best_t2)
+    return best, best_t2
+
+
+def inscribed_ellipses(
+    regions: list[NDArray[np.bool_]],
+    fraction: float,
+    min_axis: float,
+    dists: list[NDArray[np.float32]] | None = None,
+    moments: list[dict | None] | None = None,
+) -> list[tuple[Ellipse, float] | None]:
+    """The largest inscribed ellipse of each region (each in its own array
+    coordinates) and the share of its pixel centres in the region; None for a
+    region that cannot hold an ellipse of semi-minor axis ≥ ``min_axis`` pixels.
+
+    ``dists`` are the regions' distance transforms (e.g. the frame's cut to each
+    region's array: a pixel's nearest pixel centre outside its region is one that
+    does not pass) and ``moments`` their ``cv2.moments``; computed here when None.
+
+    A region whose largest inscribed disc has radius r0 > ``min_axis`` (the pixel
+    centres within r0 of its centre are all the region's) always gets an ellipse
+    with b ≥ ``min_axis``: the search admits only such candidates, and the disc is
+    the fallback. At least ``fraction`` of the pixel centres inside each result are
+    in its region whenever a shrink of under half its semi-minor axis achieves it.
+    """
+    n = len(regions)
+    dists = dists if dists is not None else [distance_to_outside(r) for r in regions]
+    moments = moments if moments is not None else [None] * n
+    starts = [
+        _Start(r, d, m) if r.any() else None
+        for r, d, m in zip(regions, dists, moments, strict=True)
+    ]
+    live = [i for i, s in enumerate(starts) if s is not None and s.r0 > min_axis]
+    out: list[tuple[Ellipse, float] | None] = [None] * n
+    if not live:
+        return out
+    first = [starts[i] for i in live]
+    best, t2 = _search(
+        first, [min(4.0 * s.r0 + 2.0, ASPECT_MAX * s.r0 + 2.0) for s in first], min_axis
+    )
+    # The window counts as region edge: a result that comes near it is searched
+    # on, from where it is, in the full window (no admissible ellipse reaches
+    # beyond it; the window's own edge moves out, so the result stays admissible).
+    again = [k for k, s in enumerate(first) if t2[k] > 0.0 and s.near_edge(best[k], t2[k])]
+    if again:
+        wide = [first[k] for k in again]
+        reach = [ASPECT_MAX * s.r0 + 2.0 for s in wide]
+        best[again], t2[again] = _search(wide, reach, min_axis, best[again])
+    for k, i in enumerate(live):
+        out[i] = _finish(starts[i], best[k], float(t2[k]), fraction, min_axis)
+    return out
+
+
+def inscribed_ellipse(
+    region: NDArray[np.bool_], fraction: float, min_axis: float
+) -> tuple[Ellipse, float] | None:
+    """:func:`inscribed_ellipses` of one region."""
+    return inscribed_ellipses([region], fraction, min_axis)[0]
+
+
+def _finish(s: _Start, best, t2: float, fraction: float, min_axis: float):
+    """The best ellipse, shrunk until ``fraction`` of its pixel centres pass; the
+    region's largest disc where no admissible candidate is left."""
+    if t2 > 0.0:
+        t = math.sqrt(t2) * (1.0 - 1e-9)
+        cx, cy, rho, theta = best.tolist()
+        a, b = t * math.exp(rho), t * math.exp(-rho)
+        if a < b:
+            a, b, theta = b, a, theta + math.pi / 2
+        gamma = (math.degrees(theta) + 90.0) % 180.0 - 90.0
+        e = Ellipse(cx, cy, a, b, gamma if gamma != -90.0 else 90.0, 0.0)
+        # Edge points bound the ellipse to within a pixel's leak; make sure.
+        e, passed = shrink_to_pass(e, s.region, fraction)
+        if e.b >= min_axis and passed >= min(fraction, MIN_PASS_FRACTION):
+            return e, passed
+    # Every pixel centre within r0 of the disc's centre is the region's; the disc
+    # keeps half a pixel inside, but not below min_axis (r0 > min_axis).
+    r = max(s.r0 - 0.5, min(min_axis, s.r0 * (1.0 - 1e-9)))
+    e = Ellipse(s.disc[0], s.disc[1], r, r, 0.0, 0.0)
+    return e, pass_fraction(e, s.region)
