@@ -164,7 +164,7 @@ def main() -> int:
     good = sorted(stem for stem, ok in photos.items() if ok)
     print(
         f"photographs with every frame ≤ {PHOTO_FACTOR:g}x the floor: {len(good)} of "
-        f"{len(photos)} ({', '.join(good) or 'none'}; target ≥ {PHOTOS_NEEDED})"
+        f"{len(photos)} ({', '.join(good) or 'none'}) (target ≥ {PHOTOS_NEEDED})"
     )
     if len(good) < PHOTOS_NEEDED:
         missed.append(f"photographs ≤ {PHOTO_FACTOR:g}x the floor ({len(good)} < {PHOTOS_NEEDED})")
