@@ -19,6 +19,7 @@ nav:
   - The closed loop: closed-loop.md
   - Detection: detection.md
   - Real hardware: hardware.md
+  - Flying it: flying.md
   - Table 4 and baselines: baselines.md
   - CLI reference: cli.md
   - API reference: api.md

@@ -146,7 +146,10 @@ class MavlinkVehicle:
         self.gimbal = None  # the gimbal device's quaternion (w, x, y, z)
         self.last_ack = None  # (command, result) of the last COMMAND_ACK
         self.distance = None  # (range [m], time) of the last valid DISTANCE_SENSOR
-        self.sent: list = []  # (time, type mask, ned position, ned velocity, ned acceleration)
+        # Per setpoint sent: (time, type mask, NED position, velocity, acceleration,
+        # the time_boot_ms of the LOCAL_POSITION_NED the vehicle's state came from).
+        self.sent: list = []
+        self.position_stamp = 0
         self.t0 = time.monotonic()
         deadline = self.t0 + wait
         while time.monotonic() < deadline:
@@ -189,6 +192,7 @@ class MavlinkVehicle:
                     self.ned0 = ned.copy()
                 self.ned, self.ned_velocity = ned, vel
                 self.position_time = time.monotonic()
+                self.position_stamp = int(msg.time_boot_ms)
         elif kind == "ATTITUDE":
             self.attitude = (msg.roll, msg.pitch, msg.yaw)
         elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
@@ -260,7 +264,8 @@ class MavlinkVehicle:
             0.0,
             0.0,
         )
-        self.sent.append((time.monotonic() - self.t0, mask, ned_p, ned_v, ned_a))
+        stamp = self.position_stamp
+        self.sent.append((time.monotonic() - self.t0, mask, ned_p, ned_v, ned_a, stamp))
 
     def point_gimbal(self, pitch: float, yaw: float) -> None:
         """``GIMBAL_MANAGER_SET_PITCHYAW``: pitch and yaw [rad] (NED, yaw from north)."""

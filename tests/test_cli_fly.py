@@ -113,7 +113,7 @@ def test_fly_arms_and_takes_off_only_with_arm(capsys):
     climbs = [m for m in after if m.z == pytest.approx(-5.0 - 3.0)]
     assert climbs and all((m.vx, m.vy, m.vz) == (0.0, 0.0, 0.0) for m in climbs)
     assert after[0].z == pytest.approx(-8.0)  # the climb comes first
-    assert peer.p[2] < -5.0 - 2.0  # it climbed (up is −z in NED)
+    assert min(p[2] for _, p in peer.reports) < -5.0 - 2.7  # it climbed (up is −z in NED)
 
 
 def fly_against_peer(argv, peer_port, during=None, at=2.5):
@@ -282,3 +282,49 @@ def test_fly_refuses_bad_arguments_before_connecting(argv, message, capsys):
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1
     assert time.monotonic() - t0 < 1.0  # no wait for a vehicle
+
+
+def rigid_fit(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Residuals [m] of the best rigid transform b ≈ R a + t (Kabsch, proper R)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    U, _, Vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return np.linalg.norm((a - ca) @ R.T + cb - b, axis=1)
+
+
+def test_a_15_s_flight_streams_tracks_and_ends_on_a_hold(peer, tmp_path, capsys):
+    # The whole bridge against the peer (PX4's mode rule, setpoints tracked within
+    # 6 m/s² with the vehicle's own lag): setpoints in local NED at ≥ 8 Hz with
+    # finite fields, ≥ 1 s of them before the mode command, the gimbal pointed;
+    # the log's host positions are the peer's own (matched by the report each came
+    # from) after one rigid transform within 0.3 m; the threat against bright
+    # background in ≥ 0.85 of the steps after 3 s (the simulator's loop holds 1.00
+    # on scene-b); a hold as the last setpoint, and exit 0.
+    import csv
+    import json
+
+    log = tmp_path / "fly.csv"
+    t0 = time.monotonic()
+    code, _, ended = fly_against_peer(["--duration", "15", "--json", "--log", str(log)], peer.port)
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert 0.0 <= json.loads(out)["good_fraction"] <= 1.0
+    targets = peer.of("SET_POSITION_TARGET_LOCAL_NED")
+    assert all(m.coordinate_frame == M.MAV_FRAME_LOCAL_NED for m in targets)
+    fields = [[m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz] for m in targets]
+    assert np.all(np.isfinite(fields))
+    assert len(targets) / (ended - t0) >= 8.0
+    order = {id(m): k for k, m in enumerate(peer.received)}
+    (mode,) = [c for c in peer.of("COMMAND_LONG") if c.command == M.MAV_CMD_DO_SET_MODE]
+    assert sum(order[id(m)] < order[id(mode)] for m in targets) >= 10
+    assert len(peer.of("GIMBAL_MANAGER_SET_PITCHYAW")) >= 140
+    rows = list(csv.DictReader(log.open()))
+    assert len(rows) == 150
+    reports = dict(peer.reports)
+    host = np.array([[float(r[f"host_{c}"]) for c in "xyz"] for r in rows])
+    truth = np.array([reports[int(r["ned_time_ms"])] for r in rows])
+    assert rigid_fit(host, truth).max() <= 0.3
+    good = [float(r["good"]) > 0.0 for r in rows if float(r["t"]) >= 3.0]
+    assert np.mean(good) >= 0.85, np.mean(good)
+    assert held(targets[-4:])

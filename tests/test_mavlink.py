@@ -4,6 +4,7 @@ local position, integrates the accelerations it is sent, and acknowledges comman
 
 from __future__ import annotations
 
+import os
 import socket
 import threading
 import time
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pymavlink")
+os.environ.setdefault("MAVLINK20", "1")  # the gimbal protocol v2 messages are MAVLink 2
 from pymavlink import mavutil
 
 from conic_planner.mavlink import (
@@ -35,55 +37,97 @@ def free_port() -> int:
 
 
 class Autopilot(threading.Thread):
-    """A PX4-like peer: position ``ned0`` at start, a double integrator on the
-    accelerations of the setpoints it receives, a heartbeat at 2 Hz, the local
-    position at 50 Hz; it records what it receives."""
+    """A PX4-like peer: a multirotor at ``ned0`` that tracks the setpoints it
+    receives (position, velocity and acceleration, each where the type mask uses
+    it, within ``max_accel`` per axis), sends its heartbeat at 2 Hz and its local
+    position, attitude and gimbal attitude at 50 Hz, and answers commands with
+    ``COMMAND_ACK``. PX4's offboard rule: the mode is refused unless setpoints have
+    streamed for at least 1 s, the last within 0.5 s. It records what it receives."""
 
-    def __init__(self, port: int, ned0=(10.0, 20.0, -5.0), autopilot=M.MAV_AUTOPILOT_PX4):
+    def __init__(
+        self, port: int, ned0=(10.0, 20.0, -5.0), autopilot=M.MAV_AUTOPILOT_PX4, max_accel=6.0
+    ):
         super().__init__(daemon=True)
         self.link = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="common"
         )
         self.p = np.array(ned0, float)
         self.v = np.zeros(3)
-        self.a = np.zeros(3)
+        self.target = None  # (mask, position, velocity, acceleration) of the last setpoint
         self.autopilot = autopilot
+        self.max_accel = max_accel
         self.received: list = []
+        self.reports: list = []  # (time_boot_ms, NED position) of each LOCAL_POSITION_NED
         self.stop = threading.Event()
         # Switches a test flips: stop the position or the heartbeat (a lost link),
         # and a rangefinder reading [cm] to send with DISTANCE_SENSOR.
         self.send_position = True
         self.send_heartbeat = True
         self.distance_cm: int | None = None
+        self.stream_since = self.last_setpoint = None
+
+    def acceleration(self) -> np.ndarray:
+        """The setpoint's acceleration plus a critically damped pull (ω = 2 rad/s) to
+        its position and velocity, each where the mask uses it; within the limit."""
+        if self.target is None:
+            return -2.0 * self.v
+        mask, pos, vel, acc = self.target
+        a = np.zeros(3) if mask & M.POSITION_TARGET_TYPEMASK_AX_IGNORE else acc.copy()
+        if not mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
+            a += 4.0 * (pos - self.p)
+        if not mask & M.POSITION_TARGET_TYPEMASK_VX_IGNORE:
+            a += 4.0 * (vel - self.v)
+        elif not mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
+            a -= 4.0 * self.v
+        return np.clip(a, -self.max_accel, self.max_accel)
 
     def run(self) -> None:
         last_beat, last = 0.0, time.monotonic()
         while not self.stop.is_set():
             now = time.monotonic()
             dt, last = now - last, now
-            self.v += dt * self.a
-            self.p += dt * self.v
+            a = self.acceleration()
+            self.p += dt * self.v + 0.5 * dt * dt * a
+            self.v += dt * a
             ms = int(now * 1e3) & 0xFFFFFFFF
             if now - last_beat > 0.5 and self.send_heartbeat:
                 self.link.mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, self.autopilot, 0, 0, 4)
                 last_beat = now
             if self.send_position:
                 self.link.mav.local_position_ned_send(ms, *self.p, *self.v)
+                self.reports.append((ms, self.p.copy()))
+                self.link.mav.attitude_send(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                self.link.mav.gimbal_device_attitude_status_send(
+                    0, 0, ms, 0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0
+                )
             if self.distance_cm is not None:
                 # min 20 cm, max 400 m, a laser, pointing forward (orientation 0)
                 self.link.mav.distance_sensor_send(ms, 20, 40000, self.distance_cm, 0, 0, 0, 0)
             while (msg := self.link.recv_match(blocking=False)) is not None:
                 self.received.append(msg)
-                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                    self.a = np.array([msg.afx, msg.afy, msg.afz])
-                    if not msg.type_mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
-                        # a position setpoint: a critically damped approach to it
-                        target = np.array([msg.x, msg.y, msg.z])
-                        self.a = 4.0 * (target - self.p) - 4.0 * self.v
-                elif msg.get_type() == "COMMAND_LONG":
-                    self.link.mav.command_ack_send(msg.command, M.MAV_RESULT_ACCEPTED)
+                self.take(msg, now)
             time.sleep(0.02)
         self.link.close()
+
+    def take(self, msg, now: float) -> None:
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if self.last_setpoint is None or now - self.last_setpoint > 0.5:
+                self.stream_since = now
+            self.last_setpoint = now
+            self.target = (
+                msg.type_mask,
+                np.array([msg.x, msg.y, msg.z]),
+                np.array([msg.vx, msg.vy, msg.vz]),
+                np.array([msg.afx, msg.afy, msg.afz]),
+            )
+        elif kind == "COMMAND_LONG":
+            result = M.MAV_RESULT_ACCEPTED
+            if msg.command == M.MAV_CMD_DO_SET_MODE and self.autopilot == M.MAV_AUTOPILOT_PX4:
+                streaming = self.last_setpoint is not None and now - self.last_setpoint <= 0.5
+                if not (streaming and now - self.stream_since >= 1.0):
+                    result = M.MAV_RESULT_DENIED
+            self.link.mav.command_ack_send(msg.command, result)
 
     def of(self, kind: str) -> list:
         return [m for m in self.received if m.get_type() == kind]
@@ -137,7 +181,9 @@ def test_it_connects_and_speaks_as_a_companion(autopilot):
     )
     assert (target.x, target.y, target.z) == pytest.approx((20.0, 20.0, -5.0), abs=0.01)
     assert (target.vx, target.vy, target.vz) == pytest.approx((2.0, 0.0, 0.0))
-    # Offboard for PX4: DO_SET_MODE with the custom main mode, acknowledged.
+    # Offboard for PX4: DO_SET_MODE with the custom main mode, acknowledged once
+    # setpoints have streamed for a second (the peer keeps PX4's rule).
+    vehicle.hold(1.2, 10.0)
     assert vehicle.set_mode()
     (mode,) = [c for c in peer.of("COMMAND_LONG") if c.command == M.MAV_CMD_DO_SET_MODE]
     assert (mode.param1, mode.param2) == (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_OFFBOARD)
@@ -236,3 +282,13 @@ def test_hold_stops_the_vehicle_where_it_is(autopilot):
     np.testing.assert_allclose(
         (target.x, target.y, target.z), world_to_ned(here, vehicle.ned0, vehicle.start), atol=1e-4
     )
+
+
+def test_px4_refuses_offboard_without_a_setpoint_stream(autopilot):
+    # PX4's rule, kept by the peer: no offboard before setpoints have streamed for
+    # a second; `fly` streams for STREAM_BEFORE_MODE (1.5 s) first.
+    peer, vehicle = autopilot
+    assert not vehicle.set_mode()
+    assert peer.of("COMMAND_ACK") == [] and vehicle.last_ack[1] == M.MAV_RESULT_DENIED
+    vehicle.hold(1.2, 10.0)
+    assert vehicle.set_mode()

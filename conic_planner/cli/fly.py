@@ -324,13 +324,14 @@ def fly_metrics(loop) -> dict:
 
 def write_log(path, log, vehicle, sent) -> None:
     """The loop's log with each step's position in local NED (``ned_x``, ``ned_y``,
-    ``ned_z``) and the setpoint sent, in local NED: its position (``sp_x`` …),
-    velocity (``sp_vx`` …) and acceleration (``sp_ax`` …)."""
+    ``ned_z``), the vehicle's ``time_boot_ms`` of the ``LOCAL_POSITION_NED`` it came
+    from (``ned_time_ms``), and the setpoint sent, in local NED: its position
+    (``sp_x`` …), velocity (``sp_vx`` …) and acceleration (``sp_ax`` …)."""
     import csv
 
     from conic_planner.mavlink import world_to_ned
 
-    extra = ["ned_x", "ned_y", "ned_z"]
+    extra = ["ned_x", "ned_y", "ned_z", "ned_time_ms"]
     extra += [f"sp_{k}{c}" for k in ("", "v", "a") for c in "xyz"]
     columns = [*log[0], *extra]
     with open(path, "w", newline="") as fh:
@@ -339,5 +340,5 @@ def write_log(path, log, vehicle, sent) -> None:
         for row, setpoint in zip(log, sent, strict=True):
             host = [row["host_x"], row["host_y"], row["host_z"]]
             ned = world_to_ned(host, vehicle.ned0, vehicle.start)
-            values = [*ned, *setpoint[2], *setpoint[3], *setpoint[4]]
+            values = [*ned, setpoint[5], *setpoint[2], *setpoint[3], *setpoint[4]]
             writer.writerow({**row, **dict(zip(extra, values, strict=True))})
