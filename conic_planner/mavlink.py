@@ -225,6 +225,11 @@ class MavlinkVehicle:
         return self.distance[0]
 
     @property
+    def time(self) -> float:
+        """Seconds since connect (this computer's clock)."""
+        return time.monotonic() - self.t0
+
+    @property
     def position(self) -> NDArray[np.float64]:
         """The vehicle's position in the planner's world frame [m]."""
         return ned_to_world(self.ned, self.ned0, self.start)

@@ -292,3 +292,13 @@ def test_px4_refuses_offboard_without_a_setpoint_stream(autopilot):
     assert peer.of("COMMAND_ACK") == [] and vehicle.last_ack[1] == M.MAV_RESULT_DENIED
     vehicle.hold(1.2, 10.0)
     assert vehicle.set_mode()
+
+
+def test_it_reads_attitude_gimbal_and_keeps_time(autopilot):
+    # The peer reports a level body and a gimbal at the identity quaternion.
+    peer, vehicle = autopilot
+    t = vehicle.time
+    vehicle.advance(0.3)
+    assert vehicle.time >= t + 0.3
+    assert vehicle.attitude == pytest.approx((0.0, 0.0, 0.0))
+    assert vehicle.gimbal == pytest.approx((1.0, 0.0, 0.0, 0.0))

@@ -60,3 +60,13 @@ def test_the_loop_flies_the_vehicles_it_is_given():
     np.testing.assert_array_equal(vehicle.sent[-1], [given.log[-1][f"accel_{c}"] for c in "xyz"])
     with pytest.raises(InputError, match="one per host"):
         Loop(cfg, vehicles=[vehicle, vehicle])
+
+
+def test_the_double_integrator_keeps_time_and_has_no_attitude():
+    from conic_planner.sim import DoubleIntegrator
+
+    v = DoubleIntegrator((0.0, 0.0, 0.0), 5.0, 2.0)
+    assert v.time == 0.0 and v.attitude is None and v.gimbal is None
+    for _ in range(7):
+        v.advance(0.1)
+    assert v.time == pytest.approx(0.7)

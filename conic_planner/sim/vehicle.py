@@ -54,6 +54,23 @@ class Vehicle(Protocol):
         """The host's velocity [m/s]."""
         ...
 
+    @property
+    def attitude(self) -> tuple[float, float, float] | None:
+        """The body's roll, pitch and yaw [rad] (NED, as ``ATTITUDE`` gives them), or
+        None for a point mass."""
+        ...
+
+    @property
+    def gimbal(self) -> tuple[float, float, float, float] | None:
+        """The gimbal's attitude quaternion (w, x, y, z), or None when it reports none
+        (the loop then takes the camera to point where it was told)."""
+        ...
+
+    @property
+    def time(self) -> float:
+        """The vehicle's clock [s] since the loop connected to it."""
+        ...
+
     def command(self, setpoint: Setpoint) -> None:
         """Follow ``setpoint`` from now on."""
         ...
@@ -85,6 +102,7 @@ class DoubleIntegrator:
         self.max_speed = as_positive("max_speed", max_speed, InputError, MAX_HOST_SPEED)
         self.max_accel = as_positive("max_accel", max_accel, InputError, MAX_ACCEL)
         self.a = np.zeros(3)
+        self.t = 0.0
 
     @property
     def position(self) -> NDArray[np.float64]:
@@ -94,6 +112,15 @@ class DoubleIntegrator:
     def velocity(self) -> NDArray[np.float64]:
         return self.v
 
+    #: A point mass with a perfect gimbal: no body attitude, no gimbal report.
+    attitude = None
+    gimbal = None
+
+    @property
+    def time(self) -> float:
+        """The simulated time [s]: the sum of the steps advanced."""
+        return self.t
+
     def command(self, setpoint: Setpoint) -> None:
         a = np.asarray(setpoint.acceleration, dtype=float)
         if a.shape != (3,) or not np.all(np.isfinite(a)):
@@ -102,6 +129,7 @@ class DoubleIntegrator:
 
     def advance(self, dt: float) -> None:
         dt = as_positive("dt", dt)
+        self.t += dt
         self.p = self.p + dt * self.v + 0.5 * dt**2 * self.a
         self.v = np.clip(self.v + dt * self.a, -self.max_speed, self.max_speed)
 
