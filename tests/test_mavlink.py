@@ -296,7 +296,7 @@ def test_px4_refuses_offboard_without_a_setpoint_stream(autopilot):
 
 def test_it_reads_attitude_gimbal_and_keeps_time(autopilot):
     # The peer reports a level body and a gimbal at the identity quaternion.
-    peer, vehicle = autopilot
+    _, vehicle = autopilot
     t = vehicle.time
     vehicle.advance(0.3)
     assert vehicle.time >= t + 0.3
