@@ -50,7 +50,7 @@ class Region:
     #: more), and one more pixel keeps that ring off the ROI's own edge.
     PAD = 5
 
-    def __init__(self, score, mask8, bbox, first, contour=None):
+    def __init__(self, score, mask8, bbox, first, contour=None, min_area: float = 0.0):
         H, W = score.shape
         x, y, w, h = (int(v) for v in bbox)
         self.touches_border = x == 0 or y == 0 or x + w == W or y + h == H
@@ -73,13 +73,15 @@ class Region:
         self.moments = None  # the region's cv2.moments, once computed
         self.inner: list = []
         if count > 2:  # other components in the ROI: some may be islands in its holes
-            self._find_inner(mask_roi, (first[0] - i0, first[1] - j0), (x - i0, y - j0, w, h))
+            self._find_inner(
+                mask_roi, (first[0] - i0, first[1] - j0), (x - i0, y - j0, w, h), min_area
+            )
 
-    def _find_inner(self, mask_roi, first, box) -> None:
-        """The components inside this region's box (ROI coordinates) other than
-        itself (through ``first``), as ``(bbox, first pixel)`` in image
-        coordinates: islands in its holes (outer contours leave them out) or
-        regions in its concavities."""
+    def _find_inner(self, mask_roi, first, box, min_area: float) -> None:
+        """The components of at least ``min_area`` pixels inside this region's box
+        (ROI coordinates) other than itself (through ``first``), as ``(bbox, first
+        pixel, area)`` in image coordinates: islands in its holes (outer contours
+        leave them out) or regions in its concavities."""
         x, y, w, h = box
         i0, j0 = self.offset
         _, labels, stats, _ = cv2.connectedComponentsWithStats(
@@ -91,6 +93,7 @@ class Region:
             & (stats[:, 1] >= y)
             & (stats[:, 0] + stats[:, 2] <= x + w)
             & (stats[:, 1] + stats[:, 3] <= y + h)
+            & (stats[:, cv2.CC_STAT_AREA] >= max(min_area, 1))
         ).tolist():
             if k in (0, own):
                 continue
@@ -184,7 +187,7 @@ def label_regions(
     regions = []
     while todo:
         bbox, first, contour = todo.pop()
-        reg = Region(score, mask8, bbox, first, contour)
+        reg = Region(score, mask8, bbox, first, contour, min_area)
         reg.first = first
         if reg.area >= max(min_area, 1):
             regions.append(reg)
