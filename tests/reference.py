@@ -268,3 +268,20 @@ def written_horizon_problem(
         terms.append(term)
     objective = sum(terms) / N + entry_weight / refs.d_ref * cp.sum(s)
     return cp.Problem(cp.Minimize(objective), cons), X, s
+
+
+def edge_midpoints(region):
+    """Independently, by loops: the midpoints between each pixel outside the region
+    (or outside the array) and each of its 8 neighbours inside it."""
+    H, W = region.shape
+    pts = set()
+    for j in range(-1, H + 1):
+        for i in range(-1, W + 1):
+            if 0 <= j < H and 0 <= i < W and region[j, i]:
+                continue
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    jj, ii = j + dj, i + di
+                    if (dj or di) and 0 <= jj < H and 0 <= ii < W and region[jj, ii]:
+                        pts.add((i + 0.5 * di, j + 0.5 * dj))
+    return np.array(sorted(pts))

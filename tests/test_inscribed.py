@@ -1,6 +1,6 @@
 """Inscribed ellipses of non-elliptic regions: every one inside its region, the
 search against an exhaustive one, the distance transform exact and the same on
-every call, and products in blocks with the values of the whole."""
+every call."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from inputs import (
     skyline,
     to_uint8,
 )
+from reference import edge_midpoints
 
 from conic_planner import (
     detect_ellipses,
@@ -64,23 +65,6 @@ def test_rectangle_gets_its_inscribed_ellipse():
     assert sorted([e.a, e.b]) == pytest.approx([60.0, 80.0], abs=0.5)
 
 
-def _edge_midpoints(region):
-    """Independently, by loops: the midpoints between each pixel outside the region
-    (or outside the array) and each of its 8 neighbours inside it."""
-    H, W = region.shape
-    pts = set()
-    for j in range(-1, H + 1):
-        for i in range(-1, W + 1):
-            if 0 <= j < H and 0 <= i < W and region[j, i]:
-                continue
-            for dj in (-1, 0, 1):
-                for di in (-1, 0, 1):
-                    jj, ii = j + dj, i + di
-                    if (dj or di) and 0 <= jj < H and 0 <= ii < W and region[jj, ii]:
-                        pts.add((i + 0.5 * di, j + 0.5 * dj))
-    return np.array(sorted(pts))
-
-
 def test_inscribed_search_against_an_exhaustive_one():
     # The inscribed search (distance transform, 50 candidates, pattern search) on
     # random convex and notched polygons, against an exhaustive search of the same
@@ -103,7 +87,7 @@ def test_inscribed_search_against_an_exhaustive_one():
             img[c[1] - 2 : c[1] + 2, : c[0]] = 0  # a notch to the centre: not convex
         _, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
         region = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        edge = _edge_midpoints(region)
+        edge = edge_midpoints(region)
         got = edge_points(region)
         assert len(got) == len(edge)  # each midpoint once
         np.testing.assert_array_equal(got[np.lexsort((got[:, 1], got[:, 0]))], edge)
@@ -160,32 +144,3 @@ def test_the_distance_transform_is_exact_and_the_same_on_every_call():
         for _ in range(20):
             _ = [np.empty(int(n)) for n in churn.integers(100, 20000, 5)]
             np.testing.assert_array_equal(distance_to_outside(m), got)
-
-
-def test_the_search_takes_large_products_in_blocks_with_the_same_values():
-    # Products of many candidates and thousands of edge points are taken in blocks
-    # (OpenBLAS would run one whole on threads that then spin for 0.1 s): against
-    # the whole product in NumPy, to the round-off of a 6-term dot product (each
-    # block is the same BLAS kernel on fewer rows and columns; 1e-12 relative to
-    # the terms' size is far above a few ulps of them).
-    from conic_planner.detection.inscribed import (
-        BLOCK_COLUMNS,
-        BLOCK_ROWS,
-        clearance_scores,
-        quadratic_forms,
-    )
-
-    rng = np.random.default_rng(8)
-    for m, n in [(1, 5000), (50, 2880), (33, 1025), (8, 300), (BLOCK_ROWS, BLOCK_COLUMNS)]:
-        rows = rng.normal(size=(m, 6))
-        phi = rng.normal(size=(6, n)) * rng.uniform(1, 100, (6, 1))
-        whole = rows @ phi
-        scale = np.abs(rows) @ np.abs(phi)
-        assert np.all(np.abs(quadratic_forms(rows, phi) - whole) <= 1e-12 * scale)
-        least = quadratic_forms(rows, phi, least=True)
-        assert least.shape == (m,)
-        assert np.all(np.abs(least - whole.min(axis=1)) <= 1e-12 * scale.max(axis=1))
-        ok = [bool(k % 3) for k in range(m)]
-        got = clearance_scores(rows.ravel().tolist(), phi, ok)
-        want = [max(v, 0.0) if good else 0.0 for v, good in zip(whole.min(axis=1), ok, strict=True)]
-        assert np.allclose(got, want, rtol=0, atol=1e-12 * float(scale.max()))

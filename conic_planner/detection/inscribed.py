@@ -30,8 +30,6 @@ bounded:
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -41,14 +39,10 @@ from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "ASPECT_MAX",
-    "BLOCK_COLUMNS",
-    "BLOCK_ROWS",
     "MAX_ITERATIONS",
-    "clearance_scores",
     "distance_to_outside",
     "edge_points",
     "features",
-    "quadratic_forms",
     "shrink_to_pass",
     "weight_rows",
 ]
@@ -64,8 +58,6 @@ MAX_ITERATIONS = 40
 #: The pattern search stops when its centre step falls below this [pixels]; the
 #: final shrink makes the result safe whatever is left.
 STEP_TOLERANCE = 0.05
-
-_RHO_MAX = 0.5 * math.log(ASPECT_MAX)
 
 
 def distance_to_outside(region: NDArray[np.bool_]) -> NDArray[np.float32]:
@@ -98,85 +90,39 @@ def edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
     Each is the midpoint of a pair of neighbours one in and one out: of a row pair
     (x + ½, y), of a column pair (x, y + ½), or of either diagonal of a 2 × 2 block
     (its centre, which both diagonals share). So three comparisons of the framed
-    array find them all, each once: index k of a comparison is the pair of framed
-    pixels k and k + 1, at x (or y) = k − ½.
+    array (OpenCV's ``compare`` and ``findNonZero``) find them all, each once:
+    index k of a comparison is the pair of framed pixels k and k + 1, at x (or y)
+    = k − ½. The points come as row pairs, column pairs, then blocks, each in
+    raster order.
     """
-    framed = np.pad(region, 1)
-    rows = np.not_equal(framed[1:-1, :-1], framed[1:-1, 1:])
-    cols = np.not_equal(framed[:-1, 1:-1], framed[1:, 1:-1])
-    blocks = np.not_equal(framed[:-1, :-1], framed[1:, 1:])
-    blocks |= np.not_equal(framed[:-1, 1:], framed[1:, :-1])
-    (rj, ri), (cj, ci), (bj, bi) = np.nonzero(rows), np.nonzero(cols), np.nonzero(blocks)
-    x = np.concatenate([ri - 0.5, ci.astype(np.float64), bi - 0.5])
-    y = np.concatenate([rj.astype(np.float64), cj - 0.5, bj - 0.5])
-    return np.column_stack([x, y])
-
-
-def clearance_scores(rows: list[float], phi, ok) -> list[float]:
-    """t² of the candidates whose :func:`_weight_row` are ``rows`` (one after
-    another, 6 numbers each): the least form over the edge points' features
-    ``phi``; 0 for a candidate not ``ok`` (its centre off the region's pixels, where
-    the ellipse would sit in a hole, or its aspect past ASPECT_MAX)."""
-    forms = np.array(rows).reshape(-1, 6)
-    if forms.shape[0] <= BLOCK_ROWS and phi.shape[1] <= BLOCK_COLUMNS:  # one block
-        out = (forms @ phi).min(axis=1).tolist()
-    else:
-        out = quadratic_forms(forms, phi, least=True).tolist()
-    return [max(v, 0.0) if good else 0.0 for v, good in zip(out, ok, strict=True)]  # ≥ 0
-
-
-#: The largest products of candidate rows and edge-point features taken at once.
-#: OpenBLAS runs a product on its threads past M·N·K = 2¹⁸ (a matrix–vector one
-#: past m·n = 9,216), and they then spin for about 0.1 s, on the core the loop's
-#: render thread and its next steps would use: blocks of 32 rows × 1,024 points
-#: stay under both (a long horizon region has thousands of edge points).
-BLOCK_ROWS, BLOCK_COLUMNS = 32, 1024
-
-
-def quadratic_forms(rows: NDArray[np.float64], phi: NDArray[np.float64], least: bool = False):
-    """``rows @ phi`` (each candidate's form at each edge point), or with ``least``
-    its minimum over the points, in blocks of :data:`BLOCK_ROWS` ×
-    :data:`BLOCK_COLUMNS`."""
-    m, n = rows.shape[0], phi.shape[1]
-    blocks = []
-    for i in range(0, m, BLOCK_ROWS):
-        part = [
-            rows[i : i + BLOCK_ROWS] @ phi[:, j : j + BLOCK_COLUMNS]
-            for j in range(0, n, BLOCK_COLUMNS)
-        ]
-        if least:
-            blocks.append(np.minimum.reduce([b.min(axis=1) for b in part]))
-        else:
-            blocks.append(np.concatenate(part, axis=1))
-    return np.concatenate(blocks)
+    f = cv2.copyMakeBorder(
+        np.ascontiguousarray(region).view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0
+    )
+    rows = cv2.findNonZero(cv2.compare(f[1:-1, :-1], f[1:-1, 1:], cv2.CMP_NE))
+    cols = cv2.findNonZero(cv2.compare(f[:-1, 1:-1], f[1:, 1:-1], cv2.CMP_NE))
+    diag = cv2.compare(f[:-1, :-1], f[1:, 1:], cv2.CMP_NE)
+    anti = cv2.compare(f[:-1, 1:], f[1:, :-1], cv2.CMP_NE)
+    blocks = cv2.findNonZero(cv2.bitwise_or(diag, anti))
+    parts = [
+        found.reshape(-1, 2) + shift
+        for found, shift in ((rows, (-0.5, 0.0)), (cols, (0.0, -0.5)), (blocks, (-0.5, -0.5)))
+        if found is not None
+    ]
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
 
 
 def features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.float64]:
     """The columns ``(x², 2xy, y², −2x, −2y, 1)`` of the points ``(dx, dy)`` (6 × N):
     the quadratic form of any ellipse at every point is then one matrix product
-    (:func:`_weight_row`)."""
+    with its row (:func:`weight_rows`)."""
     return np.vstack([dx * dx, 2.0 * dx * dy, dy * dy, -2.0 * dx, -2.0 * dy, np.ones_like(dx)])
 
 
-def _weight_row(params, x0: float, y0: float) -> tuple[float, ...]:
-    """The row that gives ``u² e^{−2ρ} + v² e^{2ρ}`` for the ellipse ``(cx, cy, ρ, θ)``
-    from :func:`features` of points taken about ``(x0, y0)``: the form
-    ``P dx² + 2Q dx dy + R dy²`` of the rotated axes, expanded about the ellipse's
-    centre."""
-    cx, cy, rho, theta = params
-    c, s = math.cos(theta), math.sin(theta)
-    alpha, beta = math.exp(-2.0 * rho), math.exp(2.0 * rho)
-    P = alpha * c * c + beta * s * s
-    Q = (beta - alpha) * c * s
-    R = alpha * s * s + beta * c * c
-    dx, dy = cx - x0, cy - y0
-    gx, gy = P * dx + Q * dy, Q * dx + R * dy
-    return (P, Q, R, gx, gy, gx * dx + gy * dy)
-
-
 def weight_rows(params, x0, y0) -> NDArray[np.float64]:
-    """:func:`_weight_row` of each candidate of an array ``(..., 4)`` about
-    ``(x0, y0)`` (broadcast): ``(..., 6)``."""
+    """The rows ``(..., 6)`` that give ``u² e^{−2ρ} + v² e^{2ρ}`` for the ellipses
+    ``(cx, cy, ρ, θ)`` of ``params`` ``(..., 4)`` from :func:`features` of points
+    taken about ``(x0, y0)`` (broadcast): the form ``P dx² + 2Q dx dy + R dy²`` of
+    the rotated axes, expanded about each ellipse's centre."""
     cx, cy, rho, theta = params[..., 0], params[..., 1], params[..., 2], params[..., 3]
     c, s = np.cos(theta), np.sin(theta)
     alpha, beta = np.exp(-2.0 * rho), np.exp(2.0 * rho)

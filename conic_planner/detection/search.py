@@ -10,8 +10,7 @@ region still searching. The Python work grows with the passes, not with
 regions × candidates × rounds.
 
 Each stacked product is cut into blocks of at most
-:data:`~conic_planner.detection.inscribed.BLOCK_ROWS` candidates ×
-:data:`~conic_planner.detection.inscribed.BLOCK_COLUMNS` points per region:
+:data:`BLOCK_ROWS` candidates × :data:`BLOCK_COLUMNS` points per region:
 OpenBLAS runs a larger one on threads that then spin.
 """
 
@@ -25,11 +24,10 @@ from numpy.typing import NDArray
 
 from conic_planner.detection.inscribed import (
     ASPECT_MAX,
-    BLOCK_COLUMNS,
-    BLOCK_ROWS,
     MAX_ITERATIONS,
     STEP_TOLERANCE,
     distance_to_outside,
+    edge_points,
     features,
     shrink_to_pass,
     weight_rows,
@@ -39,16 +37,23 @@ from conic_planner.exceptions import EllipseError
 from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
+    "BLOCK_COLUMNS",
+    "BLOCK_ROWS",
     "GRID_SIZE",
     "KEEP_POINTS",
     "VERIFY_ROUNDS",
     "inscribed_ellipse",
     "inscribed_ellipses",
     "least_forms",
-    "window_edges",
 ]
 
 _RHO_MAX = 0.5 * math.log(ASPECT_MAX)
+#: The largest products of candidate rows and edge-point features taken at once.
+#: OpenBLAS runs a product on its threads past M·N·K = 2¹⁸ (a matrix–vector one
+#: past m·n = 9,216), and they then spin for about 0.1 s, on the core the loop's
+#: render thread and its next steps would use: blocks of 32 rows × 1,024 points
+#: per region stay under both (a long horizon region has thousands of edge points).
+BLOCK_ROWS, BLOCK_COLUMNS = 32, 1024
 #: A point no candidate reaches: it pads a region's points to its group's count.
 _FAR = features(np.array([1e6]), np.array([1e6]))[:, 0]
 #: The pattern search scores at most this many edge points per region, those of
@@ -58,26 +63,6 @@ KEEP_POINTS = 384
 GRID_SIZE = 50
 #: Rounds between checks of the pattern search's best over all points.
 VERIFY_ROUNDS = 8
-
-
-def window_edges(region_u8: NDArray[np.uint8]) -> NDArray[np.float64]:
-    """:func:`~conic_planner.detection.inscribed.edge_points` of a 0/1 uint8 region
-    by OpenCV's compare and ``findNonZero``: the same points, in the order row
-    pairs, column pairs, 2 × 2 blocks (each in raster order)."""
-    f = cv2.copyMakeBorder(region_u8, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    rows = cv2.findNonZero(cv2.compare(f[1:-1, :-1], f[1:-1, 1:], cv2.CMP_NE))
-    cols = cv2.findNonZero(cv2.compare(f[:-1, 1:-1], f[1:, 1:-1], cv2.CMP_NE))
-    diag = cv2.compare(f[:-1, :-1], f[1:, 1:], cv2.CMP_NE)
-    anti = cv2.compare(f[:-1, 1:], f[1:, :-1], cv2.CMP_NE)
-    blocks = cv2.findNonZero(cv2.bitwise_or(diag, anti))
-    # Index k of a comparison is the pair k, k + 1 of the framed array: x (or y)
-    # = k − ½ in the region's coordinates.
-    parts = [
-        found.reshape(-1, 2) + shift
-        for found, shift in ((rows, (-0.5, 0.0)), (cols, (0.0, -0.5)), (blocks, (-0.5, -0.5)))
-        if found is not None
-    ]
-    return np.concatenate(parts) if parts else np.zeros((0, 2))
 
 
 class _Start:
@@ -128,7 +113,7 @@ class _Start:
         wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
         wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
         self.box = (wi0, wi1, wj0, wj1)
-        edge = window_edges(np.ascontiguousarray(self.region_u8[wj0:wj1, wi0:wi1]))
+        edge = edge_points(self.region[wj0:wj1, wi0:wi1])
         return features(edge[:, 0] + (wi0 - self.x0), edge[:, 1] + (wj0 - self.y0))
 
     def near_edge(self, best, t2: float) -> bool:
@@ -197,6 +182,7 @@ class _Batch:
             (g, stacked([feats[i] for i in g], size))
             for g, size in grouped([f.shape[1] for f in feats])
         ]
+        self.phi = np.empty((self.n, 6, KEEP_POINTS))  # the kept points (:meth:`kept`)
 
     def t2(self, params, valid=None) -> NDArray[np.float64]:
         """t² of candidates ``params`` (n × C × 4, all regions) over each region's
@@ -235,8 +221,6 @@ class _Batch:
         farther out cannot bound them before nearer ones do), at most
         :data:`KEEP_POINTS` of them, the least form first, into :attr:`phi`
         (n × 6 × KEEP_POINTS, padded)."""
-        if not hasattr(self, "phi"):
-            self.phi = np.empty((self.n, 6, KEEP_POINTS))
         rows = weight_rows(best[:, None, :], self.x0[:, None], self.y0[:, None])[:, 0, :]
         bound = 4.0 * np.maximum(best_t2, self.r0 * self.r0)
         for i in np.flatnonzero(which):
