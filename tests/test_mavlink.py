@@ -236,6 +236,15 @@ def test_the_closed_loop_flies_the_autopilot(autopilot):
     assert len(aims) >= 10 and all(np.isfinite([g.pitch, g.yaw]).all() for g in aims)
 
 
+def wait_for_loss(vehicle, limit: float) -> float:
+    """Serve the vehicle (every 50 ms) until it reports a loss, at most ``limit``
+    seconds; the seconds waited."""
+    t0 = time.monotonic()
+    while not vehicle.loss() and time.monotonic() - t0 < limit:
+        vehicle.advance(0.05)
+    return time.monotonic() - t0
+
+
 def test_a_silent_position_or_heartbeat_is_a_loss_within_its_timeout(autopilot):
     from conic_planner.mavlink import HEARTBEAT_TIMEOUT, POSITION_TIMEOUT
 
@@ -243,10 +252,7 @@ def test_a_silent_position_or_heartbeat_is_a_loss_within_its_timeout(autopilot):
     vehicle.advance(0.3)
     assert vehicle.loss() == ""
     peer.send_position = False
-    t0 = time.monotonic()
-    while not vehicle.loss() and time.monotonic() - t0 < 3.0:
-        vehicle.advance(0.05)
-    waited = time.monotonic() - t0
+    waited = wait_for_loss(vehicle, 3.0)
     assert "local position" in vehicle.loss()
     # the position stops within the peer's 20 ms period; read every 50 ms
     assert POSITION_TIMEOUT <= waited + 0.03 <= POSITION_TIMEOUT + 0.2
@@ -254,12 +260,10 @@ def test_a_silent_position_or_heartbeat_is_a_loss_within_its_timeout(autopilot):
     vehicle.advance(0.2)
     assert vehicle.loss() == ""
     peer.send_heartbeat = False
-    t0 = time.monotonic()
-    while not vehicle.loss() and time.monotonic() - t0 < 4.0:
-        vehicle.advance(0.05)
+    waited = wait_for_loss(vehicle, 4.0)
     assert "no heartbeat" in vehicle.loss()
     # the last heartbeat came up to 0.5 s before the switch (the peer's 2 Hz)
-    assert HEARTBEAT_TIMEOUT - 0.55 <= time.monotonic() - t0 <= HEARTBEAT_TIMEOUT + 0.2
+    assert HEARTBEAT_TIMEOUT - 0.55 <= waited <= HEARTBEAT_TIMEOUT + 0.2
 
 
 def test_distance_sensor_gives_the_range_in_metres_within_its_limits(autopilot):

@@ -164,10 +164,29 @@ def paper_scenes():
 OVERLAY_FORMATS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
-def error(message: str) -> int:
-    """Print ``message`` as one line on stderr; the exit code of bad input (2)."""
+def error(message: str, code: int = 2) -> int:
+    """Print ``message`` as one line on stderr; return ``code`` (default 2, the exit
+    code of bad input)."""
     print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
-    return 2
+    return code
+
+
+def add_limit_options(parser, defaults, where: str = "") -> None:
+    """``--max-speed`` and ``--max-accel``, the host's per-axis limits, with the
+    defaults of ``defaults`` (a :class:`~conic_planner.sim.SimConfig`); ``where``
+    ends their help."""
+    parser.add_argument(
+        "--max-speed",
+        type=float,
+        default=defaults.max_speed,
+        help=f"host speed limit per axis{where} [m/s]",
+    )
+    parser.add_argument(
+        "--max-accel",
+        type=float,
+        default=defaults.max_accel,
+        help=f"host acceleration limit per axis{where} [m/s²]",
+    )
 
 
 def load_image(path_text: str):

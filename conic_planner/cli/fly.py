@@ -1,11 +1,11 @@
 """The ``fly`` subcommand: the tracking loop on a PX4 or ArduPilot vehicle over MAVLink,
-on simulated frames or a real camera, with the fail-safe of docs/hardware.md."""
+on simulated frames or a real camera, with the fail-safe of docs/flying.md."""
 
 from __future__ import annotations
 
 import argparse
 
-from conic_planner.cli.common import Progress, check_output, error, vector
+from conic_planner.cli.common import Progress, add_limit_options, check_output, error, vector
 
 # pymavlink, NumPy and the loop are imported inside run(), so that `--help` and
 # argument errors answer at once.
@@ -65,18 +65,7 @@ def add_parser(sub) -> None:
         help="simulated threat's velocity [m/s]",
     )
     parser.add_argument("--duration", type=float, default=30.0, help="how long to fly [s]")
-    parser.add_argument(
-        "--max-speed",
-        type=float,
-        default=d.max_speed,
-        help="speed limit per axis in every setpoint [m/s]",
-    )
-    parser.add_argument(
-        "--max-accel",
-        type=float,
-        default=d.max_accel,
-        help="acceleration limit per axis in every setpoint [m/s²]",
-    )
+    add_limit_options(parser, d, " in every setpoint")
     parser.add_argument("--rate", type=float, default=10.0, help="the loop's rate [Hz]")
     parser.add_argument(
         "--policy", default="cone", choices=("hover", "follow", "cone"), help="what flies"
@@ -164,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         vehicle = MavlinkVehicle(args.connect, cfg.host, args.wait, args.baud)
     except VehicleError as exn:
-        return failed(str(exn))
+        return error(str(exn), EXIT_NO_VEHICLE)
     except (InputError, OSError) as exn:
         return error(f"cannot open {args.connect}: {exn}")
     try:
@@ -245,25 +234,17 @@ def camera_intrinsics(args):
     return intrinsics_camera(*numbers(args.intrinsics, (4,), "intrinsics"))
 
 
-def failed(message: str) -> int:
-    """One line on stderr and :data:`EXIT_NO_VEHICLE`."""
-    import sys
-
-    print(f"error: {message}", file=sys.stderr)
-    return EXIT_NO_VEHICLE
-
-
 def prepare(vehicle, args) -> int:
     """Stream setpoints, ask for the mode, and arm and take off with ``--arm``;
-    0, or :data:`EXIT_NO_VEHICLE` when the vehicle refuses."""
+    0, or :data:`EXIT_NO_VEHICLE` (one line on stderr) when the vehicle refuses."""
     vehicle.hold(STREAM_BEFORE_MODE, args.rate)
     if not vehicle.set_mode():
-        return failed("the vehicle refused offboard/guided mode")
+        return error("the vehicle refused offboard/guided mode", EXIT_NO_VEHICLE)
     if args.arm:
         if not vehicle.arm():
-            return failed("the vehicle refused to arm")
+            return error("the vehicle refused to arm", EXIT_NO_VEHICLE)
         if not vehicle.take_off(args.takeoff_altitude, args.rate):
-            return failed("the take-off did not reach its altitude in 30 s")
+            return error("the take-off did not reach its altitude in 30 s", EXIT_NO_VEHICLE)
     return 0
 
 
@@ -298,8 +279,7 @@ def fly(loop, vehicle, frames, args) -> tuple[int, list]:
             while not loop.done and not caught:
                 loss = vehicle.loss() or (frames.loss() if frames is not None else "")
                 if loss:
-                    print(f"error: fail-safe: {loss}; holding position", file=sys.stderr)
-                    code = EXIT_NO_VEHICLE
+                    code = error(f"fail-safe: {loss}; holding position", EXIT_NO_VEHICLE)
                     break
                 loop.step()
                 bar.step()

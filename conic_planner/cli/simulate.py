@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from conic_planner.cli.common import Progress, check_output, error, load_image, numbers, vector
+from conic_planner.cli.common import (
+    Progress,
+    add_limit_options,
+    check_output,
+    error,
+    load_image,
+    numbers,
+    vector,
+)
 
 # The library (NumPy, Clarabel, OpenCV, cvxpy) is imported inside the functions that
 # use it, so that `conic-planner --help` and argument errors answer at once.
@@ -54,15 +62,7 @@ def add_parser(sub) -> None:
         help="the threat sphere's radius [m]",
     )
     parser.add_argument("--motion", default=d.motion, choices=MOTIONS, help="the threat's motion")
-    parser.add_argument(
-        "--max-speed", type=float, default=d.max_speed, help="host speed limit per axis [m/s]"
-    )
-    parser.add_argument(
-        "--max-accel",
-        type=float,
-        default=d.max_accel,
-        help="host acceleration limit per axis [m/s²]",
-    )
+    add_limit_options(parser, d)
     parser.add_argument("--dt", type=float, default=d.dt, help="the loop's step [s]")
     parser.add_argument(
         "--steps", type=int, default=d.steps, help=f"how many steps (at most {MAX_STEPS:,})"

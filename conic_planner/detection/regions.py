@@ -57,6 +57,7 @@ class Region:
         i0, j0 = max(0, x - self.PAD), max(0, y - self.PAD)
         i1, j1 = min(W, x + w + self.PAD), min(H, y + h + self.PAD)
         self.offset = (i0, j0)
+        self.first = tuple(first)  # the region's first pixel in raster order (x, y)
         self.image_shape = (H, W)
         self.score = np.asarray(score[j0:j1, i0:i1], dtype=np.float32)
         mask_roi = mask8[j0:j1, i0:i1]
@@ -188,7 +189,6 @@ def label_regions(
     while todo:
         bbox, first, contour = todo.pop()
         reg = Region(score, mask8, bbox, first, contour, min_area)
-        reg.first = first
         if reg.area >= max(min_area, 1):
             regions.append(reg)
         for box, inner_first, area in reg.inner:
