@@ -13,6 +13,7 @@ from conic_planner import (
     paper,
 )
 from conic_planner.fixtures.scenarios import random_scenario
+from conic_planner.socp.solvers import largest
 
 
 def test_one_solver_serves_many_cones_and_poses_in_turn():
@@ -67,3 +68,8 @@ def test_a_planner_reuses_its_extended_solvers_with_the_same_results():
                 compared += 1
     assert compared >= 10
     assert len(used.solvers.rows) == 2  # one per layout, reused since
+
+
+def test_largest_is_the_objectives_divisor():
+    assert largest(np.array([0.5, -3.0, 2.0])) == 3.0
+    assert largest(np.zeros(4)) == 1.0  # a feasibility problem keeps its q

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from conic_planner.exceptions import CameraError, GeometryError, InputError
 from conic_planner.geometry.camera import Camera
 from conic_planner.geometry.ellipse import Ellipse
-from conic_planner.geometry.kernels import axis_parameter
+from conic_planner.geometry.kernels import axis_parameter, soc_margin
 from conic_planner.validation import (
     MAX_COORDINATE,
     MAX_RANGE,
@@ -47,13 +47,20 @@ from conic_planner.validation import (
     is_numeric,
 )
 
-__all__ = ["ConeBatch", "EllipticCone", "check_between", "check_ellipses"]
+__all__ = ["ConeBatch", "EllipticCone", "check_between", "check_ellipses", "point_margin"]
 
 
 def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a
+
+
+def point_margin(cone: EllipticCone, X: Sequence[float]) -> float:
+    """:meth:`EllipticCone.margin` [m] of one point ``X`` (three floats, not checked),
+    in plain floats: the planner's per-cone path."""
+    a, n, H = cone.kernel_data
+    return soc_margin(H, n, (X[0] - a[0], X[1] - a[1], X[2] - a[2]))
 
 
 def check_between(camera: Camera, point: NDArray[np.float64], lam: float, name: str) -> float:
@@ -365,6 +372,17 @@ class EllipticCone:
             )
         x_ell = self.center + u @ self.directrix.T
         return self.apex + v_arr[..., None] * (x_ell - self.apex)
+
+    @property
+    def kernel_data(self) -> tuple[list[float], list[float], list[float]]:
+        """``(X̂t, n, H)`` as Python floats (H row-major, 6 entries): the data of
+        the per-point kernels (:func:`point_margin`), computed once per cone.
+        (Not a ``cached_property``, whose lock costs more than the lookup.)"""
+        data = self.__dict__.get("_kernel_data")
+        if data is None:
+            data = (self.apex.tolist(), self.normal.tolist(), self.soc_matrix.ravel().tolist())
+            self.__dict__["_kernel_data"] = data
+        return data
 
     def margin(self, X: ArrayLike) -> NDArray[np.float64] | float:
         """Signed slack of the SOC form [m]: ``−nᵀ(X − X̂t) − ‖H (X − X̂t)‖``.

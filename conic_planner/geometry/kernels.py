@@ -16,8 +16,20 @@ import math
 __all__ = [
     "axis_parameter",
     "cross_speed",
+    "dot3",
+    "norm3",
     "soc_margin",
 ]
+
+
+def dot3(u, v) -> float:
+    """``uᵀv`` of two 3-vectors (sequences of floats)."""
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def norm3(v) -> float:
+    """``‖v‖`` of a 3-vector (a sequence of floats), summed in NumPy's order."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 def cross_speed(axis, velocity) -> float:

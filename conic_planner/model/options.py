@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from conic_planner.geometry.cone import ConeGeometry, EllipticCone
+from conic_planner.geometry.cone import ConeGeometry, EllipticCone, point_margin
+from conic_planner.geometry.kernels import norm3
 from conic_planner.model.costs import CostTerms, References
 from conic_planner.model.flight import FlightCost
 from conic_planner.model.uncertainty import ApexUncertainty
@@ -79,21 +80,23 @@ def extended_terms(
     """The four normalised terms of eq. (13) at ``X`` under ``options`` (NumPy):
     the proximity of eq. (9) or of the flight cost, the robustness of eq. (10) or
     of the cross-section clearance, the rate of eq. (11) with the cone's own λ."""
-    X = np.asarray(X, float)
+    X = np.asarray(X, float).tolist()
     geometry = geometry or ConeGeometry.of(cone)
-    move = X - np.asarray(host, float)
+    move = [x - h for x, h in zip(X, np.asarray(host, float).tolist(), strict=True)]
     fc = options.flight_cost
-    distance = float(np.linalg.norm(move)) if fc is None else fc.distance(move)
-    Y = X - cone.apex
+    distance = norm3(move) if fc is None else fc.distance(move)
     if options.robustness == "cross_section":
-        clearance = geometry.b_min * float(cone.margin(X)) / geometry.D
+        clearance = geometry.b_min * point_margin(cone, X) / geometry.D
     else:
-        clearance = abs(float(cone.normal @ Y)) / geometry.D * cone.equivalent_radius
+        a, n, _ = cone.kernel_data
+        nY = n[0] * (X[0] - a[0]) + n[1] * (X[1] - a[1]) + n[2] * (X[2] - a[2])
+        clearance = abs(nY) / geometry.D * cone.equivalent_radius
     lam = cone.background_range
     if transverse == 0.0:
         rate = 0.0
     else:
-        gap = lam - float(np.linalg.norm(X - np.asarray(threat, float)))
+        to_threat = [x - t for x, t in zip(X, np.asarray(threat, float).tolist(), strict=True)]
+        gap = lam - norm3(to_threat)
         rate = lam / gap * transverse / refs.v_ref if gap > 0 else math.inf
     return CostTerms(
         distance / refs.d_ref,

@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from conic_planner.exceptions import InputError
-from conic_planner.geometry.cone import ConeGeometry, EllipticCone
+from conic_planner.geometry.cone import ConeGeometry, EllipticCone, point_margin
 from conic_planner.geometry.kernels import cross_speed
 from conic_planner.model.costs import References, Weights, rate_term_present, weighted_total
 from conic_planner.model.options import ExtendedOptions, extended_terms
@@ -145,7 +145,7 @@ def plan_extended_cone(
     with_rate = rate_term_present(planner.weights, transverse)
     robust_at = robust_margin_of(cone, unc, geometry) if unc is not None else None
     if inside is None:
-        inside = float(cone.margin(host)) >= 0.0
+        inside = point_margin(cone, host.tolist()) >= 0.0
         if inside and robust_at is not None:
             inside = robust_at(host) >= 0.0
     settings = planner.solvers.settings
@@ -172,8 +172,8 @@ def plan_extended_cone(
             outcome.X, cone, host, threat, transverse, planner.refs, options, geometry
         )
         cost = weighted_total(planner.weights, terms)
-        margin = float(cone.margin(outcome.X))
         X = tuple(outcome.X.tolist())
+        margin = point_margin(cone, X)
         if robust_at is not None:
             robust = robust_at(outcome.X)
             if robust < -float(cone.margin_tolerance(outcome.X)):

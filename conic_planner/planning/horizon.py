@@ -53,7 +53,12 @@ from conic_planner.model.uncertainty import robust_margin
 from conic_planner.planning.results import HorizonPlan, HorizonResult, select_best_of
 from conic_planner.socp.program import Program, cone_program, length_scale
 from conic_planner.socp.rows import horizon_layout, horizon_rows
-from conic_planner.socp.solvers import clarabel_settings, reciprocal_scales, solve_once
+from conic_planner.socp.solvers import (
+    clarabel_settings,
+    largest,
+    reciprocal_scales,
+    solve_once,
+)
 from conic_planner.validation import (
     MAX_DT,
     MAX_HORIZON_STEPS,
@@ -388,7 +393,7 @@ def _solve_paper_horizon(
         L,
         soc_stack,
     )
-    scale = float(np.max(np.abs(q))) or 1.0
+    scale = largest(q)
     solver = planner.solvers.horizon(steps, with_rate)
     status, x, iterations, elapsed, why = solver.solve(q / scale, A, b)
     common = dict(
@@ -466,7 +471,7 @@ def _solve_extended_horizon(
     if isinstance(program, str):
         return HorizonPlan(i, "infeasible", message=f"no plan for this region: {program}", **common)
     check_horizon_model((program.steps, program.names), lambda: program)
-    scale = float(np.max(np.abs(program.q))) or 1.0
+    scale = largest(program.q)
     settings = clarabel_settings(iterative_refinement_enable=False)
     rows = program.rows
     sol, status, message, elapsed = solve_once(
@@ -476,7 +481,7 @@ def _solve_extended_horizon(
     scales = reciprocal_scales(program, x)
     if scales:  # an optimum near the apex: once more in rescaled variables
         rescaled = program.rescaled(scales)
-        top = float(np.max(np.abs(rescaled.q))) or 1.0
+        top = largest(rescaled.q)
         again, status_again, _, more = solve_once(
             rescaled.q / top, rescaled.rows.matrix(), np.array(rows.b), rows.cones, settings
         )

@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.cone import ConeGeometry, EllipticCone
+from conic_planner.geometry.kernels import dot3
 from conic_planner.model.costs import References, Weights
 from conic_planner.model.options import ExtendedOptions
 from conic_planner.model.uncertainty import ROBUST_SAFETY, robust_bound
@@ -108,17 +109,19 @@ class ConeRows:
         """Append ``rows`` (each ``(c, k)``, ``c`` a dict ``{column: coefficient}``
         or a sequence of :attr:`n` numbers), which lie in one cone of ``kind``
         (e.g. ``clarabel.SecondOrderConeT``) of their count."""
-        for c, k in rows:
-            if type(c) is not dict:
-                dense = np.asarray(c, dtype=float)
-                if dense.shape != (self.n,):
-                    raise InputError(f"a row's c must have {self.n} entries, got {dense.shape}")
-                c = {j: v for j, v in enumerate(dense.tolist()) if v != 0.0}
-            self.c.append(c)
-            self.b.append(float(k))
+        cs = [c if type(c) is dict else self.sparse(c) for c, _ in rows]
+        self.c += cs
+        self.b += [float(k) for _, k in rows]
         self.cones.append(kind(len(rows)))
         self.layout.append((kind.__name__, len(rows)))
         self.labels.append(label)
+
+    def sparse(self, c) -> dict[int, float]:
+        """A dense row of :attr:`n` numbers as ``{column: coefficient}``."""
+        dense = np.asarray(c, dtype=float)
+        if dense.shape != (self.n,):
+            raise InputError(f"a row's c must have {self.n} entries, got {dense.shape}")
+        return {j: v for j, v in enumerate(dense.tolist()) if v != 0.0}
 
     def scaled(self, scales: dict[int, float]) -> ConeRows:
         """These rows in the variables ``x̂`` with ``x_j = s_j x̂_j`` for each column
@@ -132,16 +135,21 @@ class ConeRows:
 
     def matrix(self) -> NDArray[np.float64]:
         """A (m × n, dense): row i is −cᵢ."""
-        A = [[0.0] * self.n for _ in self.c]
-        for A_i, row in zip(A, self.c, strict=True):
+        return self.column_major().reshape(self.n, len(self.c)).T
+
+    def column_major(self) -> NDArray[np.float64]:
+        """Every entry of A, zeros included, in column-major (CSC) order."""
+        m = len(self.c)
+        flat = [0.0] * (m * self.n)
+        for i, row in enumerate(self.c):
             for j, v in row.items():
-                A_i[j] -= v
-        return np.array(A, dtype=float).reshape(len(self.c), self.n)
+                flat[j * m + i] -= v
+        return np.array(flat, dtype=float)
 
     def dense_data(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(A_data, b)``: every entry of A in column-major (CSC) order, zeros
         included, so that models of one :attr:`layout` share A's pattern."""
-        return self.matrix().ravel(order="F"), np.array(self.b, dtype=float)
+        return self.column_major(), np.array(self.b, dtype=float)
 
     def blocks(self):
         """``(label, kind, first row, size)`` of each block, in order."""
@@ -278,6 +286,14 @@ class _Builder:
         self.horizon = horizon
         self.origin = self.host.copy() if horizon else np.array(first.apex, float)
         self.L = length_scale(self.host, first.apex, self.sigma, self.geometry[0].D)
+        # Each step's n, A_k = (apex − O)/L, nᵀA_k, H and H A_k as Python floats.
+        origin, L = self.origin.tolist(), self.L
+        self.normal = [np.asarray(c.normal, float).tolist() for c in cones]
+        self.H = [np.asarray(c.soc_matrix, float).tolist() for c in cones]
+        apexes = [[(a - o) / L for a, o in zip(c.apex, origin, strict=True)] for c in cones]
+        self.nA = [dot3(n, A) for n, A in zip(self.normal, apexes, strict=True)]
+        self.HA = [[dot3(h, A) for h in H] for H, A in zip(self.H, apexes, strict=True)]
+        self.yh = [(h - o) / L for h, o in zip(self.host.tolist(), origin, strict=True)]
         fc = self.options.flight_cost
         self.flight = fc if fc is not None and not fc.isotropic else None
         self.robust = None
@@ -319,7 +335,7 @@ class _Builder:
         self.nonneg: list = []
         self.socs: list = []
         self.zero: list = []
-        self.q = np.zeros(self.rows.n)
+        self.q = [0.0] * self.rows.n
         self.constant = 0.0
 
     # -- rows as dicts {column: coefficient} --------------------------------------
@@ -327,50 +343,45 @@ class _Builder:
     def var(self, k: int, name: str, value: float = 1.0) -> dict[int, float]:
         return {k * self.width + self.col[name]: value}
 
-    def on_y(self, k: int, vec) -> dict[int, float]:
+    def on_y(self, k: int, vec: list[float], scale: float = 1.0) -> dict[int, float]:
+        """``scale·vecᵀY_k`` as a row."""
         base = k * self.width
-        if isinstance(vec, np.ndarray):
-            vec = vec.tolist()
-        return {base + i: v for i, v in enumerate(vec) if v != 0.0}
+        return {base + i: scale * v for i, v in enumerate(vec) if v != 0.0}
 
-    def move(self, k: int, vec) -> tuple[dict[int, float], float]:
+    def move(self, k: int, vec: list[float]) -> tuple[dict[int, float], float]:
         """``vecᵀ(Y_k − Y_{k−1})`` as a row (``Y_{−1}`` the host)."""
         row = self.on_y(k, vec)
         if k == 0:
-            yh = (self.host - self.origin) / self.L
-            return row, -float(np.dot(vec, yh))
+            return row, -dot3(vec, self.yh)
         return combine((1.0, row), (-1.0, self.on_y(k - 1, vec))), 0.0
 
     def unit_moves(self, k: int) -> list[tuple[dict[int, float], float]]:
         """The three rows ``Y_k − Y_{k−1}`` (:meth:`move` of the unit vectors)."""
         base = k * self.width
         if k == 0:
-            yh = ((self.host - self.origin) / self.L).tolist()
-            return [({base + i: 1.0}, -yh[i]) for i in range(3)]
+            return [({base + i: 1.0}, -self.yh[i]) for i in range(3)]
         prev = base - self.width
         return [({base + i: 1.0, prev + i: -1.0}, 0.0) for i in range(3)]
 
     def step(self, k: int, threat, max_step) -> None:
         """Step k's rows: its distance, its cone, its robust condition and rate."""
         c = self.cones[k]
-        n = np.asarray(c.normal, float)
-        A_k = (np.asarray(c.apex, float) - self.origin) / self.L
-        nA = float(n @ A_k)
+        nA = self.nA[k]
         slack = self.var(k, "slack") if "slack" in self.col else {}
         if max_step is not None:
             self.nonneg.append((self.var(k, "move", -1.0), max_step / self.L))
         if slack:
             self.nonneg.append((slack, 0.0))
-        self.nonneg.append((self.on_y(k, -n), nA - self.sigma / self.L))  # stand-off
+        self.nonneg.append((self.on_y(k, self.normal[k], -1.0), nA - self.sigma / self.L))
         block = []
         if "move" in self.col:
             rows = [(self.var(k, "move"), 0.0), *self.unit_moves(k)]
             block.append((SOC, rows, "move ‖Y_k − Y_{k−1}‖ ≤ t_k (eq. (9))"))
         if self.flight is not None:
             block.append(self.flight_rows(k))
-        block.append(self.cone_rows(k, c, A_k, nA, slack))
+        block.append(self.cone_rows(k, nA, slack))
         if self.robust is not None:
-            block += self.robust_rows(k, A_k, nA, slack)
+            block += self.robust_rows(k, nA, slack)
         if "rate_ratio" in self.col:
             block += self.rate_rows(k, c, threat)
         self.socs += block
@@ -381,36 +392,37 @@ class _Builder:
         fc = self.flight
         up = np.asarray(fc.up, float)
         z = self.var(k, "vertical")
-        rise, rise_k = self.move(k, up)
+        rise, rise_k = self.move(k, up.tolist())
         self.nonneg.append((combine((1.0, z), (-fc.climb, rise)), -fc.climb * rise_k))
         self.nonneg.append((combine((1.0, z), (fc.descend, rise)), fc.descend * rise_k))
         P = fc.lateral * (np.eye(3) - np.outer(up, up))
-        rows = [(self.var(k, "flight"), 0.0)] + [self.move(k, P[i]) for i in range(3)]
+        rows = [(self.var(k, "flight"), 0.0)] + [self.move(k, P_i) for P_i in P.tolist()]
         return SOC, [*rows, (z, 0.0)], "flight distance (FlightCost)"
 
-    def cone_rows(self, k: int, c, A_k, nA: float, slack):
+    def cone_rows(self, k: int, nA: float, slack):
         """``‖H(Y − A)‖ ≤ −nᵀ(Y − A) + s`` (eq. (12)), through m when the margin
         ``−nᵀ(Y − A) − m`` enters elsewhere; and the on-axis rows ``H(Y − A) = 0``."""
-        H = np.asarray(c.soc_matrix, float)
-        n = np.asarray(c.normal, float)
-        soc = [(self.on_y(k, H[j]), -float(H[j] @ A_k)) for j in range(2)]
+        soc = [(self.on_y(k, H_j), -HA_j) for H_j, HA_j in zip(self.H[k], self.HA[k], strict=True)]
         if self.on_axis:
             self.zero += soc
-        head = combine((1.0, self.on_y(k, -n)), (1.0, slack))
+        head = combine((1.0, self.on_y(k, self.normal[k], -1.0)), (1.0, slack))
         if "cone_norm" in self.col:
+            # With the robust row this margin row is implied, but it keeps Clarabel
+            # accurate where m sits at its cone's vertex (an optimum on the axis).
             margin = combine((1.0, head), (-1.0, self.var(k, "cone_norm")))
             self.nonneg.append((margin, nA))
             return SOC, [(self.var(k, "cone_norm"), 0.0), *soc], "cone norm ‖H(Y − A)‖ ≤ m"
         return SOC, [(head, nA), *soc], "cone ‖H(Y − A)‖ ≤ −nᵀ(Y − A) + s (eq. (12))"
 
-    def robust_rows(self, k: int, A_k, nA: float, slack):
+    def robust_rows(self, k: int, nA: float, slack):
         """The robust condition over L/D: ``(L/D)(−nᵀ(Y − A) − m + s) − R (t + 1 + ε)
         − R ε (1 + ε) ψ ≥ 0`` with ``t = −(L/D) nᵀ(Y − A)`` and ``ψ (t − ε) ≥ 1``."""
         R, eps = self.robust[k]
-        n = np.asarray(self.cones[k].normal, float)
+        n = self.normal[k]
         gl = self.L / self.geometry[k].D
-        t_row, t_const = self.on_y(k, -gl * n), gl * nA
-        margin = combine((1.0, self.on_y(k, -n)), (-1.0, self.var(k, "cone_norm")), (1.0, slack))
+        t_row, t_const = self.on_y(k, n, -gl), gl * nA
+        m = self.var(k, "cone_norm")
+        margin = combine((1.0, self.on_y(k, n, -1.0)), (-1.0, m), (1.0, slack))
         row = combine((gl, margin), (-R, t_row))
         const = gl * nA - R * (t_const + 1.0 + eps)
         if "reciprocal" not in self.col:
@@ -448,27 +460,28 @@ class _Builder:
         N = len(self.cones)
         w, refs, L = self.weights, self.refs, self.L
         distance = "flight" if self.flight is not None else "move"
+        q = self.q
         for k, c in enumerate(self.cones):
             if self.on_axis:
-                self.q[self.column(k, distance)] = 1.0
+                q[self.column(k, distance)] = 1.0
                 continue
-            n = np.asarray(c.normal, float)
-            nA = float(n @ (np.asarray(c.apex, float) - self.origin)) / L
+            nA = self.nA[k]
             gl = L / self.geometry[k].D
-            self.q[self.column(k, distance)] += w.proximity / refs.d_ref * L / N
+            q[self.column(k, distance)] += w.proximity / refs.d_ref * L / N
             if self.options.robustness == "cross_section":
                 # −w2 b_min/r_ref · margin/D, margin/D = gl (−nᵀ(Y − A) − m).
                 g = w.robustness * self.geometry[k].b_min / refs.r_ref / N * gl
-                self.q[self.column(k, "cone_norm")] += g
+                q[self.column(k, "cone_norm")] += g
             else:
                 g = w.robustness * c.equivalent_radius / refs.r_ref / N * gl
-            self.q[k * self.width : k * self.width + 3] += g * n
+            for i, v in enumerate(self.normal[k]):
+                q[k * self.width + i] += g * v
             dark = (refs.I_ref - c.intensity) / refs.I_ref
             self.constant += (w.robustness + w.visibility * dark) / N - g * nA
             if "rate_ratio" in self.col:
-                self.q[self.column(k, "rate_ratio")] += w.rate * speed / refs.v_ref / N
+                q[self.column(k, "rate_ratio")] += w.rate * speed / refs.v_ref / N
             if entry_weight is not None:
-                self.q[self.column(k, "slack")] += entry_weight / refs.d_ref * L
+                q[self.column(k, "slack")] += entry_weight / refs.d_ref * L
 
     def column(self, k: int, name: str) -> int:
         return k * self.width + self.col[name]
@@ -483,7 +496,7 @@ class _Builder:
             self.names,
             len(self.cones),
             self.rows,
-            self.q,
+            np.array(self.q, dtype=float),
             self.constant,
             self.origin,
             self.L,
@@ -493,8 +506,10 @@ class _Builder:
 
 def combine(*terms: tuple[float, dict[int, float]]) -> dict[int, float]:
     """``Σ wᵢ rᵢ`` of ``(wᵢ, rᵢ)`` pairs of rows ``{column: coefficient}``."""
-    out: dict[int, float] = {}
-    for w, row in terms:
+    (w0, first), *rest = terms
+    out = dict(first) if w0 == 1.0 else {j: w0 * v for j, v in first.items()}
+    get = out.get
+    for w, row in rest:
         for j, v in row.items():
-            out[j] = out.get(j, 0.0) + w * v
+            out[j] = get(j, 0.0) + w * v
     return out

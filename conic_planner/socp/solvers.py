@@ -40,6 +40,7 @@ __all__ = [
     "SolveOutcome",
     "SolverSet",
     "clarabel_settings",
+    "largest",
     "outcome_of",
     "reciprocal_scales",
     "solve_once",
@@ -162,6 +163,10 @@ class RowSolvers:
         q = np.asarray(q, dtype=float) if is_numeric(q) else None
         if q is None or q.shape != (rows.n,) or not np.isfinite(q).all():
             raise InputError(f"q must be {rows.n} finite numbers (one per variable)")
+        return self._solve(rows, q)
+
+    def _solve(self, rows: ConeRows, q: NDArray[np.float64]):
+        """:meth:`solve` of rows and a q built by this package (not checked again)."""
         key = (rows.n, tuple(rows.layout))
         A_data, b = rows.dense_data()
         solver = self._solvers.get(key)
@@ -207,6 +212,11 @@ def reciprocal_scales(program: Program, x) -> dict[int, float]:
     return scales
 
 
+def largest(q: NDArray[np.float64]) -> float:
+    """``max |q_j|``, the objective's divisor, or 1 for a feasibility problem (q = 0)."""
+    return max(map(abs, q.tolist())) or 1.0
+
+
 def solve_program(program: Program, solvers: RowSolvers, infeasible: str = "") -> SolveOutcome:
     """One cone's :class:`~conic_planner.socp.program.Program` through ``solvers``
     (one Clarabel solver per layout, updated in place), its objective divided by
@@ -216,17 +226,14 @@ def solve_program(program: Program, solvers: RowSolvers, infeasible: str = "") -
     raises."""
     t0 = time.perf_counter()
     try:
-        scale = float(np.max(np.abs(program.q))) or 1.0  # 0: a feasibility problem
-        sol = solvers.solve(program.rows, program.q / scale)
+        scale = largest(program.q)
+        sol = solvers._solve(program.rows, program.q / scale)
         scales = reciprocal_scales(program, sol.x) if str(sol.status) == "Solved" else {}
         if scales:
             rescaled = program.rescaled(scales)
-            scale = float(np.max(np.abs(rescaled.q))) or 1.0
-            again = solvers.solve(rescaled.rows, rescaled.q / scale)
+            again = solvers._solve(rescaled.rows, rescaled.q / largest(rescaled.q))
             if str(again.status) == "Solved":
-                sol = again
-            else:
-                scale = float(np.max(np.abs(program.q))) or 1.0
+                sol, scale = again, largest(rescaled.q)
     except Exception as exn:  # reported in the status, never raised
         return SolveOutcome.failure(
             "solver_error",
