@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.camera import Camera
-from conic_planner.sim.config import MAX_REGIONS, SimConfig, cone_options, host_filter
-from conic_planner.sim.frames import fill_threat
+from conic_planner.sim.config import SimConfig, cone_options, host_filter
+from conic_planner.sim.frames import detect_regions
 from conic_planner.sim.metrics import blob_detector
 from conic_planner.sim.policies import Observation, StepNotes, make_policy
 from conic_planner.sim.vehicle import first_step
@@ -230,14 +230,9 @@ class OnboardLoop:
         cfg, flt = self.config, self.filter
 
         def regions() -> list:
-            from conic_planner.detection import detect_ellipses
-
             if frame is None:
                 return []
-            seen = frame
-            if found is not None and cfg.mask_threat:
-                seen = fill_threat(frame, found[0], found[1], cfg.threshold)
-            return detect_ellipses(seen, cfg.threshold, max_regions=MAX_REGIONS)
+            return detect_regions(frame, cfg, *(found or ()))
 
         radius = 0.0 if found is None or rho is None else found[1] * rho / self.camera.sx
         obs = Observation(

@@ -32,6 +32,8 @@ from conic_planner.sim import SimConfig, simulate
         ("robust_cones", "yes", r"config.robust_cones must be True or False"),
         ("confidence", 1.0, r"config.confidence must lie in"),
         ("anchor", "threat", r"config.anchor must be one of \('estimate', 'plan'\)"),
+        ("min_area", -1.0, r"config.min_area must lie in \[0, 65536\] px²"),
+        ("min_area", "big", r"config.min_area must be"),
     ],
 )
 def test_bad_configs_name_the_field(field, value, match):

@@ -135,3 +135,31 @@ def test_the_fill_erases_no_region_beside_the_threat_and_makes_none_on_dark_sky(
     for seed in range(20):
         noisy, _, pixel, radius = threat_frames(rng, seed, 1.0, 1e4)
         assert detect_ellipses(fill_threat(noisy, pixel, radius), 128.0) == []
+
+
+def test_nearest_regions_keeps_the_regions_nearest_the_threats_pixel(rng):
+    """Against a brute-force distance from the pixel to each region's rim, sampled
+    at 720 points, on circles (where ``‖c − pixel‖ − a`` is that distance)."""
+    from conic_planner import Ellipse
+    from conic_planner.sim.frames import nearest_regions
+
+    t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+
+    def rim_gap(e, pixel):
+        rim = np.column_stack([e.xc + e.a * np.cos(t), e.yc + e.a * np.sin(t)])
+        inside = np.hypot(e.xc - pixel[0], e.yc - pixel[1]) <= e.a
+        return 0.0 if inside else float(np.min(np.linalg.norm(rim - pixel, axis=1)))
+
+    for _ in range(20):
+        xyr = zip(
+            rng.uniform(0, 256, 12), rng.uniform(0, 256, 12), rng.uniform(1, 10, 12), strict=True
+        )
+        circles = [Ellipse(float(x), float(y), float(r), float(r), 0.0, 1.0) for x, y, r in xyr]
+        pixel = rng.uniform(0, 256, 2)
+        kept = nearest_regions(circles, pixel, 5)
+        assert len(kept) == 5
+        gaps = sorted(rim_gap(e, pixel) for e in circles)
+        # Sampled rims lie within a·(1 − cos(π/720)) < 1e-4 px of the true rim.
+        assert [rim_gap(e, pixel) for e in kept] == pytest.approx(gaps[:5], abs=1e-3)
+    assert nearest_regions(circles, None, 5) == circles
+    assert nearest_regions(circles[:3], pixel, 5) == circles[:3]

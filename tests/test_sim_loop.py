@@ -180,10 +180,12 @@ def test_holding_the_background_point_behind_the_estimate_beats_following_the_pl
     """Under weave on Scene C the threat's acceleration (6.2 m/s² across the line of
     sight) exceeds the host's 4 m/s², and a reference extrapolated from the velocity
     at planning time sweeps the background point across the region: re-anchored on
-    the filter's estimate every step, the host keeps it. Without the policy's
-    region damping (switch_cost = 0, which on its own also keeps this region),
-    seeds 1–2 give 1.00 against 0.26 (100 steps); the margin asked, 0.3, is under
-    half of that gap."""
+    the filter's estimate every step, the host keeps it. The two anchors differ in
+    nothing else here: the region choice's aids are off (switch_cost = 0 and
+    transit_weight = 0, each of which on its own also keeps this region) and both
+    take the covariance ΔT ahead (the estimate anchor's default is the re-plan
+    interval). Seeds 1–2 give 1.00 against 0.26 (100 steps); the margin asked,
+    0.3, is under half of that gap."""
     from conic_planner.sim import ConePolicy
     from conic_planner.sim.config import cone_options
 
@@ -192,7 +194,12 @@ def test_holding_the_background_point_behind_the_estimate_beats_following_the_pl
         runs = []
         for s in (1, 2):
             cfg = SimConfig(scenario="scene-c", motion="weave", steps=100, seed=s, anchor=anchor)
-            options = {**cone_options(cfg.validated()), "switch_cost": 0.0}
+            options = {
+                **cone_options(cfg.validated()),
+                "switch_cost": 0.0,
+                "transit_weight": 0.0,
+                "covariance_horizon": 1.0,
+            }
             policy = ConePolicy(cfg.max_speed, cfg.max_accel, cfg.dt, **options)
             runs.append(simulate(cfg, policy=policy))
         good[anchor] = np.mean([r.metrics.good_fraction_after(3) for r in runs])

@@ -61,6 +61,12 @@ IMAGE_SIZE = (256, 256)
 #: The most regions detected per frame (the largest first).
 MAX_REGIONS = 8
 
+#: The loop's smallest bright region [pixels²]: a disc 3 px across (7 px²), the
+#: smallest region the loop flies to (stars, lit windows), passes; single noisy
+#: pixels do not. (:func:`~conic_planner.detect_ellipses`' own default, 25 px², is
+#: for frames looked at one at a time.)
+LOOP_MIN_AREA = 6.0
+
 
 #: The policies a :class:`SimConfig` names.
 POLICIES = ("hover", "follow", "cone", "cone-horizon", "team")
@@ -85,6 +91,8 @@ class SimConfig:
         noise: Gaussian sensor noise [gray levels].
         replan_every: Re-plan every this many steps (the MPC runs every step).
         threshold: The detection threshold, and the "good background" level.
+        min_area: The smallest bright region detection keeps [pixels²] (default
+            :data:`LOOP_MIN_AREA`).
         min_standoff: σ [m] the host keeps from the predicted threat (the cone
             policies plan with σ + their 2 m tracking margin).
         robustness: The cone policies' robustness term, ``"axial"`` (eq. (10)) or
@@ -144,6 +152,7 @@ class SimConfig:
     noise: float = 4.0
     replan_every: int = 5
     threshold: float = 128.0
+    min_area: float = LOOP_MIN_AREA
     min_standoff: float = DEFAULT_MIN_STANDOFF
     robustness: str = "axial"
     flight_cost: tuple[float, float, float] | None = None
@@ -207,6 +216,9 @@ class SimConfig:
             "noise": as_in_range("config.noise", self.noise, 0.0, 255.0),
             "replan_every": as_int("config.replan_every", self.replan_every, 1),
             "threshold": as_in_range("config.threshold", self.threshold, 0.0, 255.0),
+            "min_area": as_in_range(
+                "config.min_area", self.min_area, 0.0, IMAGE_SIZE[0] * IMAGE_SIZE[1], unit=" px²"
+            ),
             "min_standoff": standoff,
             "robustness": as_choice("config.robustness", self.robustness, ROBUSTNESS),
             "flight_cost": FlightCost.coerce(self.flight_cost),
@@ -248,6 +260,7 @@ def cone_options(cfg: SimConfig) -> dict:
         "region_ranges": cfg.region_ranges,
         "anchor": cfg.anchor,
         "transit": cfg.transit,
+        "threshold": cfg.threshold,
     }
 
 

@@ -1,5 +1,6 @@
 """The loop's view of its frames: the gimbal's camera, the threat's disc filled
-before detection, and the time a step spends reading its frame."""
+before detection, the regions detected for the planner, and the time a step
+spends reading its frame."""
 
 from __future__ import annotations
 
@@ -10,15 +11,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from conic_planner.geometry.camera import Camera
-from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE
+from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE, MAX_REGIONS
 
 __all__ = [
     "FILL_MARGIN",
     "FILL_REACH",
     "camera_at",
+    "detect_regions",
     "fill_threat",
     "frames_of",
     "gimbal",
+    "nearest_regions",
     "reading_ms",
 ]
 
@@ -87,6 +90,39 @@ def fill_threat(
         np.ascontiguousarray(patch), mask.astype(np.uint8), FILL_REACH, cv2.INPAINT_NS
     )
     return out
+
+
+def nearest_regions(ellipses: list, pixel, count: int) -> list:
+    """The ``count`` ellipses of a frame whose rims lie nearest the threat's pixel
+    (``‖c − pixel‖ − a`` [px], 0 for one the pixel is inside), nearest first; all of
+    them
+    when ``pixel`` is None or there are no more than ``count``. A region near the
+    threat's image is one the host reaches with a short move, where one across the
+    frame costs a transit of the line of sight across the background."""
+    if pixel is None or len(ellipses) <= count:
+        return list(ellipses)
+    px, py = float(pixel[0]), float(pixel[1])
+
+    def gap(e) -> float:
+        return max(0.0, math.hypot(e.xc - px, e.yc - py) - e.a)
+
+    return sorted(ellipses, key=gap)[:count]
+
+
+def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float = 0.0) -> list:
+    """The bright regions a loop plans on in ``frame``: the threat's disc (at its
+    measured ``pixel``, of ``radius_px``) filled (:func:`fill_threat`, with
+    ``cfg.mask_threat``), :func:`~conic_planner.detect_ellipses` at ``cfg``'s
+    threshold and ``min_area``, and the :data:`~conic_planner.sim.config.MAX_REGIONS`
+    nearest the threat's image (:func:`nearest_regions`). ``cfg`` is a validated
+    :class:`~conic_planner.sim.SimConfig`."""
+    from conic_planner.detection import detect_ellipses
+
+    seen = frame
+    if cfg.mask_threat and pixel is not None:
+        seen = fill_threat(frame, pixel, radius_px, cfg.threshold)
+    found = detect_ellipses(seen, cfg.threshold, min_area=cfg.min_area)
+    return nearest_regions(found, pixel, MAX_REGIONS)
 
 
 def reading_ms(clock: dict) -> float:

@@ -19,12 +19,11 @@ from conic_planner.exceptions import InputError
 from conic_planner.sim.config import (
     FOCAL_PX,
     IMAGE_SIZE,
-    MAX_REGIONS,
     SimConfig,
     cone_options,
     host_filter,
 )
-from conic_planner.sim.frames import camera_at, fill_threat, frames_of, reading_ms
+from conic_planner.sim.frames import camera_at, detect_regions, frames_of, reading_ms
 from conic_planner.sim.metrics import (
     SimResult,
     bad_cause,
@@ -294,18 +293,14 @@ class Loop:
         """The function that detects the record's frame when the policy first reads
         its regions (its time is the step's ``detect_ms``; the wait for the frame, if
         it is still rendering, its ``wait_ms``)."""
-        from conic_planner.detection import detect_ellipses
-
         cfg, faults = self.config, self.faults
         job, _, pixel, rho, _, _ = record
 
         def detect() -> list:
             seen = frames_of(job, clock)[1]
             t = time.perf_counter()
-            if cfg.mask_threat and pixel is not None:
-                radius_px = FOCAL_PX * cfg.threat_radius / max(rho, 1e-3)
-                seen = fill_threat(seen, pixel, radius_px, cfg.threshold)
-            found = detect_ellipses(seen, cfg.threshold, max_regions=MAX_REGIONS)
+            radius_px = 0.0 if rho is None else FOCAL_PX * cfg.threat_radius / max(rho, 1e-3)
+            found = detect_regions(seen, cfg, pixel, radius_px)
             if faults.miss and found:
                 kept = [e for e in found if self.miss_rng.uniform() >= faults.miss]
                 if len(kept) < len(found):

@@ -19,6 +19,13 @@ from numpy.typing import NDArray
 from conic_planner.exceptions import InputError
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF, Planner
 from conic_planner.planning.results import ConePlan
+from conic_planner.sim.view import (
+    apparent_radius,
+    occluded,
+    same_region,
+    still_bright,
+    time_to_view,
+)
 from conic_planner.tracking.control import TrackingMPC
 from conic_planner.validation import as_bool, as_choice, as_in_range
 
@@ -28,6 +35,7 @@ __all__ = [
     "SWITCH_COST",
     "TRANSITS",
     "TRANSIT_SPEED",
+    "TRANSIT_WEIGHT",
     "ConePolicy",
     "FollowPolicy",
     "HoverPolicy",
@@ -45,7 +53,11 @@ TRANSITS = ("line_of_sight", "straight")
 #: it re-plans (:meth:`ConePolicy.choose`): the robust cost of a small region
 #: changes by half from frame to frame with its detected size and the filter's
 #: covariance, and a host that follows each cheapest region never arrives.
-SWITCH_COST = 0.5
+SWITCH_COST = 0.8
+#: The price of a second of getting there in a cone policy's choice between
+#: regions [J/s] (``transit_weight``, :func:`~conic_planner.sim.view.time_to_view`): J of
+#: eq. (8) is of order one, the time to a region's line of sight a few seconds.
+TRANSIT_WEIGHT = 0.1
 #: Re-plans in a row a cone policy keeps its plan while the region it flies to is
 #: not detected (a small region drops out of single frames on the noise).
 MISSING_REPLANS = 2
@@ -69,8 +81,9 @@ class StepNotes:
         reason: Why the step did not go as planned ("" when it did).
         offset: The host's distance from where its plan's reference is now [m]
             (NaN without a plan): large while the host flies to a far plan.
-        switched: Whether this step's re-plan moved to another region (its
-            background point more than the region's √(ab) from the last).
+        switched: Whether this step's re-plan moved to another region (the last
+            plan's background point not in the new one's region,
+            :func:`~conic_planner.sim.view.same_region`).
         flying: Whether the host follows a plan this step.
     """
 
@@ -195,6 +208,7 @@ class _Tracker:
     def __init__(self, max_speed: float, max_accel: float, dt: float, horizon: int = 20):
         self.mpc = TrackingMPC(dt, horizon, max_speed, max_accel)
         self.horizon = horizon
+        self.dt = float(dt)
 
     def track(self, obs: Observation, reference) -> NDArray[np.float64]:
         """The MPC's first acceleration towards ``reference(times) -> (r, ṙ)``; a
@@ -281,13 +295,25 @@ class ConePolicy(_Tracker):
     ``"straight"`` flies straight to the planned position, which sweeps the line
     of sight across the background on the way.
 
-    Between regions (:meth:`choose`): the region flown to has its J scaled by
-    ``1 − switch_cost`` (default :data:`SWITCH_COST`) and is held through up to
-    :data:`MISSING_REPLANS` re-plans whose frame lacks it; ``transit_weight`` adds
-    the time to get there. With ``inset`` (default) nominal cones are planned on
-    the regions inset by the threat's apparent radius (:meth:`regions`).
+    Between regions (:meth:`choose`, with the judgements of
+    :mod:`conic_planner.sim.view`): each optimal cone costs its J plus
+    ``transit_weight`` (default :data:`TRANSIT_WEIGHT`) times the seconds until its
+    region is behind the threat (``time_to_view``); the region flown to has its J
+    scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
+    the threat hides it (``occluded``) or its point stays bright
+    (``still_bright``), and otherwise through up to :data:`MISSING_REPLANS`
+    re-plans whose frame lacks it. With ``inset`` (default) nominal cones are
+    planned on the regions inset by the threat's apparent radius (:meth:`regions`).
+
     ``covariance_horizon`` [s] is how far ahead the filter's covariance is taken
-    for the robust cones (default the planner's ΔT, ``prediction``).
+    for the robust cones (:meth:`covariance_ahead`). By default it is the time a
+    plan is flown before the next one, ``replan_every·dt``, plus the frame's age,
+    ``dt``: the host holds the plan's background point behind the filter's latest
+    estimate every step (``anchor="estimate"``), so the prediction a plan must
+    survive is the one to the next re-plan, not the planner's ΔT (``prediction``),
+    which still places the cone's apex (eq. (12)). With ``anchor="plan"``, and
+    for ``cone-horizon``, the default is ΔT.
+    ``threshold`` is the detection threshold [gray levels] ``still_bright`` uses.
     """
 
     name = "cone"
@@ -310,9 +336,10 @@ class ConePolicy(_Tracker):
         anchor: str = "estimate",
         transit: str = "line_of_sight",
         covariance_horizon: float | None = None,
-        transit_weight: float = 0.0,
+        transit_weight: float = TRANSIT_WEIGHT,
         switch_cost: float = SWITCH_COST,
         inset: bool = True,
+        threshold: float = 128.0,
     ):
         super().__init__(max_speed, max_accel, dt)
         self.anchor = as_choice("anchor", anchor, ANCHORS)
@@ -326,6 +353,7 @@ class ConePolicy(_Tracker):
         self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1e3)
         self.missing = 0  # re-plans in a row whose frame lacked the region flown to
         self.inset = as_bool("inset", inset)
+        self.threshold = as_in_range("threshold", threshold, 0.0, 255.0)
         self.confidence = confidence
         self.region_ranges = bool(region_ranges)
         self.weights = weights
@@ -362,11 +390,9 @@ class ConePolicy(_Tracker):
         range straddles the region's rim; a robust plan keeps the confidence
         ellipsoid inside, far larger than the threat at the range it plans for."""
         robust = self.confidence is not None and obs.predicted_covariance is not None
-        if not self.inset or robust or obs.threat_radius <= 0.0 or obs.camera is None:
+        radius_px = apparent_radius(obs)
+        if not self.inset or robust or radius_px <= 0.0:
             return list(obs.ellipses)
-        rho = float(np.linalg.norm(obs.threat_position - obs.host_position))
-        cam = obs.camera
-        radius_px = cam.f * min(cam.sx, cam.sy) * obs.threat_radius / max(rho, 1e-3)
         return [e.inset(min(radius_px, 0.5 * e.b)) for e in obs.ellipses]
 
     def plan_all(self, obs: Observation):
@@ -381,13 +407,9 @@ class ConePolicy(_Tracker):
         if self.region_ranges and obs.depth is not None and self.horizon_steps is None:
             robust = {"background_ranges": obs.depth}
         if self.confidence is not None and obs.predicted_covariance is not None:
-            # ΔT ahead: the apex of plan(), and the first step of plan_horizon
-            # (applied to every step of the horizon). The frame's λ (or the
-            # regions' own) still applies.
-            horizon = (
-                self.prediction if self.covariance_horizon is None else self.covariance_horizon
-            )
-            robust["threat_covariance"] = obs.predicted_covariance(horizon)
+            # The first step of plan_horizon's covariance applies to every step of
+            # the horizon. The frame's λ (or the regions' own) still applies.
+            robust["threat_covariance"] = obs.predicted_covariance(self.covariance_ahead())
             robust["confidence"] = self.confidence
         try:
             if self.horizon_steps is None:
@@ -419,21 +441,39 @@ class ConePolicy(_Tracker):
         obs.notes.plan_status = result.status
         return result
 
+    def covariance_ahead(self) -> float:
+        """How far ahead [s] the robust cones take the filter's covariance (the
+        class docstring): ``covariance_horizon``, or by default ``(replan_every +
+        1)·dt`` for one cone with ``anchor="estimate"``, and ΔT with
+        ``anchor="plan"`` and for a horizon plan (flown over its steps, and
+        chosen as the planner's cheapest, without the region choice's damping)."""
+        if self.covariance_horizon is not None:
+            return self.covariance_horizon
+        if self.anchor == "estimate" and self.horizon_steps is None:
+            return (self.replan_every + 1) * self.dt
+        return self.prediction
+
     def choose(self, result, obs: Observation):
         """The plan to fly among ``result``'s optimal cones: the one minimising
-        ``J + w·t_go`` (``transit_weight`` w; t_go [s] the time to the planned
-        position at the speed limit along the worst axis, ``max|X − X_h|/v_max``),
-        where the cone of the region being flown to (its background point within
-        the region's √(ab) of the current plan's) has its J scaled by
-        ``1 − switch_cost``, so that the host does not swap between regions of
-        similar cost on the noise of their detection. With neither (both 0) it is the planner's
-        selection, the cheapest cone. Horizon plans are the planner's selection."""
+        ``J + w·t_go`` (``transit_weight`` w; t_go [s]
+        :func:`~conic_planner.sim.view.time_to_view`), where the cone of the region
+        being flown to (:func:`~conic_planner.sim.view.same_region` of the current
+        plan's background point) has its J scaled by ``1 − switch_cost``, so that
+        the host does not swap between regions of similar cost on the noise of
+        their detection. With neither (both 0) it is the planner's selection, the
+        cheapest cone. Horizon plans are the planner's selection."""
         if self.horizon_steps is not None:
             return result.best
         found = [c for c in result.cones if c.status == "optimal"]
         held = self.plan.background_point if isinstance(self.plan, ConePlan) else None
         if held is not None and self.switch_cost > 0.0:
-            if not any(self._same_region(c, held) for c in found):
+            if not any(same_region(c, held) for c in found):
+                if occluded(held, obs):
+                    obs.notes.explain("the region flown to is behind the threat: holding its plan")
+                    return None
+                if still_bright(held, obs, self.threshold):
+                    obs.notes.explain("the region flown to is detected elsewhere: holding its plan")
+                    return None
                 self.missing += 1
                 if self.missing <= MISSING_REPLANS:  # not seen this frame: hold it
                     obs.notes.explain("the region flown to is not detected: holding its plan")
@@ -442,25 +482,17 @@ class ConePolicy(_Tracker):
                 self.missing = 0
         if not found:
             return result.best
-        host = obs.host_position
 
         def total(plan):
             cost = plan.cost
             if self.transit_weight:
-                t_go = float(np.max(np.abs(plan.position - host))) / self.max_speed
+                t_go = time_to_view(plan, obs, self.max_speed, self.transit == "line_of_sight")
                 cost += self.transit_weight * t_go
-            if held is not None and self._same_region(plan, held):
+            if held is not None and same_region(plan, held):
                 cost *= 1.0 - self.switch_cost
             return cost
 
         return min(found, key=total)
-
-    @staticmethod
-    def _same_region(plan, held) -> bool:
-        """Whether ``plan``'s region is the one whose background point is ``held``
-        (within the region's √(ab) on the background plane)."""
-        reach = plan.cone.equivalent_radius
-        return float(np.linalg.norm(plan.background_point - held)) <= reach
 
     def adopt(self, plan, obs: Observation) -> None:
         """Follow ``plan`` (a :class:`~conic_planner.ConePlan` or ``HorizonPlan``)
@@ -470,8 +502,7 @@ class ConePolicy(_Tracker):
             return
         old = self.plan
         if isinstance(old, ConePlan) and isinstance(plan, ConePlan):
-            jump = float(np.linalg.norm(plan.background_point - old.background_point))
-            obs.notes.switched = jump > plan.cone.equivalent_radius
+            obs.notes.switched = not same_region(plan, old.background_point)
         self.plan = plan
         self.planned_at = obs.t
 
