@@ -93,13 +93,14 @@ def test_still_bright_reads_the_frame_where_the_point_is_seen():
 
 def test_time_to_view_is_the_hosts_distance_from_the_plans_line_of_sight(rng):
     for _ in range(20):
-        threat = rng.uniform(-10, 10, 3) + [0, 0, 60]
-        background = threat + rng.normal(0, 1, 3) * 20 + [0, 0, 900]
+        threat = rng.uniform(-10, 10, 3) + np.array([0.0, 0.0, 60.0])
+        background = threat + rng.normal(0, 1, 3) * 20 + np.array([0.0, 0.0, 900.0])
         d = (background - threat) / np.linalg.norm(background - threat)
         off = np.cross(d, rng.normal(size=3))
         off *= rng.uniform(0, 30) / np.linalg.norm(off)
         host = threat - rng.uniform(20, 80) * d + off  # off the line by `off`
-        plan = SimpleNamespace(background_point=background, position=host + [5.0, -3.0, 1.0])
+        goal = host + np.array([5.0, -3.0, 1.0])
+        plan = SimpleNamespace(background_point=background, position=goal)
         obs = view(host, threat)
         assert time_to_view(plan, obs, 8.0) == pytest.approx(np.max(np.abs(off)) / 8.0, abs=1e-9)
         assert time_to_view(plan, obs, 8.0, line_of_sight=False) == pytest.approx(5.0 / 8.0)
