@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from conic_planner import Planner
+from conic_planner import GeometryError, Planner
 from conic_planner.fixtures.scenarios import random_scenario
 from conic_planner.sim.frames import camera_at
 from conic_planner.sim.view import (
@@ -104,3 +104,29 @@ def test_time_to_view_is_the_hosts_distance_from_the_plans_line_of_sight(rng):
         obs = view(host, threat)
         assert time_to_view(plan, obs, 8.0) == pytest.approx(np.max(np.abs(off)) / 8.0, abs=1e-9)
         assert time_to_view(plan, obs, 8.0, line_of_sight=False) == pytest.approx(5.0 / 8.0)
+
+
+def test_a_horizon_plan_is_judged_on_its_last_steps_region(rng):
+    """A HorizonPlan's region is its last cone's: region_point is that region's
+    centre p0, which same_region takes as the region's own."""
+    from conic_planner.sim.view import region_point
+
+    checked = 0
+    while checked < 10:
+        s = random_scenario(rng)
+        planner = Planner(s.camera, s.background_range)
+        try:
+            result = planner.plan_horizon(
+                s.ellipses, s.threat, s.threat_velocity, s.dt, 4, 8.0, host=s.host
+            )
+        except GeometryError:  # the threat leaves the camera's depth range within 4 steps
+            continue
+        checked += 1
+        plan = result.plans[0]
+        assert np.array_equal(region_point(plan), plan.cones[-1].center)
+        assert same_region(plan, region_point(plan))
+        far = plan.cones[-1].center + plan.cones[-1].directrix @ np.array([2.0 * SAME_REGION, 0])
+        assert not same_region(plan, far)
+        cone_plan = planner.plan(*s.plan_args()).cones[0]
+        if cone_plan.found:
+            assert np.array_equal(region_point(cone_plan), cone_plan.background_point)

@@ -22,6 +22,7 @@ from conic_planner.planning.results import ConePlan
 from conic_planner.sim.view import (
     apparent_radius,
     occluded,
+    region_point,
     same_region,
     still_bright,
     time_to_view,
@@ -445,8 +446,9 @@ class ConePolicy(_Tracker):
         """How far ahead [s] the robust cones take the filter's covariance (the
         class docstring): ``covariance_horizon``, or by default ``(replan_every +
         1)·dt`` for one cone with ``anchor="estimate"``, and ΔT with
-        ``anchor="plan"`` and for a horizon plan (flown over its steps, and
-        chosen as the planner's cheapest, without the region choice's damping)."""
+        ``anchor="plan"`` and for a horizon plan (its steps are flown over NΔT;
+        at the shorter horizon ``cone-horizon`` loses Scene C under weave, 1.00 →
+        0.28)."""
         if self.covariance_horizon is not None:
             return self.covariance_horizon
         if self.anchor == "estimate" and self.horizon_steps is None:
@@ -461,11 +463,13 @@ class ConePolicy(_Tracker):
         plan's background point) has its J scaled by ``1 − switch_cost``, so that
         the host does not swap between regions of similar cost on the noise of
         their detection. With neither (both 0) it is the planner's selection, the
-        cheapest cone. Horizon plans are the planner's selection."""
-        if self.horizon_steps is not None:
-            return result.best
-        found = [c for c in result.cones if c.status == "optimal"]
-        held = self.plan.background_point if isinstance(self.plan, ConePlan) else None
+        cheapest cone. Horizon plans (:class:`~conic_planner.HorizonPlan`) take the
+        same damping and holds on their region
+        (:func:`~conic_planner.sim.view.region_point`), without the transit weight:
+        a horizon plan prices its own transit."""
+        plans = result.plans if self.horizon_steps is not None else result.cones
+        found = [c for c in plans if c.status == "optimal"]
+        held = None if self.plan is None else region_point(self.plan)
         if held is not None and self.switch_cost > 0.0:
             if not any(same_region(c, held) for c in found):
                 if occluded(held, obs):
@@ -485,7 +489,7 @@ class ConePolicy(_Tracker):
 
         def total(plan):
             cost = plan.cost
-            if self.transit_weight:
+            if self.transit_weight and isinstance(plan, ConePlan):
                 t_go = time_to_view(plan, obs, self.max_speed, self.transit == "line_of_sight")
                 cost += self.transit_weight * t_go
             if held is not None and same_region(plan, held):
@@ -501,8 +505,8 @@ class ConePolicy(_Tracker):
             obs.notes.explain(f"{obs.notes.plan_status}: holding the last plan")
             return
         old = self.plan
-        if isinstance(old, ConePlan) and isinstance(plan, ConePlan):
-            obs.notes.switched = not same_region(plan, old.background_point)
+        if old is not None:
+            obs.notes.switched = not same_region(plan, region_point(old))
         self.plan = plan
         self.planned_at = obs.t
 

@@ -44,11 +44,23 @@ def apparent_radius(obs) -> float:
     return cam.f * min(cam.sx, cam.sy) * obs.threat_radius / max(rho, 1e-3)
 
 
+def region_point(plan):
+    """The background point [m] a plan holds the threat in front of: a
+    :class:`~conic_planner.ConePlan`'s own (eq. (7)'s X_ell(u*)), a
+    :class:`~conic_planner.HorizonPlan`'s region centre p0 at its last step."""
+    if hasattr(plan, "background_point"):
+        return plan.background_point
+    return plan.cones[-1].center
+
+
 def same_region(plan, point) -> bool:
-    """Whether the background ``point`` [m] belongs to ``plan``'s region: within
+    """Whether the background ``point`` [m] belongs to ``plan``'s region (a
+    :class:`~conic_planner.ConePlan`'s, or a :class:`~conic_planner.HorizonPlan`'s
+    at its last step): within
     :data:`SAME_REGION` of its world ellipse (``‖M⁺(point − p0)‖``, eq. (7)'s u of
     that point)."""
-    u = ConeGeometry.of(plan.cone).pinv @ (np.asarray(point, float) - plan.cone.center)
+    cone = plan.cone if hasattr(plan, "cone") else plan.cones[-1]
+    u = ConeGeometry.of(cone).pinv @ (np.asarray(point, float) - cone.center)
     return float(np.linalg.norm(u)) <= SAME_REGION
 
 
