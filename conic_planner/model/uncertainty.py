@@ -207,7 +207,9 @@ def robust_margin_of(cone: EllipticCone, uncertainty: ApexUncertainty, geometry=
         t = -nY / D
         if not t > eps:
             return -math.inf
-        return -nY - float(np.linalg.norm(H @ Y)) - D * R * (1.0 + t) * t / (t - eps)
+        w = H @ Y
+        # ‖w‖ as NumPy's norm computes it (√(wᵀw)), without its call overhead.
+        return -nY - math.sqrt(float(w @ w)) - D * R * (1.0 + t) * t / (t - eps)
 
     return margin
 

@@ -45,7 +45,8 @@ def into_cone(
     if outcome.X is None:
         return outcome
     a, n, H = cone.kernel_data
-    Y = [x - c for x, c in zip(outcome.X.tolist(), a, strict=True)]
+    x0, x1, x2 = outcome.X.tolist()
+    Y = [x0 - a[0], x1 - a[1], x2 - a[2]]
     nY = n[0] * Y[0] + n[1] * Y[1] + n[2] * Y[2]
     w0 = H[0] * Y[0] + H[1] * Y[1] + H[2] * Y[2]
     w1 = H[3] * Y[0] + H[4] * Y[1] + H[5] * Y[2]

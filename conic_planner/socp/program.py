@@ -407,10 +407,12 @@ class _Builder:
             self.zero += soc
         head = combine((1.0, self.on_y(k, self.normal[k], -1.0)), (1.0, slack))
         if "cone_norm" in self.col:
-            # With the robust row this margin row is implied, but it keeps Clarabel
-            # accurate where m sits at its cone's vertex (an optimum on the axis).
-            margin = combine((1.0, head), (-1.0, self.var(k, "cone_norm")))
-            self.nonneg.append((margin, nA))
+            # The robust row implies this margin row. With cross-section robustness
+            # it is kept: the objective then prices m, whose optimum on the axis
+            # sits at its cone's vertex, where the row keeps Clarabel accurate.
+            if self.robust is None or self.options.robustness == "cross_section":
+                margin = combine((1.0, head), (-1.0, self.var(k, "cone_norm")))
+                self.nonneg.append((margin, nA))
             return SOC, [(self.var(k, "cone_norm"), 0.0), *soc], "cone norm ‖H(Y − A)‖ ≤ m"
         return SOC, [(head, nA), *soc], "cone ‖H(Y − A)‖ ≤ −nᵀ(Y − A) + s (eq. (12))"
 
