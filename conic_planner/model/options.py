@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from conic_planner.geometry.cone import ConeGeometry, EllipticCone, point_margin
-from conic_planner.geometry.kernels import norm3
+from conic_planner.geometry.kernels import dot3, norm3
 from conic_planner.model.costs import CostTerms, References
 from conic_planner.model.flight import FlightCost
 from conic_planner.model.uncertainty import ApexUncertainty
@@ -89,7 +89,7 @@ def extended_terms(
         clearance = geometry.b_min * point_margin(cone, X) / geometry.D
     else:
         a, n, _ = cone.kernel_data
-        nY = n[0] * (X[0] - a[0]) + n[1] * (X[1] - a[1]) + n[2] * (X[2] - a[2])
+        nY = dot3(n, [X[0] - a[0], X[1] - a[1], X[2] - a[2]])
         clearance = abs(nY) / geometry.D * cone.equivalent_radius
     lam = cone.background_range
     if transverse == 0.0:

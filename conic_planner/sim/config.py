@@ -58,7 +58,8 @@ FOCAL_PX = 200.0
 
 IMAGE_SIZE = (256, 256)
 
-#: The most regions detected per frame (the largest first).
+#: The most regions a frame gives the planner (the nearest the threat's image,
+#: :func:`~conic_planner.sim.frames.nearest_regions`).
 MAX_REGIONS = 8
 
 #: The loop's smallest bright region [pixels²]: a disc 3 px across (7 px²), the

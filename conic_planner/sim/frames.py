@@ -94,9 +94,8 @@ def fill_threat(
 
 def nearest_regions(ellipses: list, pixel, count: int) -> list:
     """The ``count`` ellipses of a frame whose rims lie nearest the threat's pixel
-    (``‖c − pixel‖ − a`` [px], 0 for one the pixel is inside), nearest first; all of
-    them
-    when ``pixel`` is None or there are no more than ``count``. A region near the
+    (``‖c − pixel‖ − a`` [px], 0 for one the pixel is inside), nearest first; all
+    of them when ``pixel`` is None or there are no more than ``count``. A region near the
     threat's image is one the host reaches with a short move, where one across the
     frame costs a transit of the line of sight across the background."""
     if pixel is None or len(ellipses) <= count:

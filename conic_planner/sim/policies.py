@@ -470,8 +470,10 @@ class ConePolicy(_Tracker):
         plans = result.plans if self.horizon_steps is not None else result.cones
         found = [c for c in plans if c.status == "optimal"]
         held = None if self.plan is None else region_point(self.plan)
+        # The plans of the region flown to (the held point's), judged once.
+        flown = {id(c) for c in found if held is not None and same_region(c, held)}
         if held is not None and self.switch_cost > 0.0:
-            if not any(same_region(c, held) for c in found):
+            if not flown:
                 if occluded(held, obs):
                     obs.notes.explain("the region flown to is behind the threat: holding its plan")
                     return None
@@ -492,7 +494,7 @@ class ConePolicy(_Tracker):
             if self.transit_weight and isinstance(plan, ConePlan):
                 t_go = time_to_view(plan, obs, self.max_speed, self.transit == "line_of_sight")
                 cost += self.transit_weight * t_go
-            if held is not None and same_region(plan, held):
+            if id(plan) in flown:
                 cost *= 1.0 - self.switch_cost
             return cost
 
