@@ -163,3 +163,62 @@ def test_nearest_regions_keeps_the_regions_nearest_the_threats_pixel(rng):
         assert [rim_gap(e, pixel) for e in kept] == pytest.approx(gaps[:5], abs=1e-3)
     assert nearest_regions(circles, None, 5) == circles
     assert nearest_regions(circles[:3], pixel, 5) == circles[:3]
+
+
+def test_local_regions_give_the_part_of_a_streak_beside_the_threat(rng):
+    """A long bright streak, wide far from the threat and narrow beside it: the
+    frame's own ellipse lies at the wide end, far across the frame; the local
+    search adds an ellipse of the streak's part next to the threat, inside the
+    streak (≥ 95 % of its pixel centres bright, counted here), and none on dark
+    sky or twice for one ellipse."""
+    from inputs import pixel_pass_fraction
+
+    from conic_planner import detect_ellipses
+    from conic_planner.sim.frames import LOCAL_REACH, local_regions
+
+    for _ in range(10):
+        frame = np.full((256, 256), 20, np.uint8)
+        x0, y0 = rng.uniform(100, 150, 2)
+        half = int(rng.integers(2, 4))  # the narrow part: 5-7 px wide
+        xi, yi = round(x0), round(y0)
+        frame[yi + 8 : yi + 60, xi - half : xi + half + 1] = 220  # narrow, from 8 px below
+        frame[yi + 60 : yi + 120, xi - 15 : xi + 16] = 220  # wide, far below
+        pixel, radius = (x0, y0), 6.0
+        found = detect_ellipses(frame, 128.0, min_area=6.0)
+        assert all(np.hypot(e.xc - x0, e.yc - y0) - e.a > LOCAL_REACH * radius for e in found)
+        local = local_regions(frame, pixel, radius, found, 128.0, 6.0)
+        assert local
+        for e in local:
+            assert np.hypot(e.xc - x0, e.yc - y0) - e.a <= LOCAL_REACH * radius
+            assert pixel_pass_fraction(e, frame >= 128) >= 0.95
+        assert local_regions(frame, pixel, radius, found + local, 128.0, 6.0) == []
+    dark = np.full((256, 256), 20, np.uint8)
+    assert local_regions(dark, (128.0, 128.0), 6.0, [], 128.0, 6.0) == []
+
+
+def test_detect_regions_searches_around_the_threat_only_where_no_ellipse_reaches_it(rng):
+    """The streak beside the threat: its local ellipse joins the frame's own; with
+    a bright disc drawn over the threat's pixel (a frame ellipse reaching the
+    threat's image) the regions are the frame's own alone, the nearest first."""
+    from conic_planner import detect_ellipses
+    from conic_planner.sim import SimConfig
+    from conic_planner.sim.frames import detect_regions, local_regions, reaches
+
+    cfg = SimConfig(mask_threat=False).validated()
+    for _ in range(5):
+        frame = np.full((256, 256), 20, np.uint8)
+        x0, y0 = rng.uniform(100, 150, 2)
+        xi, yi = round(x0), round(y0)
+        frame[yi + 8 : yi + 60, xi - 3 : xi + 4] = 220
+        frame[yi + 60 : yi + 120, xi - 15 : xi + 16] = 220
+        found = detect_ellipses(frame, cfg.threshold, min_area=cfg.min_area)
+        local = local_regions(frame, (x0, y0), 6.0, found, cfg.threshold, cfg.min_area)
+        assert not reaches(found, (x0, y0), 6.0) and local
+        got = detect_regions(frame, cfg, (x0, y0), 6.0)
+        assert set(got) == set(found + local)
+        jj, ii = np.mgrid[0:256, 0:256]
+        lit = frame.copy()
+        lit[(ii - x0) ** 2 + (jj - y0) ** 2 <= 5.0**2] = 220  # a disc over the pixel, apart
+        found = detect_ellipses(lit, cfg.threshold, min_area=cfg.min_area)
+        assert reaches(found, (x0, y0), 6.0)
+        assert set(detect_regions(lit, cfg, (x0, y0), 6.0)) == set(found)
