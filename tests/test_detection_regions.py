@@ -1,15 +1,17 @@
-"""Region labelling: no spurious regions in noise, and small specks dropped."""
+"""Region labelling: no spurious regions in noise, small specks dropped, and every
+region (islands in holes, nested rings, regions on the border) against SciPy's
+labelling."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
-from inputs import (
-    to_uint8,
-)
+import pytest
+from inputs import to_uint8
+from scipy import ndimage
 
-from conic_planner import (
-    detect_ellipses,
-)
+from conic_planner import detect_ellipses
+from conic_planner.detection.regions import Region, label_regions
 
 
 def test_no_spurious_regions_in_noise_and_small_specks_dropped():
@@ -19,3 +21,50 @@ def test_no_spurious_regions_in_noise_and_small_specks_dropped():
     img[100:103, 100:103] = 255  # a 9-pixel speck is below min_area (25 px²)
     assert detect_ellipses(img) == []
     assert len(detect_ellipses(img, min_area=4)) == 1
+
+
+def _nested_frame(rng) -> np.ndarray:
+    """Rings within rings, discs in their holes, thin rings with islands of their
+    own, specks, and shapes cut by the border, on dark."""
+    img = np.full((160, 160), 20, np.uint8)
+    for _ in range(int(rng.integers(3, 7))):
+        c = (int(rng.integers(-10, 170)), int(rng.integers(-10, 170)))
+        r = int(rng.integers(6, 45))
+        for k in range(int(rng.integers(1, 4))):
+            rk = max(1, r - 9 * k)
+            cv2.circle(img, c, rk, 220, int(rng.integers(1, 4)))
+        cv2.circle(img, c, max(1, r // 5), 220, -1)
+    for _ in range(int(rng.integers(0, 20))):
+        j, i = rng.integers(0, 160, 2)
+        img[j : j + int(rng.integers(1, 4)), i : i + int(rng.integers(1, 4))] = 220
+    return img
+
+
+@pytest.mark.parametrize("min_area", [0.0, 6.0, 25.0])
+def test_regions_are_scipys_8_connected_components(min_area):
+    # Independently: scipy.ndimage.label with the 3 × 3 structure. The regions are
+    # its components of at least max(min_area, 1) pixels, each pixel for pixel, in
+    # raster order of their first pixel, each with that first pixel and a ROI that
+    # holds it whole.
+    rng = np.random.default_rng(31)
+    for _ in range(25):
+        img = _nested_frame(rng)
+        mask = img >= 128
+        labels, count = ndimage.label(mask, structure=np.ones((3, 3), int))
+        want = []
+        for k in range(1, count + 1):
+            jj, ii = np.nonzero(labels == k)
+            if jj.size >= max(min_area, 1):
+                want.append(
+                    ((int(jj[0]), int(ii[0])), set(zip(jj.tolist(), ii.tolist(), strict=True)))
+                )
+        got = label_regions(img, 128.0, min_area, None)
+        assert len(got) == len(want)
+        for reg, (first, pixels) in zip(got, want, strict=True):
+            assert isinstance(reg, Region)
+            assert (reg.first[1], reg.first[0]) == first
+            rj, ri = np.nonzero(reg.region)
+            i0, j0 = reg.offset
+            assert set(zip((rj + j0).tolist(), (ri + i0).tolist(), strict=True)) == pixels
+            assert reg.area == len(pixels)
+        assert [(r.first[1], r.first[0]) for r in got] == sorted(f for f, _ in want)

@@ -50,57 +50,25 @@ class Region:
     #: more), and one more pixel keeps that ring off the ROI's own edge.
     PAD = 5
 
-    def __init__(self, score, mask8, bbox, first, contour=None, min_area: float = 0.0):
+    def __init__(self, score, mask8, labels, label: int, bbox, contour=None):
         H, W = score.shape
-        x, y, w, h = (int(v) for v in bbox)
+        x, y, w, h = bbox
         self.touches_border = x == 0 or y == 0 or x + w == W or y + h == H
         i0, j0 = max(0, x - self.PAD), max(0, y - self.PAD)
         i1, j1 = min(W, x + w + self.PAD), min(H, y + h + self.PAD)
         self.offset = (i0, j0)
-        self.first = tuple(first)  # the region's first pixel in raster order (x, y)
         self.image_shape = (H, W)
         self.score = np.asarray(score[j0:j1, i0:i1], dtype=np.float32)
-        mask_roi = mask8[j0:j1, i0:i1]
-        self.mask = mask_roi.view(bool)
+        self.mask = mask8[j0:j1, i0:i1].view(bool)
         self.frame_mask = mask8.view(bool)  # the whole frame's, shared
         self.box = (slice(j0, j1), slice(i0, i1))
-        # Label the ROI alone: the region is the component through its first pixel.
-        count, labels = cv2.connectedComponents(mask_roi, connectivity=8, ltype=cv2.CV_32S)
-        own = labels[first[1] - j0, first[0] - i0]
-        self.region = labels == own
+        self.region = labels[self.box] == label
         self.area = int(np.count_nonzero(self.region))
+        # The region's first pixel in raster order (x, y): in its top row, the first.
+        self.first = (x + int(np.argmax(self.region[y - j0, x - i0 : x - i0 + w])), y)
         # The outer contour's points (x, y) in ROI coordinates, when known.
         self.contour = None if contour is None else contour.reshape(-1, 2) - (i0, j0)
         self.moments = None  # the region's cv2.moments, once computed
-        self.inner: list = []
-        if count > 2:  # other components in the ROI: some may be islands in its holes
-            self._find_inner(
-                mask_roi, (first[0] - i0, first[1] - j0), (x - i0, y - j0, w, h), min_area
-            )
-
-    def _find_inner(self, mask_roi, first, box, min_area: float) -> None:
-        """The components of at least ``min_area`` pixels inside this region's box
-        (ROI coordinates) other than itself (through ``first``), as ``(bbox, first
-        pixel, area)`` in image coordinates: islands in its holes (outer contours
-        leave them out) or regions in its concavities."""
-        x, y, w, h = box
-        i0, j0 = self.offset
-        _, labels, stats, _ = cv2.connectedComponentsWithStats(
-            mask_roi, connectivity=8, ltype=cv2.CV_32S
-        )
-        own = labels[first[1], first[0]]
-        for k in np.flatnonzero(
-            (stats[:, 0] >= x)
-            & (stats[:, 1] >= y)
-            & (stats[:, 0] + stats[:, 2] <= x + w)
-            & (stats[:, 1] + stats[:, 3] <= y + h)
-            & (stats[:, cv2.CC_STAT_AREA] >= max(min_area, 1))
-        ).tolist():
-            if k in (0, own):
-                continue
-            kx, ky, kw, kh, karea = (int(v) for v in stats[k, :5])
-            kfirst = kx + int(np.argmax(labels[ky, kx : kx + kw] == k))
-            self.inner.append(((kx + i0, ky + j0, kw, kh), (kfirst + i0, ky + j0), karea))
 
     def cut(self, frame: NDArray) -> NDArray:
         """``frame`` (an array of the image's size) cut to this region's ROI."""
@@ -170,31 +138,38 @@ def label_regions(
     ``min_area`` pixels each, in raster order of their first pixel.
 
     With ``max_regions``, only the best that many are kept, by ``area × mean
-    score`` (their order stays the raster order). The outer contours (OpenCV's
-    ``findContours``) give each region's box and first pixel; each region is then
-    labelled within its own ROI, which also finds the islands in its holes (the
-    outer contours leave them out), so no pass over the whole frame is made beyond
-    the threshold and the contours.
+    score`` (their order stays the raster order). Per frame: the threshold, the
+    outer contours (OpenCV's ``findContours``: each top-level region's box, and
+    its contour for the moment fit's screen, :meth:`Region.may_be_ellipse`) and
+    one labelling (``connectedComponents``). Where the labels outnumber the
+    contours (islands in other regions' holes, which have no outer contour) the
+    frame is labelled again with its statistics (``connectedComponentsWithStats``,
+    every region's box and area), which cost more than the labelling alone (2.4
+    against 0.3 ms on the 1000 × 872 Hubble Deep Field). Per region: its ROI's
+    compare with its label.
     """
     mask8 = threshold_mask(score, threshold)
     contours, _ = cv2.findContours(mask8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    todo = []
-    for c in contours:
-        bbox = cv2.boundingRect(c)
+    if not contours:
+        return []
+    count, labels = cv2.connectedComponents(mask8, connectivity=8, ltype=cv2.CV_32S)
+    outer = {int(labels[c[0, 0, 1], c[0, 0, 0]]): c for c in contours}
+    if count - 1 > len(outer):  # islands in the holes of others: no outer contour
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(
+            mask8, connectivity=8, ltype=cv2.CV_32S
+        )
+        outer = {int(labels[c[0, 0, 1], c[0, 0, 0]]): c for c in contours}
+        big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= max(min_area, 1)) + 1
+        found = {int(k): (tuple(stats[k, :4]), outer.get(int(k))) for k in big}
+    else:
+        found = {k: (cv2.boundingRect(c), c) for k, c in outer.items()}
+    regions = []
+    for k, (bbox, contour) in found.items():
         if bbox[2] * bbox[3] < min_area:
             continue  # the region lies inside its box: it is smaller still
-        todo.append((bbox, (int(c[0, 0, 0]), int(c[0, 0, 1])), c))
-    seen = {first for _, first, _ in todo}
-    regions = []
-    while todo:
-        bbox, first, contour = todo.pop()
-        reg = Region(score, mask8, bbox, first, contour, min_area)
+        reg = Region(score, mask8, labels, k, tuple(int(v) for v in bbox), contour)
         if reg.area >= max(min_area, 1):
             regions.append(reg)
-        for box, inner_first, area in reg.inner:
-            if inner_first not in seen and area >= max(min_area, 1):
-                seen.add(inner_first)
-                todo.append((box, inner_first, None))
     regions.sort(key=lambda r: (r.first[1], r.first[0]))  # raster order of the first pixel
     if max_regions is not None and len(regions) > max_regions:
         merit = [float(np.sum(r.score, where=r.region)) for r in regions]  # area × mean
