@@ -253,20 +253,16 @@ def test_a_horizon_plan_held_behind_the_estimate_beats_following_it():
 def test_frames_are_detected_when_a_policy_reads_their_regions(monkeypatch):
     """The loop detects a frame only when the policy reads ``obs.ellipses``: the
     cone policy on its re-plan steps, hover never, a policy that reads every step
-    every step. Counted by a spy on ``detect_ellipses`` of whole frames (the search
-    around the threat's image runs on a window of them); the regions a policy sees
+    every step. Counted by a spy on ``detect_ellipses``; the regions a policy sees
     are the detector's, on the policy's own frame with only the threat's disc
-    filled (about its true projection, from the log), and the local ellipses of
-    that window."""
+    filled (about its true projection, from the log)."""
     import conic_planner.detection as detection
-    from conic_planner.sim.frames import LOCAL_MIN_HALF, LOCAL_WINDOW
 
     calls = []
     real = detection.detect_ellipses
 
     def spy(image, *args, **kwargs):
-        if image.shape == (256, 256):
-            calls.append(image.copy())
+        calls.append(image.copy())
         return real(image, *args, **kwargs)
 
     monkeypatch.setattr(detection, "detect_ellipses", spy)
@@ -293,19 +289,11 @@ def test_frames_are_detected_when_a_policy_reads_their_regions(monkeypatch):
     reader = simulate(replace(config, policy="hover"), policy=Reader())
     assert len(calls) == 12 and all(r["ellipses"] is not None for r in reader.log)
     for (frame, ellipses, camera), image, row in zip(seen, calls, reader.log, strict=True):
+        assert ellipses == real(image, config.threshold, max_regions=8)
         threat = np.array([row["threat_x"], row["threat_y"], row["threat_z"]])
         host = np.array([row["host_x"], row["host_y"], row["host_z"]])
         centre = camera.project(threat)
         radius = FOCAL_PX * config.threat_radius / np.linalg.norm(threat - host)
-        own = real(image, config.threshold, min_area=config.min_area)
-        assert len(ellipses) <= 8
-        if len(own) + len([e for e in ellipses if e not in own]) <= 8:
-            assert all(e in ellipses for e in own)
-        # The rest lie in the window around the measured pixel (σ 0.5 px: 2 px is 4σ).
-        half = max(LOCAL_WINDOW * 1.02 * radius, LOCAL_MIN_HALF) + 2.0
-        for e in ellipses:
-            if e not in own:
-                assert max(abs(e.xc - centre[0]), abs(e.yc - centre[1])) <= half
         jj, ii = np.nonzero(image != frame)
         assert len(ii) > 0
         # fill_threat's disc: radius + 2 px, about the measured pixel (σ = 0.5 px
