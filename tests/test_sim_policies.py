@@ -117,44 +117,6 @@ def test_the_cone_policy_keeps_its_region_against_noise_of_cost():
     assert policy.choose(only_cheap, obs) is cheap
 
 
-def test_a_cone_policy_far_from_its_view_turns_to_a_region_in_view():
-    # The same two regions, the policy flying to the dearer, switch_cost 0.99 (it
-    # keeps it against any cost ratio under 100) and transit_weight 0 (J alone).
-    # A host on the cheaper plan's line of sight (through the threat and the plan's
-    # background point) but more than FAR_VIEW_S from the dearer's turns to the
-    # cheaper; on the dearer's line of sight it keeps the dearer. The distances
-    # from each line are computed here, per axis over the 8 m/s limit.
-    from conic_planner import Planner, paper
-    from conic_planner.sim.policies import FAR_VIEW_S, IN_VIEW_S, ConePolicy, Observation
-
-    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
-    result = planner.plan(paper.SCENES["B"], paper.HOST, paper.THREAT, [0, -5, 2], 1.0)
-    cheap, dear = sorted((c for c in result.cones if c.found), key=lambda c: c.cost)
-    threat = np.asarray(paper.THREAT, float)
-
-    def sight(plan):
-        d = plan.background_point - threat
-        return d / np.linalg.norm(d)
-
-    def seconds_off(host, plan):
-        w = host - threat
-        return float(np.max(np.abs(w - (w @ sight(plan)) * sight(plan)))) / 8.0
-
-    rng = np.random.default_rng(12)
-    for plan, turns in ((cheap, True), (dear, False)):
-        for _ in range(5):
-            host = threat - rng.uniform(150.0, 250.0) * sight(plan)
-            assert seconds_off(host, plan) <= 1e-9
-            if turns:
-                assert seconds_off(host, dear) > FAR_VIEW_S and IN_VIEW_S > 0.0
-            obs = Observation(
-                0.0, host, np.zeros(3), None, None, [], threat, np.zeros(3), np.eye(3), 1000.0, 0.1
-            )
-            policy = ConePolicy(8.0, 4.0, 0.1, switch_cost=0.99, transit_weight=0.0)
-            policy.plan = dear
-            assert policy.choose(result, obs) is (cheap if turns else dear)
-
-
 def test_bad_steps_have_one_cause_each():
     # bad_cause's order: a fault, then a lost threat, then no plan, a recent switch,
     # transit beyond 5 m and 10 % of the range, else off the region.

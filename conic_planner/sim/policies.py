@@ -32,8 +32,6 @@ from conic_planner.validation import as_bool, as_choice, as_in_range
 
 __all__ = [
     "ANCHORS",
-    "FAR_VIEW_S",
-    "IN_VIEW_S",
     "MISSING_REPLANS",
     "SWITCH_COST",
     "TRANSITS",
@@ -57,13 +55,6 @@ TRANSITS = ("line_of_sight", "straight")
 #: changes by half from frame to frame with its detected size and the filter's
 #: covariance, and a host that follows each cheapest region never arrives.
 SWITCH_COST = 0.8
-#: A region is in view when the host is within this time [s at the speed limit] of
-#: its line of sight (:func:`~conic_planner.sim.view.time_to_view`).
-IN_VIEW_S = 0.5
-#: A cone policy still this far [s] from the view of the region it flies to damps a
-#: region in view (:data:`IN_VIEW_S`) as it damps its own by ``switch_cost``: the
-#: host has no view to lose by turning to it, and seconds of transit to gain.
-FAR_VIEW_S = 2.0
 #: The price of a second of getting there in a cone policy's choice between
 #: regions [J/s] (``transit_weight``, :func:`~conic_planner.sim.view.time_to_view`): J of
 #: eq. (8) is of order one, the time to a region's line of sight a few seconds.
@@ -471,14 +462,11 @@ class ConePolicy(_Tracker):
         being flown to (:func:`~conic_planner.sim.view.same_region` of the current
         plan's background point) has its J scaled by ``1 − switch_cost``, so that
         the host does not swap between regions of similar cost on the noise of
-        their detection. With ``anchor="estimate"``, while the host is more than
-        :data:`FAR_VIEW_S` from that region's view, a region in view (within
-        :data:`IN_VIEW_S`) is scaled too: the host turns to it rather than cross
-        dark background for seconds. With
-        neither (both 0) it is the planner's selection, the cheapest cone. Horizon
-        plans (:class:`~conic_planner.HorizonPlan`) take the same damping and holds
-        on their region (:func:`~conic_planner.sim.view.region_point`), without the
-        transit weight: a horizon plan prices its own transit."""
+        their detection. With neither (both 0) it is the planner's selection, the
+        cheapest cone. Horizon plans (:class:`~conic_planner.HorizonPlan`) take the
+        same damping and holds on their region
+        (:func:`~conic_planner.sim.view.region_point`), without the transit weight:
+        a horizon plan prices its own transit."""
         plans = result.plans if self.horizon_steps is not None else result.cones
         found = [c for c in plans if c.status == "optimal"]
         held = None if self.plan is None else region_point(self.plan)
@@ -500,18 +488,13 @@ class ConePolicy(_Tracker):
                 self.missing = 0
         if not found:
             return result.best
-        line_of_sight = self.transit == "line_of_sight"
-        far = False  # the host still far from the view of the region it flies to
-        if flown and self.anchor == "estimate" and isinstance(self.plan, ConePlan):
-            far = time_to_view(self.plan, obs, self.max_speed, line_of_sight) > FAR_VIEW_S
 
         def total(plan):
-            cost, damped = plan.cost, id(plan) in flown
-            if isinstance(plan, ConePlan) and (self.transit_weight or far):
-                t_go = time_to_view(plan, obs, self.max_speed, line_of_sight)
+            cost = plan.cost
+            if self.transit_weight and isinstance(plan, ConePlan):
+                t_go = time_to_view(plan, obs, self.max_speed, self.transit == "line_of_sight")
                 cost += self.transit_weight * t_go
-                damped = damped or (far and t_go <= IN_VIEW_S)
-            if damped:
+            if id(plan) in flown:
                 cost *= 1.0 - self.switch_cost
             return cost
 
