@@ -74,7 +74,8 @@ def _args(obs):
 
 def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
     """With switch_cost = 0 the team of one host flies exactly the path of the cone
-    policy without its damping (the assignment of one host is its cheapest cone);
+    policy without its damping and its transit weight (the team has neither: the
+    assignment of one host is its cheapest cone);
     with the team's damping it changes region less often (TeamPolicy.switches)."""
     from conic_planner.sim import ConePolicy
     from conic_planner.sim.config import cone_options
@@ -91,7 +92,10 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
     )
     options = cone_options(cfg)  # what the loop gives its cone policies
     cone = simulate(
-        cfg, policy=ConePolicy(cfg.max_speed, cfg.max_accel, cfg.dt, switch_cost=0.0, **options)
+        cfg,
+        policy=ConePolicy(
+            cfg.max_speed, cfg.max_accel, cfg.dt, switch_cost=0.0, transit_weight=0.0, **options
+        ),
     )
     switches = {}
     for switch_cost in (0.0, 0.05):
