@@ -286,11 +286,13 @@ class _Builder:
         self.horizon = horizon
         self.origin = self.host.copy() if horizon else np.array(first.apex, float)
         self.L = length_scale(self.host, first.apex, self.sigma, self.geometry[0].D)
-        # Each step's n, A_k = (apex − O)/L, nᵀA_k, H and H A_k as Python floats.
+        # Each step's n, A_k = (apex − O)/L, nᵀA_k, H and H A_k as Python floats
+        # (the cone's own, EllipticCone.kernel_data).
         origin, L = self.origin.tolist(), self.L
-        self.normal = [np.asarray(c.normal, float).tolist() for c in cones]
-        self.H = [np.asarray(c.soc_matrix, float).tolist() for c in cones]
-        apexes = [[(a - o) / L for a, o in zip(c.apex, origin, strict=True)] for c in cones]
+        data = [c.kernel_data for c in cones]
+        self.normal = [n for _, n, _ in data]
+        self.H = [[H[:3], H[3:]] for _, _, H in data]
+        apexes = [[(a - o) / L for a, o in zip(apex, origin, strict=True)] for apex, _, _ in data]
         self.nA = [dot3(n, A) for n, A in zip(self.normal, apexes, strict=True)]
         self.HA = [[dot3(h, A) for h in H] for H, A in zip(self.H, apexes, strict=True)]
         self.yh = [(h - o) / L for h, o in zip(self.host.tolist(), origin, strict=True)]
