@@ -16,6 +16,7 @@ __all__ = [
     "SAME_REGION",
     "apparent_radius",
     "occluded",
+    "region_point",
     "same_region",
     "still_bright",
     "time_to_view",
