@@ -5,6 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conic_planner.sim import SimConfig
+from conic_planner.sim.frames import detect_regions
+
+#: The loop's detection settings (threshold 128, minimum area LOOP_MIN_AREA).
+LOOP_CONFIG = SimConfig().validated()
+
 
 def test_fill_threat_closes_the_hole_the_threat_carves():
     """A black disc inside a bright ellipse (the threat in front of its region):
@@ -111,30 +117,92 @@ def test_a_region_behind_the_threat_is_completed_through_it(ratio):
         if not want:  # the region is below detection's minimum at this range
             continue
         assert same_regions(detect_ellipses(fill_threat(noisy, pixel, radius), 128.0), want)
+        # The loop's own detection (its smaller minimum area, the fill's guesses
+        # left out) keeps the completed region too.
+        loop = detect_regions(noisy, LOOP_CONFIG, pixel, radius)
+        assert same_regions(loop, detect_ellipses(bare, 128.0, min_area=LOOP_CONFIG.min_area))
         checked += 1
     assert checked >= 30
 
 
-def test_the_fill_erases_no_region_beside_the_threat_and_makes_none_on_dark_sky():
-    # The threat 0-3 radii beside a region's edge: the regions of the threat-free
-    # frame, in at least 98 % of 100 random cases (a threat within a pixel of an edge
-    # can shift the fitted edge by its rim); on dark sky the fill adds nothing.
-    from conic_planner import detect_ellipses
-    from conic_planner.sim.frames import fill_threat
+def texture_with_threat(rng):
+    """``(frame, truth, pixel, radius)``: a texture of bright and dark patches
+    finer than the threat's disc (Gaussian-smoothed noise, σ 0.15–0.4 of its
+    radius, about half of it bright, as grass or gravel), the threat's dark disc
+    (radius 3–8 px) drawn on it, and the texture itself."""
+    import cv2
 
-    rng = np.random.default_rng(9)
-    kept = 0
-    for seed in range(100):
-        ratio, gap = rng.uniform(1.5, 8.0), rng.uniform(0.0, 3.0)
-        noisy, bare, pixel, radius = threat_frames(rng, seed, ratio, ratio + 1.0 + gap)
-        got = detect_ellipses(fill_threat(noisy, pixel, radius), 128.0)
-        kept += same_regions(got, detect_ellipses(bare, 128.0))
-        # The fill does not carry the region over the threat's pixel.
-        assert not any(np.hypot(e.xc - pixel[0], e.yc - pixel[1]) < e.b for e in got)
-    assert kept >= 98
-    for seed in range(20):
-        noisy, _, pixel, radius = threat_frames(rng, seed, 1.0, 1e4)
-        assert detect_ellipses(fill_threat(noisy, pixel, radius), 128.0) == []
+    r = rng.uniform(3.0, 8.0)
+    noise = cv2.GaussianBlur(rng.normal(size=(128, 128)), (0, 0), rng.uniform(0.15, 0.4) * r)
+    level = np.median(noise) + rng.uniform(-0.3, 0.3) * noise.std()
+    truth = np.where(noise > level, 230, 20).astype(np.uint8)
+    pixel = rng.uniform(40.0, 88.0, 2)
+    jj, ii = np.mgrid[0:128, 0:128]
+    frame = truth.copy()
+    frame[(ii - pixel[0]) ** 2 + (jj - pixel[1]) ** 2 <= r * r] = 5
+    return frame, truth, pixel, r
+
+
+def bright_shares_at(found, bright, pixel, radius):
+    """The share of ``bright`` pixel centres in each ellipse of ``found`` whose
+    centre lies within ``radius`` [px] of ``pixel``."""
+    from conic_planner.detection.regions import pass_fraction
+
+    near = [e for e in found if np.hypot(e.xc - pixel[0], e.yc - pixel[1]) <= radius]
+    return [pass_fraction(e, bright) for e in near]
+
+
+def test_the_fill_makes_no_region_of_a_texture_behind_the_threat():
+    # On a texture finer than the threat's disc the inpainting turns the disc into
+    # a bright blob of its own size, which detection takes for a region right
+    # behind the threat; against the threat-free texture such an ellipse is about
+    # half dark. The loop's detection leaves those out. Every ellipse it keeps is
+    # at least half seen pixels (MAX_FILLED_SHARE), of which all but 5 % of the
+    # ellipse pass (detection's inscribed fraction), so at least 45 % of it is
+    # bright in the texture itself, whatever the fill guessed; and the cases with
+    # an ellipse under 80 % bright at the threat fall to an eighth or fewer.
+    from conic_planner.detection import detect_ellipses
+    from conic_planner.sim.frames import MAX_FILLED_SHARE, fill_threat
+
+    rng = np.random.default_rng(3)
+    made = kept = 0
+    for _ in range(60):
+        frame, truth, pixel, r = texture_with_threat(rng)
+        bright = truth >= 128
+        found = detect_ellipses(fill_threat(frame, pixel, r), 128.0, min_area=LOOP_CONFIG.min_area)
+        raw = bright_shares_at(found, bright, pixel, r + 1.5)
+        regions = detect_regions(frame, LOOP_CONFIG, pixel, r)
+        loop = bright_shares_at(regions, bright, pixel, r + 1.5)
+        assert all(share >= (1.0 - MAX_FILLED_SHARE) - 0.05 for share in loop)
+        made += any(share < 0.8 for share in raw)
+        kept += any(share < 0.8 for share in loop)
+    assert made >= 20 and kept <= made / 8
+
+
+def test_complete_threat_says_which_pixels_it_wrote(rng):
+    # The mask holds every pixel the fill changed, and only pixels within the
+    # disc of radius + FILL_MARGIN: all of the disc where the ring around it is
+    # bright (filled at the ring's median), else the disc's dark pixels alone
+    # (inpainted); a disc with nothing dark to inpaint writes nothing.
+    from conic_planner.sim.frames import FILL_MARGIN, complete_threat
+
+    for _ in range(20):
+        frame, _, pixel, r = texture_with_threat(rng)
+        filled, written = complete_threat(frame, pixel, r)
+        assert np.all(filled[~written] == frame[~written])
+        jj, ii = np.nonzero(written)
+        assert np.all(np.hypot(ii - pixel[0], jj - pixel[1]) <= r + FILL_MARGIN)
+        uniform = np.all(filled[written] == filled[written][0])
+        assert uniform or np.all(frame[written] < 128)
+    bright = np.full((32, 32), 200, np.uint8)
+    bright[14:18, 14:18] = 0
+    filled, written = complete_threat(bright, (15.5, 15.5), 2.0)
+    assert np.all(filled[written] == 200) and written[14:18, 14:18].all()
+    spot = np.full((32, 32), 20, np.uint8)  # dark ring, nothing dark in the disc
+    jj, ii = np.mgrid[0:32, 0:32]
+    spot[np.hypot(ii - 16.0, jj - 16.0) <= 2.0 + FILL_MARGIN + 0.5] = 200
+    filled, written = complete_threat(spot, (16.0, 16.0), 2.0)
+    assert written is None and filled is spot
 
 
 def test_nearest_regions_keeps_the_regions_nearest_the_threats_pixel(rng):

@@ -16,7 +16,9 @@ from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE, MAX_REGIONS
 __all__ = [
     "FILL_MARGIN",
     "FILL_REACH",
+    "MAX_FILLED_SHARE",
     "camera_at",
+    "complete_threat",
     "detect_regions",
     "fill_threat",
     "frames_of",
@@ -31,6 +33,17 @@ __all__ = [
 FILL_MARGIN = 1.5
 #: The inpainting's neighbourhood [px] (``cv2.inpaint``'s radius).
 FILL_REACH = 3
+#: The largest share of an ellipse's pixel centres that may be the fill's own
+#: pixels (:func:`complete_threat`): at least half of a region the loop plans on
+#: is seen. On a texture finer than the threat's disc (grass, gravel) the
+#: inpainting turns the disc into a bright blob of its own size, which detection
+#: would take for a region right behind the threat, about half of it dark in
+#: truth. A region 2.5 times the threat's apparent radius, completed through the
+#: disc, has about a quarter of its pixels in it and is kept; one under about 1.6
+#: times, centred on the threat, is left out like one the threat hides whole (the
+#: cone policy holds its plan while its point is behind the threat,
+#: :func:`~conic_planner.sim.view.occluded`).
+MAX_FILLED_SHARE = 0.5
 
 
 def fill_threat(
@@ -39,9 +52,22 @@ def fill_threat(
     radius_px: float,
     threshold: float = 128.0,
     margin: float = FILL_MARGIN,
-):
+) -> NDArray[np.uint8]:
     """``frame`` with the threat's pixels completed from what surrounds them, for
-    detection.
+    detection: the first part of :func:`complete_threat`."""
+    return complete_threat(frame, pixel, radius_px, threshold, margin)[0]
+
+
+def complete_threat(
+    frame: NDArray[np.uint8],
+    pixel,
+    radius_px: float,
+    threshold: float = 128.0,
+    margin: float = FILL_MARGIN,
+) -> tuple[NDArray[np.uint8], NDArray[np.bool_] | None]:
+    """``(filled, written)``: ``frame`` with the threat's pixels completed from
+    what surrounds them, for detection, and the mask of the pixels the fill wrote
+    (None where it wrote none).
 
     The threat is an occluder: the pixels it covers are unknown background, and a
     bright region with the threat's dark hole in it is not an ellipse (detection
@@ -56,8 +82,10 @@ def fill_threat(
     neighbours (OpenCV's Navier–Stokes inpainting, :data:`FILL_REACH` px), which
     continues a region the threat is in front of through it down to regions about
     twice the disc's radius (the visible rim of a smaller one is within the
-    measurement's noise), and leaves dark background dark. Returns a new array
-    (``frame`` is unchanged).
+    measurement's noise), and leaves dark background dark. The written pixels are
+    a guess: :func:`detect_regions` keeps no ellipse that rests mostly on them
+    (:data:`MAX_FILLED_SHARE`). ``filled`` is a new array (``frame`` is unchanged)
+    or ``frame`` itself where nothing is written.
     """
     import cv2
 
@@ -69,27 +97,30 @@ def fill_threat(
     i0, i1 = max(0, math.floor(cx - pad)), min(W, math.ceil(cx + pad) + 1)
     j0, j1 = max(0, math.floor(cy - pad)), min(H, math.ceil(cy + pad) + 1)
     if i0 >= i1 or j0 >= j1:
-        return frame
+        return frame, None
     patch = frame[j0:j1, i0:i1]
     jj, ii = np.ogrid[j0:j1, i0:i1]
     r2 = (ii - cx) ** 2 + (jj - cy) ** 2
     disc = r2 <= inner * inner
     ring = (r2 > (inner + 1.0) ** 2) & (r2 <= outer * outer)
     if not disc.any():
-        return frame
+        return frame, None
     out = frame.copy()
+    written = np.zeros(frame.shape, bool)
     if ring.any():
         level = float(np.median(patch[ring]))
         if level >= threshold:  # the threat inside a bright region: fill it bright
             out[j0:j1, i0:i1][disc] = np.uint8(level)
-            return out
+            written[j0:j1, i0:i1] = disc
+            return out, written
     mask = disc & (patch < threshold)
     if not mask.any():
-        return frame
+        return frame, None
     out[j0:j1, i0:i1] = cv2.inpaint(
         np.ascontiguousarray(patch), mask.astype(np.uint8), FILL_REACH, cv2.INPAINT_NS
     )
-    return out
+    written[j0:j1, i0:i1] = mask
+    return out, written
 
 
 def nearest_regions(ellipses: list, pixel, count: int) -> list:
@@ -113,14 +144,19 @@ def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float =
     measured ``pixel``, of ``radius_px``) filled (:func:`fill_threat`, with
     ``cfg.mask_threat``), :func:`~conic_planner.detect_ellipses` at ``cfg``'s
     threshold and ``min_area``, and the :data:`~conic_planner.sim.config.MAX_REGIONS`
-    nearest the threat's image (:func:`nearest_regions`). ``cfg`` is a validated
+    nearest the threat's image (:func:`nearest_regions`), less any ellipse more
+    than :data:`MAX_FILLED_SHARE` of whose pixel centres the fill wrote (a guess
+    of the hidden background, not a region seen). ``cfg`` is a validated
     :class:`~conic_planner.sim.SimConfig`."""
     from conic_planner.detection import detect_ellipses
+    from conic_planner.detection.regions import pass_fraction
 
-    seen = frame
+    seen, written = frame, None
     if cfg.mask_threat and pixel is not None:
-        seen = fill_threat(frame, pixel, radius_px, cfg.threshold)
+        seen, written = complete_threat(frame, pixel, radius_px, cfg.threshold)
     found = detect_ellipses(seen, cfg.threshold, min_area=cfg.min_area)
+    if written is not None:
+        found = [e for e in found if pass_fraction(e, written) <= MAX_FILLED_SHARE]
     return nearest_regions(found, pixel, MAX_REGIONS)
 
 
