@@ -231,3 +231,76 @@ def test_nearest_regions_keeps_the_regions_nearest_the_threats_pixel(rng):
         assert [rim_gap(e, pixel) for e in kept] == pytest.approx(gaps[:5], abs=1e-3)
     assert nearest_regions(circles, None, 5) == circles
     assert nearest_regions(circles[:3], pixel, 5) == circles[:3]
+
+
+def line_to_blob(rng):
+    """``(frame, truth, pixel, radius)``: a dark frame with one bright region, a line
+    4 px wide across the frame at a random angle, passing 1.5–2 threat radii from
+    the threat's dark disc (radius 4–6 px), with a disc of radius 30 px on it 90 px
+    along from there; and the frame without the threat."""
+    import cv2
+
+    r = rng.uniform(4.0, 6.0)
+    pixel = rng.uniform(110.0, 146.0, 2)
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    along = np.array([np.cos(angle), np.sin(angle)])
+    through = pixel + rng.uniform(1.5, 2.0) * r * np.array([-along[1], along[0]])
+    truth = np.full((256, 256), 20, np.uint8)
+    ends = [np.rint(through + k * 400.0 * along).astype(int).tolist() for k in (-1, 1)]
+    cv2.line(truth, ends[0], ends[1], 230, 4)
+    cv2.circle(truth, np.rint(through + 90.0 * along).astype(int).tolist(), 30, 230, -1)
+    frame = truth.copy()
+    cv2.circle(frame, np.rint(pixel).astype(int).tolist(), round(r), 5, -1)
+    return frame, truth, pixel, r
+
+
+def test_local_regions_give_the_part_of_a_large_region_next_to_the_threat(rng):
+    # One region: a thin line that passes the threat 1.5–2 radii away and a disc
+    # of radius 30 px on it, 90 px along. The frame's own ellipse of it is the
+    # disc's, too far from the threat to reach it; the loop's detection adds the
+    # line's part next to the threat: an ellipse whose rim reaches the threat,
+    # inscribed in the threat-free frame (≥ 95 % of its pixel centres bright, the
+    # detector's fraction), and resting on no pixel the fill wrote (those are
+    # dark for the local search, so at most the 5 % the detector lets fail).
+    from conic_planner.detection import detect_ellipses
+    from conic_planner.detection.regions import pass_fraction
+    from conic_planner.sim.frames import complete_threat, local_regions, reaches
+
+    for _ in range(20):
+        frame, truth, pixel, r = line_to_blob(rng)
+        seen, written = complete_threat(frame, pixel, r)
+        whole = detect_ellipses(seen, 128.0, min_area=LOOP_CONFIG.min_area)
+        assert not reaches(whole, pixel, r)
+        got = detect_regions(frame, LOOP_CONFIG, pixel, r)
+        near = [e for e in got if reaches([e], pixel, r)]
+        assert near, "no ellipse next to the threat"
+        for e in near:
+            assert pass_fraction(e, truth >= 128) >= 0.95
+            assert written is None or pass_fraction(e, written) <= 0.05
+        # Searched again with those already found, the window gives nothing new.
+        camera_seen = seen.copy()
+        if written is not None:
+            camera_seen[written] = 0
+        assert local_regions(camera_seen, pixel, r, near, 128.0, LOOP_CONFIG.min_area) == []
+
+
+def test_no_local_regions_where_a_frame_region_reaches_the_threat_or_on_dark_sky(rng):
+    # The threat inside the corner disc: the frame's ellipse holds it, and the
+    # loop's regions are the frame's alone; the threat on dark sky with nothing
+    # bright within its window: no region at all.
+    import cv2
+
+    from conic_planner.detection import detect_ellipses
+    from conic_planner.sim.frames import fill_threat
+
+    truth = np.full((256, 256), 20, np.uint8)
+    cv2.circle(truth, (60, 60), 40, 230, -1)
+    for _ in range(10):
+        pixel, r = rng.uniform(50.0, 70.0, 2), rng.uniform(3.0, 6.0)
+        frame = truth.copy()
+        cv2.circle(frame, np.rint(pixel).astype(int).tolist(), round(r), 5, -1)
+        want = detect_ellipses(fill_threat(frame, pixel, r), 128.0, min_area=LOOP_CONFIG.min_area)
+        assert detect_regions(frame, LOOP_CONFIG, pixel, r) == want
+        dark = np.full((256, 256), 20, np.uint8)
+        cv2.circle(dark, np.rint(pixel + 100).astype(int).tolist(), round(r), 5, -1)
+        assert detect_regions(dark, LOOP_CONFIG, pixel + 100, r) == []

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conic_planner.sim import LOG_COLUMNS, SimConfig, preset, simulate
-from conic_planner.sim.config import FOCAL_PX
+from conic_planner.sim.config import FOCAL_PX, IMAGE_SIZE
 
 
 def test_limits_and_standoff_hold_at_every_step(runs):
@@ -253,16 +253,18 @@ def test_a_horizon_plan_held_behind_the_estimate_beats_following_it():
 def test_frames_are_detected_when_a_policy_reads_their_regions(monkeypatch):
     """The loop detects a frame only when the policy reads ``obs.ellipses``: the
     cone policy on its re-plan steps, hover never, a policy that reads every step
-    every step. Counted by a spy on ``detect_ellipses``; the regions a policy sees
-    are the detector's, on the policy's own frame with only the threat's disc
-    filled (about its true projection, from the log)."""
+    every step. Counted by a spy on ``detect_ellipses`` of whole frames (the local
+    search around the threat's image runs it on a window of the same frame); the
+    regions a policy sees are the detector's, on the policy's own frame with only
+    the threat's disc filled (about its true projection, from the log)."""
     import conic_planner.detection as detection
 
     calls = []
     real = detection.detect_ellipses
 
     def spy(image, *args, **kwargs):
-        calls.append(image.copy())
+        if image.shape == IMAGE_SIZE[::-1]:
+            calls.append(image.copy())
         return real(image, *args, **kwargs)
 
     monkeypatch.setattr(detection, "detect_ellipses", spy)

@@ -135,3 +135,65 @@ def test_bad_steps_have_one_cause_each():
     assert bad_cause(False, "", far, 9.0, 400.0) == "off region"  # 30 m < 10 % of 400 m
     assert bad_cause(False, "", flying, 9.0, 50.0) == "off region"
     assert sum(simulate(SimConfig(steps=30)).metrics.bad_causes.values()) <= 30
+
+
+def test_a_still_bright_region_is_held_near_its_view_not_from_afar():
+    # The region flown to is not among this frame's plans while its point is still
+    # bright in the frame. A host on its line of sight (0 s from its view) holds
+    # the plan for as long as that lasts, as does one with no other region to
+    # plan; a host 30 m off that line (30 / 8 = 3.75 s at the speed limit, past
+    # BRIGHT_HOLD_VIEW) holds it as a region not detected, for MISSING_REPLANS
+    # re-plans, and then takes the frame's cheapest region instead of flying on
+    # to a region chosen on an earlier frame.
+    from conic_planner import Planner, paper
+    from conic_planner.sim.frames import camera_at
+    from conic_planner.sim.policies import (
+        BRIGHT_HOLD_VIEW,
+        MISSING_REPLANS,
+        ConePolicy,
+        Observation,
+    )
+    from conic_planner.sim.view import still_bright, time_to_view
+
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
+    result = planner.plan(paper.SCENES["B"], paper.HOST, paper.THREAT, [0, -5, 2], 1.0)
+    cheap, dear = sorted((c for c in result.cones if c.found), key=lambda c: c.cost)
+    threat = np.asarray(paper.THREAT, float)
+    back = threat - dear.background_point
+    on_line = threat + 40.0 * back / np.linalg.norm(back)
+    side = np.cross(back, [0.0, 0.0, 1.0])
+    off_line = on_line + 30.0 * side / np.linalg.norm(side)
+    bright = np.full((256, 256), 255, np.uint8)
+
+    def observe(host):
+        return Observation(
+            0.0,
+            host,
+            np.zeros(3),
+            camera_at(host, threat),
+            bright,
+            [],
+            threat,
+            np.zeros(3),
+            np.eye(3),
+            1000.0,
+            0.1,
+        )
+
+    only_cheap = replace(result, cones=(cheap,))
+    none_found = replace(result, cones=())
+    for host, held in ((on_line, True), (off_line, False)):
+        obs = observe(host)
+        assert still_bright(dear.background_point, obs, 128.0)
+        t_go = time_to_view(dear, obs, 8.0)
+        assert (t_go <= BRIGHT_HOLD_VIEW) == held
+        policy = ConePolicy(8.0, 4.0, 0.1)
+        policy.plan = dear
+        for _ in range(MISSING_REPLANS):
+            assert policy.choose(only_cheap, obs) is None
+        assert policy.choose(only_cheap, obs) is (None if held else cheap)
+        assert ("elsewhere" if held else "not detected") in obs.notes.reason
+        policy = ConePolicy(8.0, 4.0, 0.1)
+        policy.plan = dear
+        for _ in range(MISSING_REPLANS + 2):
+            assert policy.choose(none_found, obs) is None

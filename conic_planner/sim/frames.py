@@ -23,7 +23,9 @@ __all__ = [
     "fill_threat",
     "frames_of",
     "gimbal",
+    "local_regions",
     "nearest_regions",
+    "reaches",
     "reading_ms",
 ]
 
@@ -44,6 +46,16 @@ FILL_REACH = 3
 #: cone policy holds its plan while its point is behind the threat,
 #: :func:`~conic_planner.sim.view.occluded`).
 MAX_FILLED_SHARE = 0.5
+#: Half the side of the window around the threat's image that
+#: :func:`local_regions` searches, in threat radii (at least :data:`LOCAL_MIN_HALF` px).
+LOCAL_WINDOW = 3.0
+#: The smallest half side of that window [px].
+LOCAL_MIN_HALF = 12.0
+#: How near the threat's image [threat radii] an ellipse's rim must come to count
+#: as reaching it (:func:`reaches`).
+LOCAL_REACH = 2.0
+#: Two ellipses closer than this in centre and semi-axes (summed) [px] are one.
+SAME_ELLIPSE_PX = 0.5
 
 
 def fill_threat(
@@ -139,15 +151,70 @@ def nearest_regions(ellipses: list, pixel, count: int) -> list:
     return sorted(ellipses, key=gap)[:count]
 
 
+def reaches(ellipses: list, pixel, radius_px: float) -> bool:
+    """Whether the rim of one of ``ellipses`` comes within :data:`LOCAL_REACH` threat
+    radii (``radius_px`` [px]) of the threat's ``pixel``, or holds it."""
+    reach = LOCAL_REACH * radius_px
+    px, py = float(pixel[0]), float(pixel[1])
+    return any(math.hypot(e.xc - px, e.yc - py) - e.a <= reach for e in ellipses)
+
+
+def local_regions(
+    seen: NDArray[np.uint8], pixel, radius_px: float, found: list, threshold: float, min_area
+) -> list:
+    """Ellipses of the bright regions right around the threat's image that the
+    frame's own do not give: the inscribed ellipses of the parts of regions in a
+    window of :data:`LOCAL_WINDOW` threat radii around ``pixel`` (cut to the
+    window, so each lies inside its region), those whose rim comes within
+    :data:`LOCAL_REACH` radii of the pixel and that are not already in ``found``.
+
+    A large region that is not an ellipse (a network of thin lines such as a
+    brick wall's mortar, a rocket and its launch pad) gets its one inscribed
+    ellipse where it is widest, which may lie far across the frame from the
+    threat: flying there costs seconds of transit against dark background, while
+    the part of the region next to the threat is an ellipse a short move away.
+    ``seen`` holds only what the camera saw: the frame with the pixels the fill
+    wrote set dark (:func:`complete_threat`), so that no local ellipse rests on
+    the fill's guess."""
+    from conic_planner.detection import detect_ellipses
+    from conic_planner.geometry.ellipse import Ellipse
+
+    H, W = seen.shape
+    px, py = float(pixel[0]), float(pixel[1])
+    half = max(LOCAL_WINDOW * radius_px, LOCAL_MIN_HALF)
+    i0, i1 = max(0, math.floor(px - half)), min(W, math.ceil(px + half) + 1)
+    j0, j1 = max(0, math.floor(py - half)), min(H, math.ceil(py + half) + 1)
+    if i0 >= i1 or j0 >= j1:
+        return []
+    out = []
+    for e in detect_ellipses(seen[j0:j1, i0:i1], threshold, min_area=min_area):
+        e = Ellipse(e.xc + i0, e.yc + j0, e.a, e.b, e.gamma_deg, e.intensity)
+        if not reaches([e], pixel, radius_px):
+            continue
+        if not any(
+            abs(e.xc - f.xc) + abs(e.yc - f.yc) + abs(e.a - f.a) + abs(e.b - f.b) < SAME_ELLIPSE_PX
+            for f in found
+        ):
+            out.append(e)
+    return out
+
+
 def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float = 0.0) -> list:
     """The bright regions a loop plans on in ``frame``: the threat's disc (at its
-    measured ``pixel``, of ``radius_px``) filled (:func:`fill_threat`, with
+    measured ``pixel``, of ``radius_px``) filled (:func:`complete_threat`, with
     ``cfg.mask_threat``), :func:`~conic_planner.detect_ellipses` at ``cfg``'s
-    threshold and ``min_area``, and the :data:`~conic_planner.sim.config.MAX_REGIONS`
-    nearest the threat's image (:func:`nearest_regions`), less any ellipse more
-    than :data:`MAX_FILLED_SHARE` of whose pixel centres the fill wrote (a guess
-    of the hidden background, not a region seen). ``cfg`` is a validated
-    :class:`~conic_planner.sim.SimConfig`."""
+    threshold and ``min_area``, less any ellipse more than
+    :data:`MAX_FILLED_SHARE` of whose pixel centres the fill wrote (a guess of the
+    hidden background, not a region seen); where none of those :func:`reaches`
+    the threat's image, the ellipses of the regions' parts around it
+    (:func:`local_regions`); and of them the
+    :data:`~conic_planner.sim.config.MAX_REGIONS` nearest the threat's image
+    (:func:`nearest_regions`). ``cfg`` is a validated
+    :class:`~conic_planner.sim.SimConfig`.
+
+    A frame ellipse at the threat's image is kept alone: parts of a large region
+    next to it would lure nominal cones onto pieces a weaving threat then leaves
+    (``cone/nominal`` on the skyline under weave, 1.00 → 0.91, seeds 1–5)."""
     from conic_planner.detection import detect_ellipses
     from conic_planner.detection.regions import pass_fraction
 
@@ -157,6 +224,12 @@ def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float =
     found = detect_ellipses(seen, cfg.threshold, min_area=cfg.min_area)
     if written is not None:
         found = [e for e in found if pass_fraction(e, written) <= MAX_FILLED_SHARE]
+    if pixel is not None and radius_px > 0.0 and not reaches(found, pixel, radius_px):
+        camera_seen = frame
+        if written is not None:
+            camera_seen = seen.copy()
+            camera_seen[written] = 0
+        found += local_regions(camera_seen, pixel, radius_px, found, cfg.threshold, cfg.min_area)
     return nearest_regions(found, pixel, MAX_REGIONS)
 
 

@@ -62,6 +62,13 @@ TRANSIT_WEIGHT = 0.1
 #: Re-plans in a row a cone policy keeps its plan while the region it flies to is
 #: not detected (a small region drops out of single frames on the noise).
 MISSING_REPLANS = 2
+#: How near its view [s of transit] the region flown to must be for a cone policy
+#: to hold it only because its point is still bright in the frame
+#: (:func:`~conic_planner.sim.view.still_bright`), while another region is
+#: plannable: the hold is for a large region whose inscribed ellipse jumps within
+#: it from frame to frame while the threat is in front of it; far from its view
+#: it would keep the host in transit to a region chosen on an earlier frame.
+BRIGHT_HOLD_VIEW = 1.0
 #: The line-of-sight transit's speed along the line, as a share of the per-axis
 #: speed limit (the rest is left for the move across to the line and the threat's
 #: own motion).
@@ -302,9 +309,11 @@ class ConePolicy(_Tracker):
     region is behind the threat (``time_to_view``); the region flown to has its J
     scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
     the threat hides it (``occluded``) or its point stays bright
-    (``still_bright``), and otherwise through up to :data:`MISSING_REPLANS`
-    re-plans whose frame lacks it. With ``inset`` (default) nominal cones are
-    planned on the regions inset by the threat's apparent radius (:meth:`regions`).
+    (``still_bright``, while the host is within :data:`BRIGHT_HOLD_VIEW` of its
+    view or no other region is plannable), and otherwise through up to
+    :data:`MISSING_REPLANS` re-plans whose frame lacks it. With ``inset``
+    (default) nominal cones are planned on the regions inset by the threat's
+    apparent radius (:meth:`regions`).
 
     ``covariance_horizon`` [s] is how far ahead the filter's covariance is taken
     for the robust cones (:meth:`covariance_ahead`). By default it is the time a
@@ -477,7 +486,7 @@ class ConePolicy(_Tracker):
                 if occluded(held, obs):
                     obs.notes.explain("the region flown to is behind the threat: holding its plan")
                     return None
-                if still_bright(held, obs, self.threshold):
+                if still_bright(held, obs, self.threshold) and (not found or self.near_view(obs)):
                     obs.notes.explain("the region flown to is detected elsewhere: holding its plan")
                     return None
                 self.missing += 1
@@ -499,6 +508,15 @@ class ConePolicy(_Tracker):
             return cost
 
         return min(found, key=total)
+
+    def near_view(self, obs: Observation) -> bool:
+        """Whether the current plan's region is within :data:`BRIGHT_HOLD_VIEW` s of
+        transit of its view (:func:`~conic_planner.sim.view.time_to_view`); always
+        for a horizon plan, which prices its own transit."""
+        if not isinstance(self.plan, ConePlan):
+            return True
+        line = self.transit == "line_of_sight"
+        return time_to_view(self.plan, obs, self.max_speed, line) <= BRIGHT_HOLD_VIEW
 
     def adopt(self, plan, obs: Observation) -> None:
         """Follow ``plan`` (a :class:`~conic_planner.ConePlan` or ``HorizonPlan``)
