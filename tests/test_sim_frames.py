@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -277,6 +279,9 @@ def test_local_regions_give_the_part_of_a_large_region_next_to_the_threat(rng):
         for e in near:
             assert pass_fraction(e, truth >= 128) >= 0.95
             assert written is None or pass_fraction(e, written) <= 0.05
+        # A host that flies each plan's own reference gets the frame's own alone.
+        planned = detect_regions(frame, replace(LOOP_CONFIG, anchor="plan"), pixel, r)
+        assert not reaches(planned, pixel, r)
         # Searched again with those already found, the window gives nothing new.
         camera_seen = seen.copy()
         if written is not None:

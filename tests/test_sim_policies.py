@@ -197,3 +197,8 @@ def test_a_still_bright_region_is_held_near_its_view_not_from_afar():
         policy.plan = dear
         for _ in range(MISSING_REPLANS + 2):
             assert policy.choose(none_found, obs) is None
+        # A host flying the plan's own reference (anchor="plan") holds it anywhere.
+        policy = ConePolicy(8.0, 4.0, 0.1, anchor="plan")
+        policy.plan = dear
+        for _ in range(MISSING_REPLANS + 2):
+            assert policy.choose(only_cheap, obs) is None

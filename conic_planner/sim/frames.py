@@ -214,7 +214,12 @@ def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float =
 
     A frame ellipse at the threat's image is kept alone: parts of a large region
     next to it would lure nominal cones onto pieces a weaving threat then leaves
-    (``cone/nominal`` on the skyline under weave, 1.00 → 0.91, seeds 1–5)."""
+    (``cone/nominal`` on the skyline under weave, 1.00 → 0.91, seeds 1–5). The
+    local regions are for a host that holds the plan's line of sight behind the
+    latest estimate every step (``cfg.anchor = "estimate"``); one that flies each
+    plan's own reference leaves a small piece next to the threat as the threat
+    moves on (the closed-loop benchmark's 50 random scenarios with ``anchor =
+    "plan"``: 0.98 (worst 0.80) without them, 0.96 (0.53) with them)."""
     from conic_planner.detection import detect_ellipses
     from conic_planner.detection.regions import pass_fraction
 
@@ -224,7 +229,8 @@ def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float =
     found = detect_ellipses(seen, cfg.threshold, min_area=cfg.min_area)
     if written is not None:
         found = [e for e in found if pass_fraction(e, written) <= MAX_FILLED_SHARE]
-    if pixel is not None and radius_px > 0.0 and not reaches(found, pixel, radius_px):
+    local = cfg.anchor == "estimate" and pixel is not None and radius_px > 0.0
+    if local and not reaches(found, pixel, radius_px):
         camera_seen = frame
         if written is not None:
             camera_seen = seen.copy()

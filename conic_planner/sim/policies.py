@@ -309,8 +309,8 @@ class ConePolicy(_Tracker):
     region is behind the threat (``time_to_view``); the region flown to has its J
     scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
     the threat hides it (``occluded``) or its point stays bright
-    (``still_bright``, while the host is within :data:`BRIGHT_HOLD_VIEW` of its
-    view or no other region is plannable), and otherwise through up to
+    (``still_bright``, while the host is within :data:`BRIGHT_HOLD_VIEW` seconds
+    of transit of its view or no other region is plannable), and otherwise through up to
     :data:`MISSING_REPLANS` re-plans whose frame lacks it. With ``inset``
     (default) nominal cones are planned on the regions inset by the threat's
     apparent radius (:meth:`regions`).
@@ -501,7 +501,7 @@ class ConePolicy(_Tracker):
         def total(plan):
             cost = plan.cost
             if self.transit_weight and isinstance(plan, ConePlan):
-                t_go = time_to_view(plan, obs, self.max_speed, self.transit == "line_of_sight")
+                t_go = time_to_view(plan, obs, self.max_speed, self.flies_line_of_sight)
                 cost += self.transit_weight * t_go
             if id(plan) in flown:
                 cost *= 1.0 - self.switch_cost
@@ -512,11 +512,21 @@ class ConePolicy(_Tracker):
     def near_view(self, obs: Observation) -> bool:
         """Whether the current plan's region is within :data:`BRIGHT_HOLD_VIEW` s of
         transit of its view (:func:`~conic_planner.sim.view.time_to_view`); always
-        for a horizon plan, which prices its own transit."""
-        if not isinstance(self.plan, ConePlan):
+        for a horizon plan, which prices its own transit, and for a host that
+        flies its plans' own references (``anchor = "plan"``), which does not hold
+        the line of sight on the way: there the rule took the closed-loop
+        benchmark's 50 random scenarios from 0.98 (worst 0.80) to 0.97 (0.69)."""
+        if not isinstance(self.plan, ConePlan) or not self.flies_line_of_sight:
             return True
-        line = self.transit == "line_of_sight"
-        return time_to_view(self.plan, obs, self.max_speed, line) <= BRIGHT_HOLD_VIEW
+        t_go = time_to_view(self.plan, obs, self.max_speed, self.flies_line_of_sight)
+        return t_go <= BRIGHT_HOLD_VIEW
+
+    @property
+    def flies_line_of_sight(self) -> bool:
+        """Whether the host flies to a far plan along its line of sight (``transit =
+        "line_of_sight"`` with ``anchor = "estimate"``); with ``anchor = "plan"`` it
+        follows the plan's own reference, straight to the planned position."""
+        return self.anchor == "estimate" and self.transit == "line_of_sight"
 
     def adopt(self, plan, obs: Observation) -> None:
         """Follow ``plan`` (a :class:`~conic_planner.ConePlan` or ``HorizonPlan``)
