@@ -62,11 +62,14 @@ IMAGE_SIZE = (256, 256)
 #: :func:`~conic_planner.sim.frames.nearest_regions`).
 MAX_REGIONS = 8
 
-#: The loop's smallest bright region [pixels²]: a disc 3 px across (7 px²), the
-#: smallest region the loop flies to (stars, lit windows), passes; single noisy
-#: pixels do not. (:func:`~conic_planner.detect_ellipses`' own default, 25 px², is
-#: for frames looked at one at a time.)
-LOOP_MIN_AREA = 6.0
+#: The loop's smallest bright region [pixels²]. A lit window drawn 2 × 3 px
+#: (6 px²) shows 2–6 pixels above the threshold once rendered with its
+#: anti-aliased rim and noise (two thirds of them under 6), and on a drawn
+#: facade of such windows (held out, seeds 1–5) ``cone`` held 0.29 against 0.98
+#: at 3 px². The loop's sensor noise (σ = 4 levels) makes no three neighbours
+#: pass on dark sky. (:func:`~conic_planner.detect_ellipses`' own default,
+#: 25 px², is for frames looked at one at a time.)
+LOOP_MIN_AREA = 3.0
 
 
 #: The policies a :class:`SimConfig` names.
