@@ -309,3 +309,43 @@ def test_no_local_regions_where_a_frame_region_reaches_the_threat_or_on_dark_sky
         dark = np.full((256, 256), 20, np.uint8)
         cv2.circle(dark, np.rint(pixel + 100).astype(int).tolist(), round(r), 5, -1)
         assert detect_regions(dark, LOOP_CONFIG, pixel + 100, r) == []
+
+
+def test_the_loop_detects_lit_windows_two_by_three_pixels(rng):
+    # A facade of windows lit at full brightness, drawn 4 × 6 texels on a 1,280 m
+    # wall of 512 texels at 1,000 m: 2 × 3 px each at the loop's focal length,
+    # rendered with the loop's sensor noise, where a window shows 2-6 pixels above
+    # the threshold. The
+    # loop's detection (LOOP_MIN_AREA) finds windows where a minimum of 6 px²
+    # finds almost none, and each ellipse it finds lies within 1.5 px (half a
+    # window's height) of a window's projected centre.
+    from conic_planner.sim import Background
+    from conic_planner.sim.config import FOCAL_PX
+    from conic_planner.sim.frames import camera_at
+    from conic_planner.sim.render import render
+
+    texture = np.full((512, 512), 15.0, np.float32)
+    centres = []
+    for j in range(20, 492, 14):
+        for i in range(20, 492, 10):
+            texture[j : j + 6, i : i + 4] = 255.0
+            centres.append((i + 1.5, j + 2.5))
+    wall = Background(texture, 1280.0, (0.0, 0.0), 1000.0)
+    M = wall.texture_to_world()
+    world = (M @ np.vstack([np.array(centres).T, np.ones(len(centres))])).T
+    assert abs(1280.0 / 512 * FOCAL_PX / 1000.0 - 0.5) < 1e-12  # 0.5 px per texel
+    fine = coarse = 0
+    for seed in range(5):
+        host = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), 0.0])
+        cam = camera_at(host, np.array([host[0], host[1], 1000.0]))
+        far = np.array([0.0, 0.0, -1e6])  # no threat in the frame
+        frame = render(cam, wall, far, 1.5, (256, 256), 4.0, np.random.default_rng(seed))
+        seen = cam.project(world)
+        found = detect_regions(frame, LOOP_CONFIG)
+        for e in found:
+            assert np.min(np.hypot(seen[:, 0] - e.xc, seen[:, 1] - e.yc)) <= 1.5
+        fine += len(found)
+        coarse += len(detect_regions(frame, replace(LOOP_CONFIG, min_area=6.0)))
+    # About 1,600 windows in each frame: the loop finds over a hundred per frame
+    # (those whose rendered pixels can hold its smallest disc), 6 px² none.
+    assert fine >= 100 * 5 and coarse <= fine / 5
