@@ -309,11 +309,11 @@ class ConePolicy(_Tracker):
     region is behind the threat (``time_to_view``); the region flown to has its J
     scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
     the threat hides it (``occluded``) or its point stays bright
-    (``still_bright``, while the host is within :data:`BRIGHT_HOLD_VIEW` seconds
-    of transit of its view or no other region is plannable), and otherwise through up to
-    :data:`MISSING_REPLANS` re-plans whose frame lacks it. With ``inset``
-    (default) nominal cones are planned on the regions inset by the threat's
-    apparent radius (:meth:`regions`).
+    (``still_bright``; flying the line of sight, only while the host is within
+    :data:`BRIGHT_HOLD_VIEW` seconds of its view or no other region is
+    plannable), and otherwise through up to :data:`MISSING_REPLANS` re-plans
+    whose frame lacks it. With ``inset`` (default) nominal cones are planned on
+    the regions inset by the threat's apparent radius (:meth:`regions`).
 
     ``covariance_horizon`` [s] is how far ahead the filter's covariance is taken
     for the robust cones (:meth:`covariance_ahead`). By default it is the time a
@@ -511,15 +511,15 @@ class ConePolicy(_Tracker):
 
     def near_view(self, obs: Observation) -> bool:
         """Whether the current plan's region is within :data:`BRIGHT_HOLD_VIEW` s of
-        transit of its view (:func:`~conic_planner.sim.view.time_to_view`); always
-        for a horizon plan, which prices its own transit, and for a host that
-        flies its plans' own references (``anchor = "plan"``), which does not hold
-        the line of sight on the way: there the rule took the closed-loop
-        benchmark's 50 random scenarios from 0.98 (worst 0.80) to 0.97 (0.69)."""
+        transit of its view along the line of sight
+        (:func:`~conic_planner.sim.view.time_to_view`). Always for a horizon plan,
+        which prices its own transit, and for a host that does not hold the line
+        of sight on the way (:attr:`flies_line_of_sight` false: ``transit =
+        "straight"``, or ``anchor = "plan"``, where the rule took the closed-loop
+        benchmark's 50 random scenarios from 0.98 (worst 0.80) to 0.97 (0.69))."""
         if not isinstance(self.plan, ConePlan) or not self.flies_line_of_sight:
             return True
-        t_go = time_to_view(self.plan, obs, self.max_speed, self.flies_line_of_sight)
-        return t_go <= BRIGHT_HOLD_VIEW
+        return time_to_view(self.plan, obs, self.max_speed) <= BRIGHT_HOLD_VIEW
 
     @property
     def flies_line_of_sight(self) -> bool:
