@@ -471,7 +471,8 @@ class ConePolicy(_Tracker):
         being flown to (:func:`~conic_planner.sim.view.same_region` of the current
         plan's background point) has its J scaled by ``1 − switch_cost``, so that
         the host does not swap between regions of similar cost on the noise of
-        their detection. With neither (both 0) it is the planner's selection, the
+        their detection (its t_go is not scaled: the way there is as long
+        whichever region it leads to). With neither (both 0) it is the planner's selection, the
         cheapest cone. Horizon plans (:class:`~conic_planner.HorizonPlan`) take the
         same damping and holds on their region
         (:func:`~conic_planner.sim.view.region_point`), without the transit weight:
@@ -500,11 +501,11 @@ class ConePolicy(_Tracker):
 
         def total(plan):
             cost = plan.cost
+            if id(plan) in flown:  # the damping is of J's noise, not of the way there
+                cost *= 1.0 - self.switch_cost
             if self.transit_weight and isinstance(plan, ConePlan):
                 t_go = time_to_view(plan, obs, self.max_speed, self.flies_line_of_sight)
                 cost += self.transit_weight * t_go
-            if id(plan) in flown:
-                cost *= 1.0 - self.switch_cost
             return cost
 
         return min(found, key=total)
