@@ -88,6 +88,9 @@ def test_simulate_writes_its_outputs_and_refuses_bad_input(tmp_path, capsys):
         ["--host", "1,2"],
         ["--background", str(tmp_path / "missing.png")],
         ["--anchor", "threat"],
+        ["--switch-cost", "2"],
+        ["--transit-weight", "-1"],
+        ["--covariance-horizon", "nan"],
     ):
         assert main(["simulate", "--steps", "3", "--quiet", *bad]) == 2
         err = capsys.readouterr().err
@@ -107,3 +110,29 @@ def test_simulate_anchor_reaches_the_policy(anchor, capsys):
     api = simulate(SimConfig(scenario="scene-c", motion="weave", steps=30, anchor=anchor))
     assert metrics["path_length"] == pytest.approx(api.metrics.path_length, rel=1e-12)
     assert metrics["good_fraction"] == api.metrics.good_fraction
+
+
+@pytest.mark.parametrize(
+    ("flag", "field", "value"),
+    [
+        ("--transit-weight", "transit_weight", 1.0),
+        ("--switch-cost", "switch_cost", 0.0),
+        ("--covariance-horizon", "covariance_horizon", 1.0),
+    ],
+)
+def test_simulate_region_choice_options_reach_the_policy(flag, field, value, capsys):
+    """Each flag flies the same run as its SimConfig field in the API, and a run
+    other than the default one (Scene B under weave, where each of these values
+    changes the region or the plans the cone policy flies)."""
+    import json
+
+    from conic_planner.sim import SimConfig, simulate
+
+    base = {"scenario": "scene-b", "motion": "weave", "steps": 40, "seed": 1}
+    args = ["simulate", "--scenario", "scene-b", "--motion", "weave", "--steps", "40"]
+    assert main([*args, "--seed", "1", flag, str(value), "--quiet", "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    api = simulate(SimConfig(**base, **{field: value}))
+    default = simulate(SimConfig(**base))
+    assert metrics["path_length"] == pytest.approx(api.metrics.path_length, rel=1e-12)
+    assert api.metrics.path_length != default.metrics.path_length

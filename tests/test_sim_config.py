@@ -34,6 +34,10 @@ from conic_planner.sim import SimConfig, simulate
         ("anchor", "threat", r"config.anchor must be one of \('estimate', 'plan'\)"),
         ("min_area", -1.0, r"config.min_area must lie in \[0, 65536\] px²"),
         ("min_area", "big", r"config.min_area must be"),
+        ("transit_weight", -0.1, r"config.transit_weight must lie in \[0, 1000\] J/s"),
+        ("switch_cost", 1.5, r"config.switch_cost must lie in \[0, 1\]"),
+        ("covariance_horizon", float("inf"), r"config.covariance_horizon must be finite"),
+        ("covariance_horizon", -1.0, r"config.covariance_horizon must lie in \[0, 1000\] s"),
     ],
 )
 def test_bad_configs_name_the_field(field, value, match):

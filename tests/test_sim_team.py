@@ -90,7 +90,7 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
         threat_velocity=(-2.8997276438132222, -0.9203876254493086, 1.486394526887908),
         steps=80,
     )
-    options = cone_options(cfg)  # what the loop gives its cone policies
+    options = cone_options(cfg, chooses=False)  # what the loop gives a team's members
     cone = simulate(
         cfg,
         policy=ConePolicy(
@@ -108,3 +108,20 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
                     b[k] for k in ("host_x", "host_y", "host_z")
                 ]
     assert switches[0.05] < switches[0.0]
+
+
+def test_the_team_keeps_its_own_damping_whatever_the_cone_choice_options():
+    """The team assigns the regions (its own switch_cost, in J): a config's
+    ``switch_cost`` and ``transit_weight``, which are the cone policy's choice,
+    leave the team's run as it is, while ``covariance_horizon`` reaches its
+    members' robust cones."""
+    from conic_planner.sim import Loop
+
+    base = SimConfig(scenario="scene-b", policy="team", hosts=2, steps=30, seed=2)
+    keys = ("host0_x", "host0_y", "host1_x", "host1_y", "region0", "region1")
+    default = [[row[k] for k in keys] for row in simulate(base).log]
+    other = replace(base, switch_cost=0.0, transit_weight=50.0)
+    assert [[row[k] for k in keys] for row in simulate(other).log] == default
+    loop = Loop(replace(base, covariance_horizon=0.3))
+    assert loop.team.switch_cost == 0.05
+    assert all(m.covariance_ahead() == 0.3 for m in loop.team.members)

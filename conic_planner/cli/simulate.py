@@ -122,6 +122,7 @@ def add_policy_options(parser, d) -> None:
         help="how the cone policy flies to a far plan: along the line of sight that keeps "
         "the threat in front of the plan's region, or straight to the planned position",
     )
+    add_choice_options(parser, d)
     vector(
         parser,
         "--weights",
@@ -246,4 +247,34 @@ def config_from(args: argparse.Namespace):
         robust_cones=args.robust_cones,
         anchor=args.anchor,
         transit=args.transit,
+        transit_weight=args.transit_weight,
+        switch_cost=args.switch_cost,
+        covariance_horizon=args.covariance_horizon,
     ).validated()
+
+
+def add_choice_options(parser, d) -> None:
+    """The cone policy's choice between regions and its robust cones' horizon
+    (``d``: the default SimConfig)."""
+    parser.add_argument(
+        "--transit-weight",
+        type=float,
+        default=d.transit_weight,
+        metavar="J_PER_S",
+        help="the cone policy's price of a second of transit when it chooses between regions",
+    )
+    parser.add_argument(
+        "--switch-cost",
+        type=float,
+        default=d.switch_cost,
+        metavar="SHARE",
+        help="the share of J by which the cone policy discounts the region it flies to (0-1)",
+    )
+    parser.add_argument(
+        "--covariance-horizon",
+        type=float,
+        default=d.covariance_horizon,
+        metavar="S",
+        help="how far ahead [s] the robust cones take the filter's covariance; unset: the "
+        "re-plan interval and the frame's age (ΔT with --anchor plan and for cone-horizon)",
+    )

@@ -11,7 +11,14 @@ from conic_planner.model.flight import FlightCost
 from conic_planner.model.options import ROBUSTNESS
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF
 from conic_planner.sim.faults import Faults
-from conic_planner.sim.policies import ANCHORS, TRANSITS
+from conic_planner.sim.policies import (
+    ANCHORS,
+    MAX_COVARIANCE_HORIZON,
+    MAX_TRANSIT_WEIGHT,
+    SWITCH_COST,
+    TRANSIT_WEIGHT,
+    TRANSITS,
+)
 from conic_planner.sim.world import MOTIONS, PRESETS, Background, preset
 from conic_planner.tracking.estimation import ThreatFilter
 from conic_planner.validation import (
@@ -131,6 +138,18 @@ class SimConfig:
             (default) keeps the threat in front of the plan's region on the way,
             ``"straight"`` flies straight to the planned position
             (:class:`~conic_planner.sim.ConePolicy`).
+        transit_weight: The ``cone`` policy's price of a second of transit when it
+            chooses between regions [J/s] (:meth:`ConePolicy.choose
+            <conic_planner.sim.ConePolicy.choose>`; default
+            :data:`~conic_planner.sim.policies.TRANSIT_WEIGHT`).
+        switch_cost: The share of its J the region flown to is discounted by in
+            that choice, in [0, 1] (default
+            :data:`~conic_planner.sim.policies.SWITCH_COST`). ``team`` assigns the
+            regions by its own rule and takes neither.
+        covariance_horizon: How far ahead [s] the cone policies' robust cones take
+            the filter's covariance; None for the policy's default
+            (:meth:`ConePolicy.covariance_ahead
+            <conic_planner.sim.ConePolicy.covariance_ahead>`).
         faults: Injected faults (:class:`~conic_planner.sim.faults.Faults`, a dict
             of rates or the CLI's text ``"drop=0.2,outlier=0.05,delay=2,miss=0.1"``);
             None for none.
@@ -169,6 +188,9 @@ class SimConfig:
     region_ranges: bool = False
     anchor: str = "estimate"
     transit: str = "line_of_sight"
+    transit_weight: float = TRANSIT_WEIGHT
+    switch_cost: float = SWITCH_COST
+    covariance_horizon: float | None = None
 
     def validated(self) -> SimConfig:
         """This config with every field checked against its one range and converted
@@ -232,9 +254,7 @@ class SimConfig:
             "hosts": as_int("config.hosts", self.hosts, 1),
             "separation": as_in_range("config.separation", self.separation, 0.0, 1e4, unit=" m"),
             "faults": faults,
-            "region_ranges": as_bool("config.region_ranges", self.region_ranges),
-            "anchor": as_choice("config.anchor", self.anchor, ANCHORS),
-            "transit": as_choice("config.transit", self.transit, TRANSITS),
+            **self._cone_fields(),
         }
         if checked["steps"] > MAX_STEPS:
             raise InputError(
@@ -244,6 +264,24 @@ class SimConfig:
             raise InputError(f"config.hosts must be at most {MAX_HOSTS}, got {checked['hosts']}")
         return replace(self, **checked)
 
+    def _cone_fields(self) -> dict:
+        """The cone policies' own fields, checked (for :meth:`validated`)."""
+        horizon = self.covariance_horizon
+        return {
+            "region_ranges": as_bool("config.region_ranges", self.region_ranges),
+            "anchor": as_choice("config.anchor", self.anchor, ANCHORS),
+            "transit": as_choice("config.transit", self.transit, TRANSITS),
+            "transit_weight": as_in_range(
+                "config.transit_weight", self.transit_weight, 0.0, MAX_TRANSIT_WEIGHT, unit=" J/s"
+            ),
+            "switch_cost": as_in_range("config.switch_cost", self.switch_cost, 0.0, 1.0),
+            "covariance_horizon": None
+            if horizon is None
+            else as_in_range(
+                "config.covariance_horizon", horizon, 0.0, MAX_COVARIANCE_HORIZON, unit=" s"
+            ),
+        }
+
     def wall(self) -> Background:
         """The wall of this run."""
         if self.background is not None:
@@ -251,10 +289,13 @@ class SimConfig:
         return preset(self.scenario, self.seed, focal_px=FOCAL_PX)
 
 
-def cone_options(cfg: SimConfig) -> dict:
-    """The :class:`~conic_planner.sim.policies.ConePolicy` options of ``cfg`` (its
-    cone and team policies' members)."""
-    return {
+def cone_options(cfg: SimConfig, chooses: bool = True) -> dict:
+    """The :class:`~conic_planner.sim.policies.ConePolicy` options of ``cfg``: with
+    ``chooses`` those of a cone policy, with its choice between regions
+    (``transit_weight``, ``switch_cost``); without, those of a team's members,
+    whose regions the team assigns (:class:`~conic_planner.sim.team.TeamPolicy`,
+    with a ``switch_cost`` of its own)."""
+    options = {
         "weights": cfg.weights,
         "replan_every": cfg.replan_every,
         "min_standoff": cfg.min_standoff,
@@ -265,7 +306,11 @@ def cone_options(cfg: SimConfig) -> dict:
         "anchor": cfg.anchor,
         "transit": cfg.transit,
         "threshold": cfg.threshold,
+        "covariance_horizon": cfg.covariance_horizon,
     }
+    if chooses:
+        options.update(transit_weight=cfg.transit_weight, switch_cost=cfg.switch_cost)
+    return options
 
 
 def host_filter() -> ThreatFilter:

@@ -134,7 +134,7 @@ class Loop:
         if policy is None:
             options = {}
             if cfg.policy.startswith("cone") or cfg.policy == "team":
-                options = cone_options(cfg)
+                options = cone_options(cfg, chooses=cfg.policy != "team")
             if cfg.policy == "team":
                 self.team = TeamPolicy(n, cfg.max_speed, cfg.max_accel, cfg.dt, **options)
                 policies = list(self.team.members)

@@ -59,6 +59,10 @@ SWITCH_COST = 0.8
 #: regions [J/s] (``transit_weight``, :func:`~conic_planner.sim.view.time_to_view`): J of
 #: eq. (8) is of order one, the time to a region's line of sight a few seconds.
 TRANSIT_WEIGHT = 0.1
+#: The largest ``transit_weight`` [J/s] and ``covariance_horizon`` [s] a cone
+#: policy takes.
+MAX_TRANSIT_WEIGHT = 1e3
+MAX_COVARIANCE_HORIZON = 1e3
 #: Re-plans in a row a cone policy keeps its plan while the region it flies to is
 #: not detected (a small region drops out of single frames on the noise).
 MISSING_REPLANS = 2
@@ -357,10 +361,14 @@ class ConePolicy(_Tracker):
         self.covariance_horizon = (
             None
             if covariance_horizon is None
-            else as_in_range("covariance_horizon", covariance_horizon, 0.0, 1e3, InputError, " s")
+            else as_in_range(
+                "covariance_horizon", covariance_horizon, 0.0, MAX_COVARIANCE_HORIZON, unit=" s"
+            )
         )
-        self.transit_weight = as_in_range("transit_weight", transit_weight, 0.0, 1e3)
-        self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1e3)
+        self.transit_weight = as_in_range(
+            "transit_weight", transit_weight, 0.0, MAX_TRANSIT_WEIGHT, unit=" J/s"
+        )
+        self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1.0)
         self.missing = 0  # re-plans in a row whose frame lacked the region flown to
         self.inset = as_bool("inset", inset)
         self.threshold = as_in_range("threshold", threshold, 0.0, 255.0)
