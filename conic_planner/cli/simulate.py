@@ -256,25 +256,23 @@ def config_from(args: argparse.Namespace):
 def add_choice_options(parser, d) -> None:
     """The cone policy's choice between regions and its robust cones' horizon
     (``d``: the default SimConfig)."""
-    parser.add_argument(
-        "--transit-weight",
-        type=float,
-        default=d.transit_weight,
-        metavar="J_PER_S",
-        help="the cone policy's price of a second of transit when it chooses between regions",
-    )
-    parser.add_argument(
-        "--switch-cost",
-        type=float,
-        default=d.switch_cost,
-        metavar="SHARE",
-        help="the share of J by which the cone policy discounts the region it flies to (0-1)",
-    )
-    parser.add_argument(
-        "--covariance-horizon",
-        type=float,
-        default=d.covariance_horizon,
-        metavar="S",
-        help="how far ahead [s] the robust cones take the filter's covariance; unset: the "
-        "re-plan interval and the frame's age (ΔT with --anchor plan and for cone-horizon)",
-    )
+    for flag, metavar, text in (
+        (
+            "--transit-weight",
+            "J_PER_S",
+            "the cone policy's price of a second of transit when it chooses between regions",
+        ),
+        (
+            "--switch-cost",
+            "SHARE",
+            "the share of J by which the cone policy discounts the region it flies to (0-1)",
+        ),
+        (
+            "--covariance-horizon",
+            "S",
+            "how far ahead [s] the robust cones take the filter's covariance; unset: the "
+            "re-plan interval and the frame's age (ΔT with --anchor plan and for cone-horizon)",
+        ),
+    ):
+        default = getattr(d, flag[2:].replace("-", "_"))
+        parser.add_argument(flag, type=float, default=default, metavar=metavar, help=text)
