@@ -73,3 +73,58 @@ def test_a_planner_reuses_its_extended_solvers_with_the_same_results():
 def test_largest_is_the_objectives_divisor():
     assert largest(np.array([0.5, -3.0, 2.0])) == 3.0
     assert largest(np.zeros(4)) == 1.0  # a feasibility problem keeps its q
+
+
+def test_solve_rescaled_solves_again_only_past_the_reciprocal_limit():
+    """solve_rescaled's contract on a program of two steps with a reciprocal ψ
+    each (columns 3 and 8): a solution with ψ above RECIPROCAL_RESCALE is solved
+    again with those columns scaled by ψ, and that one is returned with its
+    scales unless it is not solved; a solution within the limit is solved once."""
+    from types import SimpleNamespace
+
+    from conic_planner.socp.solvers import RECIPROCAL_RESCALE, solve_rescaled
+
+    class Two:
+        names, steps, width = ("y0", "y1", "y2", "reciprocal", "t"), 2, 5
+
+        def __init__(self, q):
+            self.q, self.rows = np.asarray(q, float), "rows"
+
+        def column(self, k, name):
+            return k * self.width + self.names.index(name)
+
+        def rescaled(self, scales):
+            q = self.q.copy()
+            for j, s in scales.items():
+                q[j] *= s
+            out = Two(q)
+            out.rows = ("scaled", tuple(sorted(scales.items())))
+            return out
+
+    big = 2.0 * RECIPROCAL_RESCALE
+    q = np.array([1.0, 0, 0, 4.0, 0, 0, 0, 0, 0.5, 0])
+    for psi, second, calls, returned in (
+        ((0.5 * RECIPROCAL_RESCALE, 1.0), "Solved", 1, {}),
+        ((big, 1.0), "Solved", 2, {3: big}),
+        ((big, big), "Solved", 2, {3: big, 8: big}),
+        ((big, 1.0), "NumericalError", 2, {}),
+    ):
+        seen = []
+
+        def solve(rows, q_scaled, psi=psi, second=second, seen=seen):
+            x = np.zeros(10)
+            x[3], x[8] = psi
+            sol = SimpleNamespace(status="Solved" if not seen else second, x=x)
+            seen.append((rows, q_scaled, sol))
+            return sol
+
+        sol, divisor, scales = solve_rescaled(Two(q), solve)
+        assert len(seen) == calls and scales == returned
+        assert sol is seen[1 if scales else 0][2]
+        np.testing.assert_array_equal(seen[0][1], q / 4.0)  # q over its largest |q_j|
+        if calls == 2:
+            over = {j: v for j, v in ((3, psi[0]), (8, psi[1])) if v > RECIPROCAL_RESCALE}
+            wanted = Two(q).rescaled(over)
+            assert seen[1][0] == wanted.rows
+            np.testing.assert_array_equal(seen[1][1], wanted.q / np.abs(wanted.q).max())
+        assert divisor == (np.abs(Two(q).rescaled(scales).q).max() if scales else 4.0)

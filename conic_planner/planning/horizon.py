@@ -54,10 +54,11 @@ from conic_planner.planning.results import HorizonPlan, HorizonResult, select_be
 from conic_planner.socp.program import Program, cone_program, length_scale
 from conic_planner.socp.rows import horizon_layout, horizon_rows
 from conic_planner.socp.solvers import (
+    CLARABEL_STATUS,
     clarabel_settings,
     largest,
-    reciprocal_scales,
     solve_once,
+    solve_rescaled,
 )
 from conic_planner.validation import (
     MAX_DT,
@@ -471,24 +472,27 @@ def _solve_extended_horizon(
     if isinstance(program, str):
         return HorizonPlan(i, "infeasible", message=f"no plan for this region: {program}", **common)
     check_horizon_model((program.steps, program.names), lambda: program)
-    scale = largest(program.q)
     settings = clarabel_settings(iterative_refinement_enable=False)
-    rows = program.rows
-    sol, status, message, elapsed = solve_once(
-        program.q / scale, rows.matrix(), np.array(rows.b), rows.cones, settings
-    )
-    x = np.array(sol.x) if status == "optimal" else None
-    scales = reciprocal_scales(program, x)
-    if scales:  # an optimum near the apex: once more in rescaled variables
-        rescaled = program.rescaled(scales)
-        top = largest(rescaled.q)
-        again, status_again, _, more = solve_once(
-            rescaled.q / top, rescaled.rows.matrix(), np.array(rows.b), rows.cones, settings
+    seconds = []
+
+    def once(rows, q):  # a solver for this program alone: its rows change shape
+        sol, _, message, elapsed = solve_once(
+            q, rows.matrix(), np.array(rows.b), rows.cones, settings
         )
-        elapsed += more
-        if status_again == "optimal":
-            sol, x = again, Program.unscale(again.x, scales)
-    common |= dict(clarabel_time=elapsed, iterations=int(sol.iterations) if sol is not None else 0)
+        seconds.append(elapsed)
+        if sol is None:
+            raise RuntimeError(message)
+        return sol
+
+    try:
+        sol, _, scales = solve_rescaled(program, once)
+    except RuntimeError as exn:  # Clarabel raised: a status, never a raise
+        common |= dict(clarabel_time=sum(seconds), iterations=0)
+        return HorizonPlan(i, "solver_error", message=f"no plan for this region: {exn}", **common)
+    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    message = "" if status == "optimal" else f"Clarabel status {sol.status}"
+    x = Program.unscale(sol.x, scales) if status == "optimal" else None
+    common |= dict(clarabel_time=sum(seconds), iterations=int(sol.iterations))
     if x is None or not np.all(np.isfinite(x)):
         if status == "optimal":
             status, message = "numerical_error", "Clarabel returned a non-finite point"

@@ -45,6 +45,7 @@ __all__ = [
     "reciprocal_scales",
     "solve_once",
     "solve_program",
+    "solve_rescaled",
 ]
 
 #: Clarabel's status names mapped onto conic_planner's statuses.
@@ -217,23 +218,37 @@ def largest(q: NDArray[np.float64]) -> float:
     return max(map(abs, q.tolist())) or 1.0
 
 
+def solve_rescaled(program: Program, solve) -> tuple:
+    """``program`` through ``solve(rows, q)`` (Clarabel's solution of ``min qᵀx``
+    s.t. ``rows``; it may raise), its objective divided by its largest
+    coefficient; an optimum whose robust reciprocal ψ exceeds
+    :data:`RECIPROCAL_RESCALE` is solved once more in variables rescaled by ψ.
+    Returns ``(solution, divisor, scales)``: the rescaled solution when that one
+    is solved, with the ``scales`` that :meth:`Program.unscale
+    <conic_planner.socp.program.Program.unscale>` takes its point back by; else
+    the first, with no scales."""
+    scale = largest(program.q)
+    sol = solve(program.rows, program.q / scale)
+    scales = reciprocal_scales(program, sol.x) if str(sol.status) == "Solved" else {}
+    if scales:
+        rescaled = program.rescaled(scales)
+        top = largest(rescaled.q)
+        again = solve(rescaled.rows, rescaled.q / top)
+        if str(again.status) == "Solved":
+            return again, top, scales
+    return sol, scale, {}
+
+
 def solve_program(program: Program, solvers: RowSolvers, infeasible: str = "") -> SolveOutcome:
     """One cone's :class:`~conic_planner.socp.program.Program` through ``solvers``
     (one Clarabel solver per layout, updated in place), its objective divided by
     its largest coefficient; ``infeasible`` replaces the message of an infeasible
     status. An optimum with a large robust reciprocal is solved once more in
-    rescaled variables (:data:`RECIPROCAL_RESCALE`). Failures are statuses, never
+    rescaled variables (:func:`solve_rescaled`). Failures are statuses, never
     raises."""
     t0 = time.perf_counter()
     try:
-        scale = largest(program.q)
-        sol = solvers._solve(program.rows, program.q / scale)
-        scales = reciprocal_scales(program, sol.x) if str(sol.status) == "Solved" else {}
-        if scales:
-            rescaled = program.rescaled(scales)
-            again = solvers._solve(rescaled.rows, rescaled.q / largest(rescaled.q))
-            if str(again.status) == "Solved":
-                sol, scale = again, largest(rescaled.q)
+        sol, scale, _ = solve_rescaled(program, solvers._solve)
     except Exception as exn:  # reported in the status, never raised
         return SolveOutcome.failure(
             "solver_error",
