@@ -3,8 +3,9 @@
 :class:`MavlinkVehicle` implements :class:`~conic_planner.sim.vehicle.Vehicle` over
 pymavlink (``pip install "conic-planner[mavlink]"``; imported only here). It reads
 ``HEARTBEAT``, ``LOCAL_POSITION_NED``, ``ATTITUDE`` and
-``GIMBAL_DEVICE_ATTITUDE_STATUS`` (and ``DISTANCE_SENSOR``, the threat's range
-for a real camera), and sends ``SET_POSITION_TARGET_LOCAL_NED`` in
+``GIMBAL_DEVICE_ATTITUDE_STATUS`` (the camera's attitude for a real camera,
+:meth:`MavlinkVehicle.camera_rotation`, and ``DISTANCE_SENSOR``, the threat's
+range), and sends ``SET_POSITION_TARGET_LOCAL_NED`` in
 ``MAV_FRAME_LOCAL_NED`` (velocity and acceleration, and the position where the
 setpoint gives one; the type mask says which), ``GIMBAL_MANAGER_SET_PITCHYAW``, its
 own ``HEARTBEAT`` (``MAV_TYPE_ONBOARD_CONTROLLER``) at 1 Hz, and the mode command.
@@ -39,6 +40,9 @@ from conic_planner.validation import MAX_COORDINATE, as_positive, as_vector
 __all__ = [
     "ACCEL_ONLY_MASK",
     "ARDUPILOT_GUIDED",
+    "GIMBAL_YAW_IN_EARTH_FRAME",
+    "GIMBAL_YAW_IN_VEHICLE_FRAME",
+    "GIMBAL_YAW_LOCK",
     "HEARTBEAT_PERIOD",
     "HEARTBEAT_TIMEOUT",
     "POSITION_TIMEOUT",
@@ -46,6 +50,7 @@ __all__ = [
     "W_NED",
     "MavlinkVehicle",
     "VehicleError",
+    "gimbal_rotation",
     "ned_to_world",
     "type_mask",
     "world_to_ned",
@@ -54,6 +59,42 @@ __all__ = [
 #: The rotation from local NED to the planner's world frame (module docstring).
 W_NED = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 W_NED.setflags(write=False)
+
+#: ``GIMBAL_DEVICE_FLAGS``: the yaw is locked to north (the protocol's old way of
+#: saying the quaternion is in the earth frame), relative to the vehicle's
+#: heading, or relative to north.
+GIMBAL_YAW_LOCK, GIMBAL_YAW_IN_VEHICLE_FRAME, GIMBAL_YAW_IN_EARTH_FRAME = 16, 32, 64
+
+
+def gimbal_rotation(q, yaw: float = 0.0) -> NDArray[np.float64]:
+    """The world→camera rotation ``R`` (:class:`~conic_planner.Camera`: rows image
+    right, image down, optical axis, in world coordinates) of a camera on a gimbal
+    whose attitude is the quaternion ``q = (w, x, y, z)`` of
+    ``GIMBAL_DEVICE_ATTITUDE_STATUS``: the rotation of the gimbal's
+    forward-right-down axes (the optical axis forward) into NED, turned by
+    ``yaw`` [rad] about down when ``q`` is relative to the vehicle's heading
+    (``q_earth = q_yaw · q_vehicle``).
+
+    Raises:
+        InputError: for a quaternion that is not four finite numbers of non-zero
+            norm, or a non-finite yaw.
+    """
+    q = np.asarray(q, float)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.any(q) or not math.isfinite(yaw):
+        raise InputError(f"a gimbal attitude must be a finite non-zero quaternion, got {q}")
+    w, x, y, z = q / np.linalg.norm(q)
+    frd = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )  # columns: the gimbal's forward, right and down in NED
+    c, s = math.cos(yaw), math.sin(yaw)
+    ned = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ frd
+    axes = W_NED @ ned  # the same axes in the world frame
+    return np.vstack([axes[:, 1], axes[:, 2], axes[:, 0]])
+
 
 #: Seconds between the companion's own heartbeats.
 HEARTBEAT_PERIOD = 1.0
@@ -143,7 +184,9 @@ class MavlinkVehicle:
         self.ned = np.zeros(3)
         self.ned_velocity = np.zeros(3)
         self.attitude = None  # (roll, pitch, yaw) [rad]
+        self.attitude_time = -math.inf
         self.gimbal = None  # the gimbal device's quaternion (w, x, y, z)
+        self.gimbal_report = None  # (flags, delta_yaw, time) of that quaternion
         self.last_ack = None  # (command, result) of the last COMMAND_ACK
         self.distance = None  # (range [m], time) of the last valid DISTANCE_SENSOR
         # Per setpoint sent: (time, type mask, NED position, velocity, acceleration,
@@ -195,8 +238,10 @@ class MavlinkVehicle:
                 self.position_stamp = int(msg.time_boot_ms)
         elif kind == "ATTITUDE":
             self.attitude = (msg.roll, msg.pitch, msg.yaw)
+            self.attitude_time = time.monotonic()
         elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
             self.gimbal = tuple(msg.q)
+            self.gimbal_report = (int(msg.flags), float(msg.delta_yaw), time.monotonic())
         elif kind == "COMMAND_ACK":
             self.last_ack = (msg.command, msg.result)
         elif kind == "DISTANCE_SENSOR":
@@ -223,6 +268,37 @@ class MavlinkVehicle:
         if self.distance is None or time.monotonic() - self.distance[1] > POSITION_TIMEOUT:
             return None
         return self.distance[0]
+
+    def camera_rotation(self) -> NDArray[np.float64] | None:
+        """The camera's world→camera rotation from the gimbal's latest
+        ``GIMBAL_DEVICE_ATTITUDE_STATUS`` (:func:`gimbal_rotation`), or None when
+        there is none younger than :data:`POSITION_TIMEOUT`, its quaternion is not
+        finite, or it is relative to the vehicle's heading and no heading is known.
+
+        The quaternion is in the earth frame with ``GIMBAL_YAW_IN_EARTH_FRAME``, or
+        with ``GIMBAL_YAW_LOCK`` when neither frame flag is set (the protocol's
+        older rule); otherwise it is relative to the heading: ``delta_yaw`` when
+        ``GIMBAL_YAW_IN_VEHICLE_FRAME`` is set and it is finite, else the yaw of an
+        ``ATTITUDE`` younger than :data:`POSITION_TIMEOUT`."""
+        now = time.monotonic()
+        if self.gimbal_report is None or now - self.gimbal_report[2] > POSITION_TIMEOUT:
+            return None
+        flags, delta_yaw, _ = self.gimbal_report
+        earth = flags & GIMBAL_YAW_IN_EARTH_FRAME or (
+            not flags & GIMBAL_YAW_IN_VEHICLE_FRAME and flags & GIMBAL_YAW_LOCK
+        )
+        yaw = 0.0
+        if not earth:
+            if flags & GIMBAL_YAW_IN_VEHICLE_FRAME and math.isfinite(delta_yaw):
+                yaw = delta_yaw
+            elif self.attitude is not None and now - self.attitude_time <= POSITION_TIMEOUT:
+                yaw = float(self.attitude[2])
+            else:
+                return None
+        try:
+            return gimbal_rotation(self.gimbal, yaw)
+        except InputError:  # a report with NaN fields: no attitude this step
+            return None
 
     @property
     def time(self) -> float:

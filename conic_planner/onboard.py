@@ -9,9 +9,13 @@ filter (:func:`~conic_planner.tracking.estimation.measurement_from_pixel`), dete
 the bright regions with the threat's disc filled as an occluder, and sends the
 policy's first MPC step to the vehicle (:func:`~conic_planner.sim.vehicle.first_step`).
 
-The camera's pose is the vehicle's position and the commanded aim: the gimbal is
-taken to point where it was told (the gimbal protocol's manager settles it within a
-step at the loop's rates). The range is ``threat_range`` when given, else the
+The camera's pose is the vehicle's position and the gimbal's reported attitude
+(the vehicle's ``camera_rotation()``, if it has one:
+:meth:`MavlinkVehicle.camera_rotation <conic_planner.mavlink.MavlinkVehicle.camera_rotation>`
+from ``GIMBAL_DEVICE_ATTITUDE_STATUS``), so that a gimbal that lags its command
+or stops at its limits still gives the threat's true direction; without a report
+it is the commanded aim. The log's ``gimbal_deg`` is the angle between the two
+[degrees] (NaN without a report). The range is ``threat_range`` when given, else the
 vehicle's ``range()`` (``DISTANCE_SENSOR`` on a MAVLink vehicle), else the last one
 known. λ, the background's range along the optical axis, is ``background_range``.
 
@@ -193,7 +197,7 @@ class OnboardLoop:
         p, vel = np.array(v.position, float), np.array(v.velocity, float)
         aim = flt.position if flt.initialised else self.aim
         v.point_at(aim)
-        camera = self.camera.looking_at(aim, position=p)
+        camera, off = self.frame_camera(aim, p)
         notes = StepNotes()
         frame = self.frames.read()
         found, rho = None, self.range()
@@ -219,10 +223,22 @@ class OnboardLoop:
         a = np.clip(a, -cfg.max_accel, cfg.max_accel)
         v.command(first_step(p, vel, a, cfg.dt, cfg.max_speed))
         v.advance(cfg.dt)
-        row = self.row(p, vel, a, found, notes)
+        row = self.row(p, vel, a, found, notes) | {"gimbal_deg": off}
         self.log.append(row)
         self.k += 1
         return row
+
+    def frame_camera(self, aim, p) -> tuple[Camera, float]:
+        """The frame's camera at ``p``: turned by the gimbal's reported attitude
+        when the vehicle gives one, else to ``aim``; and the angle [degrees]
+        between the reported optical axis and the aim (NaN without a report)."""
+        aimed = self.camera.looking_at(aim, position=p)
+        R = getattr(self.vehicle, "camera_rotation", lambda: None)()
+        if R is None:
+            return aimed, math.nan
+        reported = aimed.with_pose(R)
+        cos = float(np.clip(reported.optical_axis @ aimed.optical_axis, -1.0, 1.0))
+        return reported, math.degrees(math.acos(cos))
 
     def act(self, p, vel, camera, frame, found, rho, notes) -> NDArray[np.float64]:
         """The policy's acceleration [m/s²]; braking, with the reason noted, where it

@@ -18,10 +18,14 @@ from pymavlink import mavutil
 
 from conic_planner.mavlink import (
     ACCEL_ONLY_MASK,
+    GIMBAL_YAW_IN_EARTH_FRAME,
+    GIMBAL_YAW_IN_VEHICLE_FRAME,
+    GIMBAL_YAW_LOCK,
     PX4_OFFBOARD,
     W_NED,
     MavlinkVehicle,
     VehicleError,
+    gimbal_rotation,
     ned_to_world,
     world_to_ned,
 )
@@ -64,6 +68,11 @@ class Autopilot(threading.Thread):
         self.send_position = True
         self.send_heartbeat = True
         self.distance_cm: int | None = None
+        # What it reports of its heading [rad] and gimbal: (flags, q, delta_yaw),
+        # and whether it sends the gimbal's report at all.
+        self.yaw = 0.0
+        self.gimbal = (0, [1.0, 0.0, 0.0, 0.0], 0.0)
+        self.send_gimbal = True
         self.stream_since = self.last_setpoint = None
 
     def acceleration(self) -> np.ndarray:
@@ -96,10 +105,12 @@ class Autopilot(threading.Thread):
             if self.send_position:
                 self.link.mav.local_position_ned_send(ms, *self.p, *self.v)
                 self.reports.append((ms, self.p.copy()))
-                self.link.mav.attitude_send(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-                self.link.mav.gimbal_device_attitude_status_send(
-                    0, 0, ms, 0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0
-                )
+                self.link.mav.attitude_send(ms, 0.0, 0.0, self.yaw, 0.0, 0.0, 0.0)
+                if self.send_gimbal:
+                    flags, q, delta_yaw = self.gimbal
+                    self.link.mav.gimbal_device_attitude_status_send(
+                        0, 0, ms, flags, q, 0.0, 0.0, 0.0, 0, delta_yaw
+                    )
             if self.distance_cm is not None:
                 # min 20 cm, max 400 m, a laser, pointing forward (orientation 0)
                 self.link.mav.distance_sensor_send(ms, 20, 40000, self.distance_cm, 0, 0, 0, 0)
@@ -306,3 +317,67 @@ def test_it_reads_attitude_gimbal_and_keeps_time(autopilot):
     assert vehicle.time >= t + 0.3
     assert vehicle.attitude == pytest.approx((0.0, 0.0, 0.0))
     assert vehicle.gimbal == pytest.approx((1.0, 0.0, 0.0, 0.0))
+
+
+def quaternion(yaw: float, pitch: float, roll: float = 0.0) -> list[float]:
+    """(w, x, y, z) of the forward-right-down body turned by yaw, then pitch (up
+    positive), then roll [rad], by SciPy's intrinsic Z-Y-X Euler angles."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
+    return [w, x, y, z]
+
+
+def test_the_gimbal_rotation_is_the_level_camera_looking_where_the_gimbal_points():
+    # Against an independent construction: Camera.looking_at the NED direction of
+    # yaw (from north) and pitch (up), which keeps the camera level; with a roll the
+    # optical axis is the same and the image axes turn about it by the roll.
+    from conic_planner import Camera, InputError
+
+    rng = np.random.default_rng(11)
+    camera = Camera(1.0, 200.0, 200.0, 128.0, 128.0)
+    for _ in range(50):
+        yaw, pitch = rng.uniform(-np.pi, np.pi), rng.uniform(-1.2, 1.2)
+        d = np.array([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), -np.sin(pitch)])
+        level = camera.looking_at(W_NED @ d)
+        np.testing.assert_allclose(gimbal_rotation(quaternion(yaw, pitch)), level.R, atol=1e-12)
+        # Relative to a heading: the same camera from the yaw that is left over.
+        heading = rng.uniform(-np.pi, np.pi)
+        relative = gimbal_rotation(quaternion(yaw - heading, pitch), heading)
+        np.testing.assert_allclose(relative, level.R, atol=1e-12)
+        roll = rng.uniform(-0.5, 0.5)
+        rolled = gimbal_rotation(quaternion(yaw, pitch, roll))
+        np.testing.assert_allclose(rolled[2], level.R[2], atol=1e-12)
+        assert np.arccos(np.clip(rolled[0] @ level.R[0], -1, 1)) == pytest.approx(abs(roll))
+    for bad in ([0.0, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0]):
+        with pytest.raises(InputError, match="quaternion"):
+            gimbal_rotation(bad)
+
+
+def test_the_camera_turns_as_the_gimbal_reports_in_either_frame(autopilot):
+    # The peer's gimbal looks 40° east of north and 15° up, reported in the earth
+    # frame, in the vehicle frame with delta_yaw, in the vehicle frame of the
+    # protocol's older rule (the heading from ATTITUDE), and with YAW_LOCK (older:
+    # earth); each gives the same camera. A report that stops is no attitude.
+    from conic_planner.mavlink import POSITION_TIMEOUT
+
+    peer, vehicle = autopilot
+    yaw, pitch, heading = np.radians(40.0), np.radians(15.0), np.radians(25.0)
+    want = gimbal_rotation(quaternion(yaw, pitch))
+    peer.yaw = heading
+    relative = quaternion(yaw - heading, pitch)
+    for report in (
+        (GIMBAL_YAW_IN_EARTH_FRAME, quaternion(yaw, pitch), np.nan),
+        (GIMBAL_YAW_IN_VEHICLE_FRAME, relative, heading),
+        (0, relative, 0.0),
+        (GIMBAL_YAW_LOCK, quaternion(yaw, pitch), 0.0),
+    ):
+        peer.gimbal = report
+        vehicle.advance(0.2)
+        np.testing.assert_allclose(vehicle.camera_rotation(), want, atol=1e-6)  # float32 q
+    peer.gimbal = (GIMBAL_YAW_IN_VEHICLE_FRAME, relative, np.nan)  # no delta_yaw: ATTITUDE
+    vehicle.advance(0.2)
+    np.testing.assert_allclose(vehicle.camera_rotation(), want, atol=1e-6)
+    peer.send_gimbal = False
+    vehicle.advance(POSITION_TIMEOUT + 0.2)
+    assert vehicle.camera_rotation() is None

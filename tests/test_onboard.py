@@ -173,3 +173,64 @@ def test_onboard_loop_rejects_what_it_cannot_fly():
         OnboardLoop(object(), object(), camera, SimConfig(), threat_range=-1.0)
     with pytest.raises(InputError, match="camera"):
         OnboardLoop(object(), object(), "camera", SimConfig())
+
+
+class LaggingCamera(RenderedCamera):
+    """A gimbal that stops ``lag`` [rad] short in yaw of every aim it is given (a
+    slow or limited gimbal): the frames are rendered from where it points."""
+
+    def __init__(self, *args, lag: float):
+        super().__init__(*args)
+        self.lag = lag
+
+    def actual(self):
+        p = self.vehicle.position
+        c, s = np.cos(self.lag), np.sin(self.lag)
+        turn = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])  # about world Y
+        return camera_at(p, p + turn @ (self.aim - p))
+
+    def read(self):
+        frame = render(self.actual(), WALL, self.threat, 1.5, IMAGE_SIZE)
+        self.threat = self.threat + self.dt * np.asarray(self.velocity)
+        return frame
+
+
+class ReportingIntegrator(GimballedIntegrator):
+    """A vehicle whose gimbal reports its attitude, as ``MavlinkVehicle`` does."""
+
+    def camera_rotation(self):
+        return self.camera.actual().R
+
+
+@pytest.mark.parametrize("reports", [True, False])
+def test_the_loop_sees_through_the_gimbal_as_it_reports_itself(reports):
+    # The gimbal points 3° off every aim. With its attitude reported the frame's
+    # camera is the one that took the frame, and the filter ends within 1 m of the
+    # truth (the bound of the test above); taken as the commanded aim, every
+    # pixel's direction is 3° off, about 2.6 m at 50 m, and the estimate is not.
+    lag = np.radians(3.0)
+    cfg = SimConfig(policy="follow", steps=40, threat=(18.0, 24.0, 50.0), max_speed=3.0)
+    kind = ReportingIntegrator if reports else GimballedIntegrator
+    vehicle = kind((0.0, 0.0, 0.0), cfg.max_speed, cfg.max_accel)
+    velocity = (0.0, -0.5, 0.2)
+    frames = LaggingCamera(vehicle, cfg.threat, velocity, cfg.dt, lag=lag)
+    vehicle.camera = frames
+    loop = OnboardLoop(vehicle, frames, intrinsics_camera(FOCAL_PX, FOCAL_PX, CX, CY), cfg)
+    while not loop.done:
+        loop.step()
+    assert loop.metrics()["threat_found_fraction"] > 0.9
+    truth = np.array(cfg.threat) + 40 * cfg.dt * np.array(velocity)
+    error = np.linalg.norm(loop.filter.position - truth)
+    offsets = np.array([row["gimbal_deg"] for row in loop.log])
+    if reports:
+        assert error < 1.0
+        # A 3° turn about the vertical moves the aim by 3° · cos(its elevation)
+        # (2.73° at the start's 25°); the first step's aim is the start's threat.
+        aim = np.array(cfg.threat)
+        c, s = np.cos(lag), np.sin(lag)
+        turned = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]]) @ aim
+        assert offsets[0] == pytest.approx(np.degrees(np.arccos(turned @ aim / (aim @ aim))))
+        assert np.all((offsets > 2.5) & (offsets <= 3.0))
+    else:
+        assert error > 2.0
+        assert np.isnan(offsets).all()
