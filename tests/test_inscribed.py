@@ -144,3 +144,37 @@ def test_the_distance_transform_is_exact_and_the_same_on_every_call():
         for _ in range(20):
             _ = [np.empty(int(n)) for n in churn.integers(100, 20000, 5)]
             np.testing.assert_array_equal(distance_to_outside(m), got)
+
+
+@pytest.mark.parametrize("per_roi", [True, False])
+def test_region_distances_are_the_frames_whichever_way_they_are_taken(per_roi, monkeypatch):
+    # Each region's distances from the frame's transform or from its ROI's alone
+    # (forced here through CALL_PIXELS) are the same bits on the region's pixels,
+    # and within 1 ulp of float32 of SciPy's exact Euclidean transform of the
+    # passing pixels (the frame's edge counting as outside), on random frames of
+    # drawn blobs and rings, touching each other's boxes and the border.
+    from scipy import ndimage
+
+    import conic_planner.detection.inscribed as inscribed
+    from conic_planner.detection.regions import label_regions
+
+    monkeypatch.setattr(inscribed, "CALL_PIXELS", -(10**9) if per_roi else 10**9)
+    rng = np.random.default_rng(21)
+    checked = 0
+    for _ in range(12):
+        img = np.zeros((120, 160), np.uint8)
+        for _ in range(int(rng.integers(3, 12))):
+            c = (int(rng.integers(-5, 165)), int(rng.integers(-5, 125)))
+            axes = (int(rng.integers(3, 30)), int(rng.integers(3, 30)))
+            thick = -1 if rng.random() < 0.6 else int(rng.integers(2, 6))
+            cv2.ellipse(img, c, axes, float(rng.uniform(0, 180)), 0, 360, 255, thick)
+        regions = label_regions(img, 128.0, 4.0, None)
+        passing = np.pad(img >= 128, 1)
+        exact = ndimage.distance_transform_edt(passing)[1:-1, 1:-1].astype(np.float32)
+        whole = inscribed.distance_to_outside(regions[0].frame_mask)
+        for reg, got in zip(regions, inscribed.region_distances(regions), strict=True):
+            want = reg.cut(exact)[reg.region]
+            np.testing.assert_array_equal(got[reg.region], reg.cut(whole)[reg.region])
+            assert np.all(np.abs(got[reg.region] - want) <= np.spacing(want))
+            checked += 1
+    assert checked >= 40

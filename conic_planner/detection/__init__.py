@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 
 from conic_planner.detection.canny import detect_canny
 from conic_planner.detection.image import Metric, detection_score, prepare_image, score_map
-from conic_planner.detection.inscribed import distance_to_outside, shrink_to_pass
+from conic_planner.detection.inscribed import region_distances, shrink_to_pass
 from conic_planner.detection.moments import is_region_ellipse, moment_fit
 from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions, region_intensity
 from conic_planner.detection.search import inscribed_ellipses
@@ -138,16 +138,15 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
                     e, passed = shrink_to_pass(e, reg.mask, need)
                 fits[k] = (e, passed, core)
     # Every other region's inscribed ellipse, searched together, on the distance
-    # transform of the whole frame (a region's pixel is nearest to a pixel outside
-    # it at one that does not pass).
+    # transform of the passing pixels (a region's pixel is nearest to a pixel
+    # outside it at one that does not pass).
     rest = [k for k, f in enumerate(fits) if f is None]
     if rest:
-        dist = distance_to_outside(regions[rest[0]].frame_mask)
         found = inscribed_ellipses(
             [regions[k].region for k in rest],
             fraction,
             min_axis,
-            [regions[k].cut(dist) for k in rest],
+            region_distances([regions[k] for k in rest]),
             [regions[k].moments for k in rest],
         )
         for k, got in zip(rest, found, strict=True):

@@ -39,10 +39,12 @@ from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "ASPECT_MAX",
+    "CALL_PIXELS",
     "MAX_ITERATIONS",
     "distance_to_outside",
     "edge_points",
     "features",
+    "region_distances",
     "shrink_to_pass",
     "weight_rows",
 ]
@@ -80,6 +82,32 @@ def distance_to_outside(region: NDArray[np.bool_]) -> NDArray[np.float32]:
     finally:
         cv2.ipp.setUseIPP(ipp)
     return dist[1:-1, 1:-1]
+
+
+#: The cost of one distance transform call beyond its pixels, in pixels of the
+#: transform (about 8 µs against 5 ns a pixel without IPP, measured on the
+#: shipped photographs): :func:`region_distances` takes each region's own
+#: transform while their pixels and calls cost less than the frame's.
+CALL_PIXELS = 1600
+
+
+def region_distances(regions) -> list[NDArray[np.float32]]:
+    """:func:`distance_to_outside` of the passing pixels, cut to each region's ROI
+    (:class:`~conic_planner.detection.regions.Region`: ``mask`` the ROI's passing
+    pixels, ``frame_mask`` the frame's): of each ROI alone where that costs less
+    than the whole frame's (:data:`CALL_PIXELS`), the same values either way.
+
+    The ROI is the region's box grown by ``Region.PAD`` ≥ 1 pixels. From a pixel
+    of the region, a digital straight line leaves the region first at a pixel
+    8-adjacent to one of its own, which cannot pass (it would belong to the
+    region), and that pixel lies inside the box's one-pixel ring, nearer than the
+    ROI's edge: so the nearest pixel centre that does not pass is one of the ROI.
+    """
+    frame = regions[0].frame_mask.size
+    if sum(r.mask.size + CALL_PIXELS for r in regions) >= frame:
+        dist = distance_to_outside(regions[0].frame_mask)
+        return [r.cut(dist) for r in regions]
+    return [distance_to_outside(r.mask) for r in regions]
 
 
 def edge_points(region: NDArray[np.bool_]) -> NDArray[np.float64]:
