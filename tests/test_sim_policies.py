@@ -117,12 +117,12 @@ def test_the_cone_policy_keeps_its_region_against_noise_of_cost():
     assert policy.choose(only_cheap, obs) is cheap
 
 
-def test_the_damping_discounts_the_cost_of_the_region_not_the_way_to_it():
-    # The region flown to has its J, not its time to the view, scaled by
-    # 1 − switch_cost: with w·t_go added after the discount the policy leaves the
-    # far region for the nearer one once w passes (J_near − (1 − s)·J_far) /
-    # (t_far − t_near), and keeps it below. Discounting the sum instead would keep
-    # the far one at any w, as (1 − s)·t_far < t_near here.
+def test_the_damping_discounts_the_region_flown_to_with_its_way_there():
+    # The region flown to has its whole cost, J + w·t_go, scaled by 1 − s: the
+    # policy flying to the far region keeps it while (1 − s)(J_far + w·t_far) <
+    # J_near + w·t_near, so up to w* = (J_near − (1 − s)·J_far) / ((1 − s)·t_far −
+    # t_near), and leaves it past w*. Scaling J alone would leave it from a w
+    # between 0 and w* on, where this rule keeps it.
     from conic_planner import Planner, paper
     from conic_planner.sim.policies import ConePolicy, Observation
     from conic_planner.sim.view import time_to_view
@@ -142,14 +142,15 @@ def test_the_damping_discounts_the_cost_of_the_region_not_the_way_to_it():
         1000.0,
         0.1,
     )
-    speed, s = 8.0, 0.8
+    speed, s = 8.0, 0.3
     times = {id(c): time_to_view(c, obs, speed) for c in result.cones if c.found}
     far, near = sorted((c for c in result.cones if c.found), key=lambda c: -times[id(c)])
     t_far, t_near = times[id(far)], times[id(near)]
-    assert t_far > t_near > (1.0 - s) * t_far  # the case the two rules tell apart
-    assert (1.0 - s) * far.cost < near.cost  # the far one is kept without transit
-    w = (near.cost - (1.0 - s) * far.cost) / (t_far - t_near)
-    for weight, keeps in ((0.99 * w, True), (1.01 * w, False)):
+    assert (1.0 - s) * t_far > t_near and (1.0 - s) * far.cost < near.cost  # w* > 0
+    w = (near.cost - (1.0 - s) * far.cost) / ((1.0 - s) * t_far - t_near)
+    j_only = (near.cost - (1.0 - s) * far.cost) / (t_far - t_near)
+    assert 0.0 < j_only < w
+    for weight, keeps in ((0.99 * w, True), (1.01 * w, False), (0.5 * (j_only + w), True)):
         policy = ConePolicy(speed, 4.0, 0.1, switch_cost=s, transit_weight=weight)
         policy.plan = far
         assert policy.choose(result, obs) is (far if keeps else near)

@@ -310,8 +310,8 @@ class ConePolicy(_Tracker):
     Between regions (:meth:`choose`, with the judgements of
     :mod:`conic_planner.sim.view`): each optimal cone costs its J plus
     ``transit_weight`` (default :data:`TRANSIT_WEIGHT`) times the seconds until its
-    region is behind the threat (``time_to_view``); the region flown to has its J
-    scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
+    region is behind the threat (``time_to_view``); the region flown to has that
+    cost scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
     the threat hides it (``occluded``) or its point stays bright
     (``still_bright``; flying the line of sight, only while the host is within
     :data:`BRIGHT_HOLD_VIEW` seconds of its view or no other region is
@@ -477,11 +477,10 @@ class ConePolicy(_Tracker):
         ``J + w·t_go`` (``transit_weight`` w; t_go [s]
         :func:`~conic_planner.sim.view.time_to_view`), where the cone of the region
         being flown to (:func:`~conic_planner.sim.view.same_region` of the current
-        plan's background point) has its J scaled by ``1 − switch_cost``, so that
-        the host does not swap between regions of similar cost on the noise of
-        their detection (its t_go is not scaled: the way there is as long
-        whichever region it leads to). With neither (both 0) it is the planner's selection, the
-        cheapest cone. Horizon plans (:class:`~conic_planner.HorizonPlan`) take the
+        plan's background point) has that total scaled by ``1 − switch_cost``, so
+        that the host does not swap between regions of similar cost on the noise
+        of their detection. With neither (both 0) it is the planner's selection,
+        the cheapest cone. Horizon plans (:class:`~conic_planner.HorizonPlan`) take the
         same damping and holds on their region
         (:func:`~conic_planner.sim.view.region_point`), without the transit weight:
         a horizon plan prices its own transit."""
@@ -509,11 +508,11 @@ class ConePolicy(_Tracker):
 
         def total(plan):
             cost = plan.cost
-            if id(plan) in flown:  # the damping is of J's noise, not of the way there
-                cost *= 1.0 - self.switch_cost
             if self.transit_weight and isinstance(plan, ConePlan):
                 t_go = time_to_view(plan, obs, self.max_speed, self.flies_line_of_sight)
                 cost += self.transit_weight * t_go
+            if id(plan) in flown:
+                cost *= 1.0 - self.switch_cost
             return cost
 
         return min(found, key=total)
