@@ -272,6 +272,8 @@ def test_fly_exits_3_when_the_camera_stops(peer, tmp_path, capsys):
         (["--max-speed", "-1"], "max_speed"),
         (["--camera", "0", "--intrinsics", "1,2,3"], "intrinsics"),
         (["--threat-range", "0"], "--threat-range"),
+        (["--switch-cost", "3"], "switch_cost"),
+        (["--weights", "1,2"], "weights"),
     ],
 )
 def test_fly_refuses_bad_arguments_before_connecting(argv, message, capsys):
@@ -328,3 +330,24 @@ def test_a_15_s_flight_streams_tracks_and_ends_on_a_hold(peer, tmp_path, capsys)
     good = [float(r["good"]) > 0.0 for r in rows if float(r["t"]) >= 3.0]
     assert np.mean(good) >= 0.85, np.mean(good)
     assert held(targets[-4:])
+
+
+def test_fly_takes_the_planner_options_as_simulate_does():
+    """Every planner option of ``simulate`` reaches the config ``fly`` flies, as it
+    reaches simulate's (each set away from its default)."""
+    from conic_planner.cli import build_parser
+    from conic_planner.cli.fly import fly_config
+    from conic_planner.cli.simulate import config_from
+    from conic_planner.sim import SimConfig
+
+    flags = ["--weights", "1,0,0,0", "--robustness", "cross_section", "--no-robust-cones"]
+    flags += ["--anchor", "plan", "--transit", "straight", "--transit-weight", "0.5"]
+    flags += ["--switch-cost", "0.2", "--covariance-horizon", "0.4"]
+    parser = build_parser()
+    flown = fly_config(parser.parse_args(["fly", "--connect", "udpin:0.0.0.0:1", *flags]))
+    simulated = config_from(parser.parse_args(["simulate", *flags]))
+    default = SimConfig().validated()
+    fields = ("weights", "robustness", "robust_cones", "anchor", "transit")
+    fields += ("transit_weight", "switch_cost", "covariance_horizon")
+    for name in fields:
+        assert getattr(flown, name) == getattr(simulated, name) != getattr(default, name), name

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from conic_planner.cli.common import Progress, add_limit_options, check_output, error, vector
+from conic_planner.cli.simulate import add_planner_options, planner_fields
 
 # pymavlink, NumPy and the loop are imported inside run(), so that `--help` and
 # argument errors answer at once.
@@ -70,6 +71,7 @@ def add_parser(sub) -> None:
     parser.add_argument(
         "--policy", default="cone", choices=("hover", "follow", "cone"), help="what flies"
     )
+    add_planner_options(parser, d)
     parser.add_argument(
         "--wait", type=float, default=10.0, help="seconds to wait for the vehicle's heartbeat"
     )
@@ -223,6 +225,7 @@ def fly_config(args):
         policy=args.policy,
         max_speed=args.max_speed,
         max_accel=args.max_accel,
+        **planner_fields(args),
     ).validated()
 
 

@@ -19,8 +19,10 @@ from conic_planner.cli.common import (
 __all__ = [
     "add_output_options",
     "add_parser",
+    "add_planner_options",
     "add_policy_options",
     "config_from",
+    "planner_fields",
     "run",
     "xyz_text",
 ]
@@ -96,6 +98,15 @@ def add_policy_options(parser, d) -> None:
         metavar="drop=P,outlier=P,delay=K,miss=P",
         help="injected faults: dropped frames, 10σ outliers, K-frame delay, missed regions",
     )
+    add_planner_options(parser, d)
+    parser.add_argument(
+        "--noise", type=float, default=d.noise, help="sensor noise σ [gray levels, 0-255]"
+    )
+
+
+def add_planner_options(parser, d) -> None:
+    """The cone policy's planner and choices (``d``: the default SimConfig), for
+    ``simulate`` and ``fly`` alike (:func:`planner_fields`)."""
     parser.add_argument(
         "--robustness",
         choices=("axial", "cross_section"),
@@ -130,9 +141,20 @@ def add_policy_options(parser, d) -> None:
         metavar="W1,W2,W3,W4",
         help="weights of eq. (8) for the cone policies",
     )
-    parser.add_argument(
-        "--noise", type=float, default=d.noise, help="sensor noise σ [gray levels, 0-255]"
-    )
+
+
+def planner_fields(args: argparse.Namespace) -> dict:
+    """The :class:`~conic_planner.sim.SimConfig` fields of :func:`add_planner_options`."""
+    return {
+        "weights": tuple(numbers(args.weights, (4,), "weights")),
+        "robustness": args.robustness,
+        "robust_cones": args.robust_cones,
+        "anchor": args.anchor,
+        "transit": args.transit,
+        "transit_weight": args.transit_weight,
+        "switch_cost": args.switch_cost,
+        "covariance_horizon": args.covariance_horizon,
+    }
 
 
 def add_output_options(parser) -> None:
@@ -238,18 +260,11 @@ def config_from(args: argparse.Namespace):
         steps=args.steps,
         seed=args.seed,
         policy=args.policy,
-        weights=tuple(numbers(args.weights, (4,), "weights")),
         noise=args.noise,
         hosts=args.hosts,
         separation=args.separation,
         faults=args.faults,
-        robustness=args.robustness,
-        robust_cones=args.robust_cones,
-        anchor=args.anchor,
-        transit=args.transit,
-        transit_weight=args.transit_weight,
-        switch_cost=args.switch_cost,
-        covariance_horizon=args.covariance_horizon,
+        **planner_fields(args),
     ).validated()
 
 
