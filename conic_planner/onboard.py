@@ -133,7 +133,9 @@ class OnboardLoop:
     Args:
         vehicle: A :class:`~conic_planner.sim.vehicle.Vehicle` with ``point_at``
             (e.g. :class:`~conic_planner.mavlink.MavlinkVehicle`); its ``range()``,
-            if it has one, gives the threat's range [m] or None.
+            if it has one, gives the threat's range [m] or None, and its
+            ``camera_rotation()`` the camera's world→camera rotation as the gimbal
+            reports it, or None.
         frames: The frame source (:class:`VideoFrames` or anything with ``read()``).
         camera: The camera's intrinsics (:func:`intrinsics_camera`).
         config: The run: its policy, weights, limits, ``dt`` [s], ``steps``, the
