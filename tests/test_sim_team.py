@@ -115,7 +115,10 @@ def test_the_team_keeps_its_own_damping_whatever_the_cone_choice_options():
     ``switch_cost`` and ``transit_weight``, which are the cone policy's choice,
     leave the team's run as it is, while ``covariance_horizon`` reaches its
     members' robust cones."""
+    import inspect
+
     from conic_planner.sim import Loop
+    from conic_planner.sim.team import TeamPolicy
 
     base = SimConfig(scenario="scene-b", policy="team", hosts=2, steps=30, seed=2)
     keys = ("host0_x", "host0_y", "host1_x", "host1_y", "region0", "region1")
@@ -123,5 +126,6 @@ def test_the_team_keeps_its_own_damping_whatever_the_cone_choice_options():
     other = replace(base, switch_cost=0.0, transit_weight=50.0)
     assert [[row[k] for k in keys] for row in simulate(other).log] == default
     loop = Loop(replace(base, covariance_horizon=0.3))
-    assert loop.team.switch_cost == 0.05
+    own = inspect.signature(TeamPolicy).parameters["switch_cost"].default
+    assert loop.team.switch_cost == own
     assert all(m.covariance_ahead() == 0.3 for m in loop.team.members)
