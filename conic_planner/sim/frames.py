@@ -177,7 +177,6 @@ def local_regions(
     wrote set dark (:func:`complete_threat`), so that no local ellipse rests on
     the fill's guess."""
     from conic_planner.detection import detect_ellipses
-    from conic_planner.geometry.ellipse import Ellipse
 
     H, W = seen.shape
     px, py = float(pixel[0]), float(pixel[1])
@@ -188,7 +187,7 @@ def local_regions(
         return []
     out = []
     for e in detect_ellipses(seen[j0:j1, i0:i1], threshold, min_area=min_area):
-        e = Ellipse(e.xc + i0, e.yc + j0, e.a, e.b, e.gamma_deg, e.intensity)
+        e = e.shifted(i0, j0)
         if not reaches([e], pixel, radius_px):
             continue
         if not any(
@@ -233,7 +232,7 @@ def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float =
     if local and not reaches(found, pixel, radius_px):
         camera_seen = frame
         if written is not None:
-            camera_seen = seen.copy()
+            camera_seen = frame.copy()
             camera_seen[written] = 0
         found += local_regions(camera_seen, pixel, radius_px, found, cfg.threshold, cfg.min_area)
     return nearest_regions(found, pixel, MAX_REGIONS)
