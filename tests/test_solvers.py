@@ -128,3 +128,17 @@ def test_solve_rescaled_solves_again_only_past_the_reciprocal_limit():
             assert seen[1][0] == wanted.rows
             np.testing.assert_array_equal(seen[1][1], wanted.q / np.abs(wanted.q).max())
         assert divisor == (np.abs(Two(q).rescaled(scales).q).max() if scales else 4.0)
+
+
+def test_clarabel_status_names_every_status_and_why():
+    from types import SimpleNamespace
+
+    from conic_planner.socp.solvers import CLARABEL_STATUS, clarabel_status
+
+    for name, status in CLARABEL_STATUS.items():
+        got = clarabel_status(SimpleNamespace(status=name))
+        assert got == (status, "" if status == "optimal" else f"Clarabel status {name}")
+    assert clarabel_status(SimpleNamespace(status="Unheard")) == (
+        "solver_error",
+        "Clarabel status Unheard",
+    )

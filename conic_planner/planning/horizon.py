@@ -54,8 +54,8 @@ from conic_planner.planning.results import HorizonPlan, HorizonResult, select_be
 from conic_planner.socp.program import Program, cone_program, length_scale
 from conic_planner.socp.rows import horizon_layout, horizon_rows
 from conic_planner.socp.solvers import (
-    CLARABEL_STATUS,
     clarabel_settings,
+    clarabel_status,
     largest,
     solve_once,
     solve_rescaled,
@@ -489,8 +489,7 @@ def _solve_extended_horizon(
     except RuntimeError as exn:  # Clarabel raised: a status, never a raise
         common |= dict(clarabel_time=sum(seconds), iterations=0)
         return HorizonPlan(i, "solver_error", message=f"no plan for this region: {exn}", **common)
-    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
-    message = "" if status == "optimal" else f"Clarabel status {sol.status}"
+    status, message = clarabel_status(sol)
     x = Program.unscale(sol.x, scales) if status == "optimal" else None
     common |= dict(clarabel_time=sum(seconds), iterations=int(sol.iterations))
     if x is None or not np.all(np.isfinite(x)):

@@ -40,6 +40,7 @@ __all__ = [
     "SolveOutcome",
     "SolverSet",
     "clarabel_settings",
+    "clarabel_status",
     "largest",
     "outcome_of",
     "reciprocal_scales",
@@ -218,6 +219,13 @@ def largest(q: NDArray[np.float64]) -> float:
     return max(map(abs, q.tolist())) or 1.0
 
 
+def clarabel_status(sol) -> tuple[str, str]:
+    """The planner's status name of a Clarabel solution (:data:`CLARABEL_STATUS`)
+    and why there is no solution ("" when optimal)."""
+    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    return status, "" if status == "optimal" else f"Clarabel status {sol.status}"
+
+
 def solve_rescaled(program: Program, solve) -> tuple:
     """``program`` through ``solve(rows, q)`` (Clarabel's solution of ``min qᵀx``
     s.t. ``rows``; it may raise), its objective divided by its largest
@@ -336,12 +344,11 @@ def outcome_of(
     """The :class:`SolveOutcome` of a Clarabel solution whose first three variables
     are ``Y`` with ``X = apex + length·Y`` and whose objective is ``(J − offset)/scale``;
     ``infeasible`` replaces the message of an infeasible status."""
-    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    status, why = clarabel_status(sol)
     if status != "optimal":
-        message = infeasible if status == "infeasible" and infeasible else ""
         return SolveOutcome.failure(
             status,
-            message or f"Clarabel status {sol.status}",
+            infeasible if status == "infeasible" and infeasible else why,
             iterations=int(sol.iterations),
             clarabel_time=elapsed,
         )
@@ -412,7 +419,7 @@ class HorizonSolver:
             self._solver = None
             return "solver_error", None, 0, time.perf_counter() - t0, f"Clarabel raised {exn}"
         elapsed = time.perf_counter() - t0
-        status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+        status, _ = clarabel_status(sol)
         x = np.array(sol.x) if status == "optimal" else None
         return status, x, int(sol.iterations), elapsed, "" if x is not None else str(sol.status)
 
@@ -472,6 +479,5 @@ def solve_once(q, A, b, cones, settings: clarabel.DefaultSettings, P=None):
             f"Clarabel raised {type(exn).__name__}: {exn}",
             time.perf_counter() - t0,
         )
-    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
-    message = "" if status == "optimal" else f"Clarabel status {sol.status}"
+    status, message = clarabel_status(sol)
     return sol, status, message, time.perf_counter() - t0
