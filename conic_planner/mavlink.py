@@ -40,9 +40,6 @@ from conic_planner.validation import MAX_COORDINATE, as_positive, as_vector
 __all__ = [
     "ACCEL_ONLY_MASK",
     "ARDUPILOT_GUIDED",
-    "GIMBAL_YAW_IN_EARTH_FRAME",
-    "GIMBAL_YAW_IN_VEHICLE_FRAME",
-    "GIMBAL_YAW_LOCK",
     "HEARTBEAT_PERIOD",
     "HEARTBEAT_TIMEOUT",
     "POSITION_TIMEOUT",
@@ -60,11 +57,6 @@ __all__ = [
 W_NED = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 W_NED.setflags(write=False)
 
-#: ``GIMBAL_DEVICE_FLAGS``: the yaw is locked to north (the protocol's old way of
-#: saying the quaternion is in the earth frame), relative to the vehicle's
-#: heading, or relative to north.
-GIMBAL_YAW_LOCK, GIMBAL_YAW_IN_VEHICLE_FRAME, GIMBAL_YAW_IN_EARTH_FRAME = 16, 32, 64
-
 
 def gimbal_rotation(q, yaw: float = 0.0) -> NDArray[np.float64]:
     """The world→camera rotation ``R`` (:class:`~conic_planner.Camera`: rows image
@@ -79,20 +71,15 @@ def gimbal_rotation(q, yaw: float = 0.0) -> NDArray[np.float64]:
         InputError: for a quaternion that is not four finite numbers of non-zero
             norm, or a non-finite yaw.
     """
+    from scipy.spatial.transform import Rotation
+
     q = np.asarray(q, float)
     if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.any(q) or not math.isfinite(yaw):
         raise InputError(f"a gimbal attitude must be a finite non-zero quaternion, got {q}")
-    w, x, y, z = q / np.linalg.norm(q)
-    frd = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )  # columns: the gimbal's forward, right and down in NED
-    c, s = math.cos(yaw), math.sin(yaw)
-    ned = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ frd
-    axes = W_NED @ ned  # the same axes in the world frame
+    w, x, y, z = q
+    # Columns: the gimbal's forward, right and down in NED, then in the world frame.
+    ned = (Rotation.from_euler("z", yaw) * Rotation.from_quat([x, y, z, w])).as_matrix()
+    axes = W_NED @ ned
     return np.vstack([axes[:, 1], axes[:, 2], axes[:, 0]])
 
 
@@ -275,21 +262,24 @@ class MavlinkVehicle:
         there is none younger than :data:`POSITION_TIMEOUT`, its quaternion is not
         finite, or it is relative to the vehicle's heading and no heading is known.
 
-        The quaternion is in the earth frame with ``GIMBAL_YAW_IN_EARTH_FRAME``, or
-        with ``GIMBAL_YAW_LOCK`` when neither frame flag is set (the protocol's
-        older rule); otherwise it is relative to the heading: ``delta_yaw`` when
-        ``GIMBAL_YAW_IN_VEHICLE_FRAME`` is set and it is finite, else the yaw of an
-        ``ATTITUDE`` younger than :data:`POSITION_TIMEOUT`."""
+        The quaternion is in the earth frame with the flag ``YAW_IN_EARTH_FRAME``,
+        or with ``YAW_LOCK`` when neither frame flag is set (the protocol's older
+        rule; pymavlink's ``GIMBAL_DEVICE_FLAGS_*``); otherwise it is relative to
+        the heading: ``delta_yaw`` when ``YAW_IN_VEHICLE_FRAME`` is set and it is
+        finite, else the yaw of an ``ATTITUDE`` younger than
+        :data:`POSITION_TIMEOUT`."""
         now = time.monotonic()
         if self.gimbal_report is None or now - self.gimbal_report[2] > POSITION_TIMEOUT:
             return None
         flags, delta_yaw, _ = self.gimbal_report
-        earth = flags & GIMBAL_YAW_IN_EARTH_FRAME or (
-            not flags & GIMBAL_YAW_IN_VEHICLE_FRAME and flags & GIMBAL_YAW_LOCK
+        m = self.mavutil.mavlink
+        in_vehicle = flags & m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+        earth = flags & m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME or (
+            not in_vehicle and flags & m.GIMBAL_DEVICE_FLAGS_YAW_LOCK
         )
         yaw = 0.0
         if not earth:
-            if flags & GIMBAL_YAW_IN_VEHICLE_FRAME and math.isfinite(delta_yaw):
+            if in_vehicle and math.isfinite(delta_yaw):
                 yaw = delta_yaw
             elif self.attitude is not None and now - self.attitude_time <= POSITION_TIMEOUT:
                 yaw = float(self.attitude[2])

@@ -18,9 +18,6 @@ from pymavlink import mavutil
 
 from conic_planner.mavlink import (
     ACCEL_ONLY_MASK,
-    GIMBAL_YAW_IN_EARTH_FRAME,
-    GIMBAL_YAW_IN_VEHICLE_FRAME,
-    GIMBAL_YAW_LOCK,
     PX4_OFFBOARD,
     W_NED,
     MavlinkVehicle,
@@ -367,15 +364,16 @@ def test_the_camera_turns_as_the_gimbal_reports_in_either_frame(autopilot):
     peer.yaw = heading
     relative = quaternion(yaw - heading, pitch)
     for report in (
-        (GIMBAL_YAW_IN_EARTH_FRAME, quaternion(yaw, pitch), np.nan),
-        (GIMBAL_YAW_IN_VEHICLE_FRAME, relative, heading),
+        (M.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME, quaternion(yaw, pitch), np.nan),
+        (M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, relative, heading),
         (0, relative, 0.0),
-        (GIMBAL_YAW_LOCK, quaternion(yaw, pitch), 0.0),
+        (M.GIMBAL_DEVICE_FLAGS_YAW_LOCK, quaternion(yaw, pitch), 0.0),
     ):
         peer.gimbal = report
         vehicle.advance(0.2)
         np.testing.assert_allclose(vehicle.camera_rotation(), want, atol=1e-6)  # float32 q
-    peer.gimbal = (GIMBAL_YAW_IN_VEHICLE_FRAME, relative, np.nan)  # no delta_yaw: ATTITUDE
+    # No delta_yaw: the heading from ATTITUDE.
+    peer.gimbal = (M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME, relative, np.nan)
     vehicle.advance(0.2)
     np.testing.assert_allclose(vehicle.camera_rotation(), want, atol=1e-6)
     peer.send_gimbal = False
