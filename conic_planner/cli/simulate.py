@@ -280,7 +280,8 @@ def add_choice_options(parser, d) -> None:
         (
             "--switch-cost",
             "SHARE",
-            "the share of J by which the cone policy discounts the region it flies to (0-1)",
+            "the share of its cost (J and transit) by which the cone policy discounts the "
+            "region it flies to (0-1)",
         ),
         (
             "--covariance-horizon",

@@ -142,8 +142,8 @@ class SimConfig:
             chooses between regions [J/s] (:meth:`ConePolicy.choose
             <conic_planner.sim.ConePolicy.choose>`; default
             :data:`~conic_planner.sim.policies.TRANSIT_WEIGHT`).
-        switch_cost: The share of its J the region flown to is discounted by in
-            that choice, in [0, 1] (default
+        switch_cost: The share of its cost (J and the transit's price) the region
+            flown to is discounted by in that choice, in [0, 1] (default
             :data:`~conic_planner.sim.policies.SWITCH_COST`). ``team`` assigns the
             regions by its own rule and takes neither.
         covariance_horizon: How far ahead [s] the cone policies' robust cones take

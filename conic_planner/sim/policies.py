@@ -523,8 +523,9 @@ class ConePolicy(_Tracker):
         (:func:`~conic_planner.sim.view.time_to_view`). Always for a horizon plan,
         which prices its own transit, and for a host that does not hold the line
         of sight on the way (:attr:`flies_line_of_sight` false: ``transit =
-        "straight"``, or ``anchor = "plan"``, where the rule took the closed-loop
-        benchmark's 50 random scenarios from 0.98 (worst 0.80) to 0.97 (0.69))."""
+        "straight"``, or ``anchor = "plan"``, where the rule would take the
+        closed-loop benchmark's 50 random scenarios from 0.98 (worst 0.80) to 0.97
+        (0.69))."""
         if not isinstance(self.plan, ConePlan) or not self.flies_line_of_sight:
             return True
         return time_to_view(self.plan, obs, self.max_speed) <= BRIGHT_HOLD_VIEW
