@@ -35,7 +35,8 @@ from conic_planner.geometry.camera import Camera
 from conic_planner.sim.config import SimConfig, cone_options, host_filter
 from conic_planner.sim.frames import detect_regions
 from conic_planner.sim.metrics import blob_detector
-from conic_planner.sim.policies import Observation, StepNotes, make_policy
+from conic_planner.sim.observation import Observation, StepNotes
+from conic_planner.sim.policies import make_policy
 from conic_planner.sim.vehicle import first_step
 from conic_planner.tracking.estimation import measurement_from_pixel
 from conic_planner.validation import MAX_RANGE, as_in_range, as_vector

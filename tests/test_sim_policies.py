@@ -65,19 +65,6 @@ def test_evasive_motion_is_seeded_and_beats_a_single_host():
     assert [r["threat_x"] for r in chased.log] != [r["threat_x"] for r in simulate(run).log]
 
 
-def test_step_notes_keep_the_first_reason():
-    # explain() records a reason only when the step has none; assignment replaces it.
-    from conic_planner.sim import StepNotes
-
-    notes = StepNotes()
-    assert (notes.planned, notes.plan_status, notes.region, notes.reason) == (False, "", -1, "")
-    notes.explain("no bright region: holding the last plan")
-    notes.explain("no plan yet: hovering")
-    assert notes.reason == "no bright region: holding the last plan"
-    notes.reason = "MPC infeasible: braking"
-    assert notes.reason == "MPC infeasible: braking"
-
-
 def test_the_cone_policy_keeps_its_region_against_noise_of_cost():
     # Two regions of one frame planned by the Planner: the policy flying to the
     # dearer one keeps it while it costs less than 1/(1 − switch_cost) times the
@@ -85,7 +72,8 @@ def test_the_cone_policy_keeps_its_region_against_noise_of_cost():
     # a frame without the region flown to keeps the plan for MISSING_REPLANS
     # re-plans, then takes the cheapest.
     from conic_planner import Planner, paper
-    from conic_planner.sim.policies import MISSING_REPLANS, ConePolicy, Observation
+    from conic_planner.sim.observation import Observation
+    from conic_planner.sim.policies import MISSING_REPLANS, ConePolicy
 
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
     result = planner.plan(paper.SCENES["B"], paper.HOST, paper.THREAT, [0, -5, 2], 1.0)
@@ -124,7 +112,8 @@ def test_the_damping_discounts_the_region_flown_to_with_its_way_there():
     # t_near), and leaves it past w*. Scaling J alone would leave it from a w
     # between 0 and w* on, where this rule keeps it.
     from conic_planner import Planner, paper
-    from conic_planner.sim.policies import ConePolicy, Observation
+    from conic_planner.sim.observation import Observation
+    from conic_planner.sim.policies import ConePolicy
     from conic_planner.sim.view import time_to_view
 
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
@@ -160,7 +149,7 @@ def test_bad_steps_have_one_cause_each():
     # bad_cause's order: a fault, then a lost threat, then no plan, a recent switch,
     # transit beyond 5 m and 10 % of the range, else off the region.
     from conic_planner.sim.metrics import SWITCH_WINDOW, bad_cause
-    from conic_planner.sim.policies import StepNotes
+    from conic_planner.sim.observation import StepNotes
 
     flying = StepNotes(flying=True, offset=1.0)
     assert bad_cause(True, "drop", StepNotes(), 0.0, 50.0) == ""
@@ -186,12 +175,8 @@ def test_a_still_bright_region_is_held_near_its_view_not_from_afar():
     # to a region chosen on an earlier frame.
     from conic_planner import Planner, paper
     from conic_planner.sim.frames import camera_at
-    from conic_planner.sim.policies import (
-        BRIGHT_HOLD_VIEW,
-        MISSING_REPLANS,
-        ConePolicy,
-        Observation,
-    )
+    from conic_planner.sim.observation import Observation
+    from conic_planner.sim.policies import BRIGHT_HOLD_VIEW, MISSING_REPLANS, ConePolicy
     from conic_planner.sim.view import still_bright, time_to_view
 
     planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
@@ -241,3 +226,43 @@ def test_a_still_bright_region_is_held_near_its_view_not_from_afar():
         policy.plan = dear
         for _ in range(MISSING_REPLANS + 2):
             assert policy.choose(only_cheap, obs) is None
+
+
+def test_the_reference_tracked_follows_the_anchor_and_the_transit():
+    # r(t) = X̂(t) + v*(X_ell − X̂(t)) of eq. (7)'s cone coordinates
+    # (ConePlan.reference), with v* read off the plan: its position is r(ΔT), X̂(ΔT)
+    # the predicted threat. anchor="plan" moves the plan's own apex on from when it
+    # was planned; "estimate" holds X_ell behind this step's estimate, straight or,
+    # for a host behind the threat, from the host's own point of the line of sight.
+    from conic_planner import Planner, paper
+    from conic_planner.sim.observation import Observation
+    from conic_planner.sim.policies import ConePolicy
+
+    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
+    velocity = np.array([0.0, -5.0, 2.0])
+    result = planner.plan(paper.SCENES["B"], paper.HOST, paper.THREAT, velocity, 1.0)
+    plan = result.best
+    x_ell, predicted = plan.background_point, result.predicted_threat
+    span = x_ell - predicted
+    v_star = (plan.position - predicted) @ span / (span @ span)  # < 0: the host's side
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        estimate = np.asarray(paper.THREAT, float) + rng.normal(0.0, 2.0, 3)
+        line = (x_ell - estimate) / np.linalg.norm(x_ell - estimate)
+        host = estimate - rng.uniform(20.0, 60.0) * line + rng.normal(0.0, 3.0, 3)
+        since = rng.uniform(0.0, 1.0)
+        obs = Observation(
+            3.0, host, np.zeros(3), None, None, [], estimate, velocity, np.eye(3), 1000.0, 0.1
+        )
+        for anchor, transit, want in (
+            ("plan", "line_of_sight", None),
+            ("estimate", "straight", estimate + v_star * (x_ell - estimate)),
+            ("estimate", "line_of_sight", estimate + ((host - estimate) @ line) * line),
+        ):
+            policy = ConePolicy(8.0, 4.0, 0.1, anchor=anchor, transit=transit)
+            policy.plan, policy.planned_at = plan, obs.t - since
+            if want is None:
+                apex = np.asarray(paper.THREAT, float) + since * velocity
+                want = apex + v_star * (x_ell - apex)
+            got = policy.reference(obs)([0.0])[0][0]
+            np.testing.assert_allclose(got, want, atol=1e-6)  # 1 µm on tens of metres

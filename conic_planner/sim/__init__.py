@@ -10,13 +10,12 @@ from conic_planner.sim.config import SimConfig
 from conic_planner.sim.faults import Faults
 from conic_planner.sim.loop import Loop, simulate
 from conic_planner.sim.metrics import LOG_COLUMNS, Metrics, SimResult, log_columns
+from conic_planner.sim.observation import Observation, StepNotes
 from conic_planner.sim.policies import (
     ANCHORS,
     ConePolicy,
     FollowPolicy,
     HoverPolicy,
-    Observation,
-    StepNotes,
     make_policy,
 )
 from conic_planner.sim.render import (

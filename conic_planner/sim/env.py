@@ -18,7 +18,7 @@ time, with the agent's action in place of the config's policy:
   early); ``info`` holds the step's ``good``, ``faults`` and ``reason`` (the log's
   columns; the whole log is :meth:`TrackingEnv.result`), and
   :attr:`TrackingEnv.observation` the package's own
-  :class:`~conic_planner.sim.policies.Observation` of the current step, so that
+  :class:`~conic_planner.sim.observation.Observation` of the current step, so that
   the package's policies can drive the environment;
 - ``render()`` returns the camera frame as an RGB array.
 

@@ -32,7 +32,8 @@ from conic_planner.sim.metrics import (
     step_times,
     threat_contrast,
 )
-from conic_planner.sim.policies import Observation, StepNotes, make_policy
+from conic_planner.sim.observation import Observation, StepNotes
+from conic_planner.sim.policies import make_policy
 from conic_planner.sim.render import noise_seed, render_async, wall_depth
 from conic_planner.sim.team import TeamPolicy
 from conic_planner.sim.vehicle import DoubleIntegrator, first_step
@@ -341,7 +342,7 @@ class Loop:
             notes.reason = f"re-acquired: {REACQUIRE} measurements in a row refused by the gate"
 
     def observe(self) -> list:
-        """Every host's :class:`~conic_planner.sim.policies.Observation` of this step
+        """Every host's :class:`~conic_planner.sim.observation.Observation` of this step
         (its pipeline up to the filter; sensed once per step)."""
         if self.done:
             raise InputError("the run is over: every step of the config has run")

@@ -97,7 +97,7 @@ def log_columns(hosts: int = 1) -> tuple[str, ...]:
 
     ``ellipses`` is the count of the frame's detected regions, or None (an empty
     CSV cell) on a step whose policy did not read them: frames are detected on
-    demand (:class:`~conic_planner.sim.policies.Observation`)."""
+    demand (:class:`~conic_planner.sim.observation.Observation`)."""
     if hosts == 1:
         return LOG_COLUMNS
     per = [c.format(i=i) for i in range(hosts) for c in HOST_COLUMNS]
@@ -130,7 +130,7 @@ class Metrics:
             (noise included; on whichever thread it ran), of the measurement and
             ``detect_ellipses``, and of the filter update per step [ms]. A frame is
             detected only when the policy reads its regions (the cone policies: on
-            re-plan steps; see :class:`~conic_planner.sim.policies.Observation`),
+            re-plan steps; see :class:`~conic_planner.sim.observation.Observation`),
             so the median is that of the steps without detection when most are.
         step_ms_median, step_ms_mean: Time of the pipeline per step, render +
             detect + filter + plan + MPC [ms] (the metrics' own work is not

@@ -8,9 +8,6 @@ own policy plugs in the same way (any object with ``act``).
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -19,6 +16,7 @@ from numpy.typing import NDArray
 from conic_planner.exceptions import InputError
 from conic_planner.planning.planner import DEFAULT_MIN_STANDOFF, Planner
 from conic_planner.planning.results import ConePlan
+from conic_planner.sim.observation import Observation
 from conic_planner.sim.view import (
     apparent_radius,
     occluded,
@@ -40,9 +38,7 @@ __all__ = [
     "ConePolicy",
     "FollowPolicy",
     "HoverPolicy",
-    "Observation",
     "Policy",
-    "StepNotes",
     "make_policy",
 ]
 
@@ -50,17 +46,16 @@ __all__ = [
 ANCHORS = ("estimate", "plan")
 #: How a cone policy's host flies to a far plan (:class:`ConePolicy`).
 TRANSITS = ("line_of_sight", "straight")
-#: The share of its J a cone policy discounts the region it is flying to by when
-#: it re-plans (:meth:`ConePolicy.choose`): the robust cost of a small region
-#: changes by half from frame to frame with its detected size and the filter's
-#: covariance, and a host that follows each cheapest region never arrives.
+#: The share of its cost (J and the transit's price) a cone policy takes off the
+#: region it flies to when it re-plans (:meth:`ConePolicy.choose`): a small region's
+#: robust cost changes by half from frame to frame with its detected size and the
+#: filter's covariance, and a host that follows each cheapest region never arrives.
 SWITCH_COST = 0.8
 #: The price of a second of getting there in a cone policy's choice between
 #: regions [J/s] (``transit_weight``, :func:`~conic_planner.sim.view.time_to_view`): J of
 #: eq. (8) is of order one, the time to a region's line of sight a few seconds.
 TRANSIT_WEIGHT = 0.1
-#: The largest ``transit_weight`` [J/s] and ``covariance_horizon`` [s] a cone
-#: policy takes.
+#: The largest ``transit_weight`` [J/s] and ``covariance_horizon`` [s] allowed.
 MAX_TRANSIT_WEIGHT = 1e3
 MAX_COVARIANCE_HORIZON = 1e3
 #: Re-plans in a row a cone policy keeps its plan while the region it flies to is
@@ -73,133 +68,9 @@ MISSING_REPLANS = 2
 #: it from frame to frame while the threat is in front of it; far from its view
 #: it would keep the host in transit to a region chosen on an earlier frame.
 BRIGHT_HOLD_VIEW = 1.0
-#: The line-of-sight transit's speed along the line, as a share of the per-axis
-#: speed limit (the rest is left for the move across to the line and the threat's
-#: own motion).
+#: The line-of-sight transit's speed along the line, as a share of the per-axis speed
+#: limit (the rest is for the move across to the line and the threat's own motion).
 TRANSIT_SPEED = 0.8
-
-
-@dataclass
-class StepNotes:
-    """What the loop and the policy record of one step (the log's columns).
-
-    Attributes:
-        planned: Whether the policy planned this step.
-        plan_status: The plan's status (:attr:`PlanResult.status
-            <conic_planner.PlanResult.status>`), "" when not planned.
-        mpc_status: The MPC's status (:attr:`MPCPlan.status
-            <conic_planner.MPCPlan.status>`), "" when it did not run.
-        region: The region a team member was assigned, −1 for none.
-        reason: Why the step did not go as planned ("" when it did).
-        offset: The host's distance from where its plan's reference is now [m]
-            (NaN without a plan): large while the host flies to a far plan.
-        switched: Whether this step's re-plan moved to another region (the last
-            plan's background point not in the new one's region,
-            :func:`~conic_planner.sim.view.same_region`).
-        flying: Whether the host follows a plan this step.
-    """
-
-    planned: bool = False
-    plan_status: str = ""
-    mpc_status: str = ""
-    region: int = -1
-    reason: str = ""
-    offset: float = math.nan
-    switched: bool = False
-    flying: bool = False
-
-    def explain(self, reason: str) -> None:
-        """Record ``reason`` unless the step has one already (the first cause stands)."""
-        if not self.reason:
-            self.reason = reason
-
-
-@dataclass
-class Observation:
-    """What a policy sees at one step.
-
-    Attributes:
-        t: Time [s].
-        host_position, host_velocity: The host's state [m, m/s] (it self-localises
-            perfectly, §II.A).
-        camera: The camera of this frame (at the host, turned to the threat).
-        frame: The rendered camera frame (uint8 gray), noise included. It may be
-            given as a function of no arguments that returns it: it is then called
-            once, on the first read (the loop renders on a thread of its own, and a
-            policy that reads the frame waits for it).
-        ellipses: The bright regions detected in it (a list of
-            :class:`~conic_planner.Ellipse`). It may be given as a function of no
-            arguments that returns them: it is then called once, on the first
-            read. The loop does so, so that a frame is detected only when a
-            policy looks at its regions (the cone policies: on re-plan steps);
-            :attr:`detected` tells whether that has happened.
-        threat_position, threat_velocity: The filter's estimate [m, m/s].
-        threat_covariance: Its 3 × 3 position covariance [m²].
-        background_range: λ, the range to the wall along the optical axis [m].
-        dt: The step [s].
-        predicted_covariance: ``h ↦`` the 3 × 3 covariance [m²] of the threat's
-            position ``h`` seconds ahead (the filter's ``predicted(h)[1]``), or None
-            before the filter has a state.
-        depth: The frame's depth image [m along the optical axis] (the loop's
-            depth camera, :func:`~conic_planner.sim.render.wall_depth`), or None.
-        notes: The step's :class:`StepNotes`, which the policy fills in.
-        threat_radius: The threat's radius [m] (a known target size; 0 if unknown).
-    """
-
-    t: float
-    host_position: NDArray[np.float64]
-    host_velocity: NDArray[np.float64]
-    camera: object
-    frame: NDArray[np.uint8] | None
-    ellipses: list | Callable[[], list]
-    threat_position: NDArray[np.float64]
-    threat_velocity: NDArray[np.float64]
-    threat_covariance: NDArray[np.float64]
-    background_range: float
-    dt: float
-    notes: StepNotes = field(default_factory=StepNotes)
-    predicted_covariance: Callable[[float], NDArray[np.float64]] | None = None
-    depth: NDArray[np.float64] | None = None
-    threat_radius: float = 0.0
-
-    @property
-    def detected(self) -> bool:
-        """Whether :attr:`ellipses` is known: given as a list, or its function
-        already called."""
-        return not callable(self.__dict__["_ellipses"])
-
-
-def _get_ellipses(obs: Observation) -> list:
-    value = obs.__dict__["_ellipses"]
-    if callable(value):
-        value = obs.__dict__["_ellipses"] = list(value())
-    return value
-
-
-def _set_ellipses(obs: Observation, value) -> None:
-    obs.__dict__["_ellipses"] = value
-
-
-def _get_frame(obs: Observation):
-    value = obs.__dict__["_frame"]
-    if callable(value):
-        value = obs.__dict__["_frame"] = value()
-    return value
-
-
-def _set_frame(obs: Observation, value) -> None:
-    obs.__dict__["_frame"] = value
-
-
-# Properties over the dataclass fields (set after the class is made, so that the
-# fields keep no default): the loop's detection runs on the first read of the
-# regions, and a frame still rendering is waited for on the first read.
-Observation.ellipses = property(  # type: ignore[method-assign, assignment]
-    _get_ellipses, _set_ellipses, doc="The bright regions detected in the frame."
-)
-Observation.frame = property(  # type: ignore[method-assign, assignment]
-    _get_frame, _set_frame, doc="The camera frame (uint8 gray), noise included."
-)
 
 
 class Policy(Protocol):
@@ -381,8 +252,7 @@ class ConePolicy(_Tracker):
         self.min_standoff = min_standoff
         self.max_speed = max_speed
 
-        # Built here, not in the loop: the first Planner of a process imports cvxpy
-        # and checks its models. The camera and λ are passed per call.
+        # Built here, not in the loop (the first Planner imports cvxpy); camera, λ per call.
         self.planner = Planner(
             None,
             None,
@@ -554,25 +424,30 @@ class ConePolicy(_Tracker):
         if self.plan is None:
             obs.notes.explain("no plan yet: hovering")
             return brake(obs)
+        obs.notes.flying = True
+        if isinstance(self.plan, ConePlan):
+            now = self.plan.reference([0.0], obs.threat_position, obs.threat_velocity)[0][0]
+            obs.notes.offset = float(np.linalg.norm(now - obs.host_position))
+        return self.track(obs, self.reference(obs))
+
+    def reference(self, obs: Observation):
+        """The reference the MPC tracks this step: ``times`` [s] ahead ↦ positions
+        and velocities, by ``anchor`` and ``transit`` (the class docstring)."""
         plan = self.plan
         since = obs.t - self.planned_at
-        obs.notes.flying = True
-        if isinstance(plan, ConePlan):
-            now = plan.reference([0.0], obs.threat_position, obs.threat_velocity)[0][0]
-            obs.notes.offset = float(np.linalg.norm(now - obs.host_position))
-        if self.anchor == "estimate":
-            p, v = obs.threat_position, obs.threat_velocity
-            if isinstance(plan, ConePlan):
-                if self.transit == "line_of_sight":
-                    along = {
-                        "host": obs.host_position,
-                        "transit_speed": TRANSIT_SPEED * self.max_speed,
-                        "standoff": self.min_standoff,
-                    }
-                    return self.track(obs, lambda times: plan.reference(times, p, v, **along))
-                return self.track(obs, lambda times: plan.reference(times, p, v))
-            return self.track(obs, lambda times: plan.reference(times, p, v, since))
-        return self.track(obs, lambda times: plan.reference(times + since))
+        if self.anchor == "plan":
+            return lambda times: plan.reference(np.asarray(times, float) + since)
+        p, v = obs.threat_position, obs.threat_velocity
+        if not isinstance(plan, ConePlan):
+            return lambda times: plan.reference(times, p, v, since)
+        along = {}
+        if self.transit == "line_of_sight":
+            along = {
+                "host": obs.host_position,
+                "transit_speed": TRANSIT_SPEED * self.max_speed,
+                "standoff": self.min_standoff,
+            }
+        return lambda times: plan.reference(times, p, v, **along)
 
     def act(self, obs: Observation) -> NDArray[np.float64]:
         if self.steps % self.replan_every == 0:

@@ -2,7 +2,7 @@
 the region flown to is still the one a plan names, hidden by the threat, or still
 bright where the plan aims, and how long until a plan's region is behind the
 threat. Each function takes the step's
-:class:`~conic_planner.sim.policies.Observation` (its camera, frame and the filter's
+:class:`~conic_planner.sim.observation.Observation` (its camera, frame and the filter's
 estimate)."""
 
 from __future__ import annotations
