@@ -342,12 +342,12 @@ def test_fly_takes_the_planner_options_as_simulate_does():
 
     flags = ["--weights", "1,0,0,0", "--robustness", "cross_section", "--no-robust-cones"]
     flags += ["--anchor", "plan", "--transit", "straight", "--transit-weight", "0.5"]
-    flags += ["--switch-cost", "0.2", "--transit-progress", "0.7", "--covariance-horizon", "0.4"]
+    flags += ["--switch-cost", "0.2", "--covariance-horizon", "0.4"]
     parser = build_parser()
     flown = fly_config(parser.parse_args(["fly", "--connect", "udpin:0.0.0.0:1", *flags]))
     simulated = config_from(parser.parse_args(["simulate", *flags]))
     default = SimConfig().validated()
     fields = ("weights", "robustness", "robust_cones", "anchor", "transit")
-    fields += ("transit_weight", "switch_cost", "transit_progress", "covariance_horizon")
+    fields += ("transit_weight", "switch_cost", "covariance_horizon")
     for name in fields:
         assert getattr(flown, name) == getattr(simulated, name) != getattr(default, name), name

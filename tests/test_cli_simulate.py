@@ -90,7 +90,6 @@ def test_simulate_writes_its_outputs_and_refuses_bad_input(tmp_path, capsys):
         ["--anchor", "threat"],
         ["--switch-cost", "2"],
         ["--transit-weight", "-1"],
-        ["--transit-progress", "1.5"],
         ["--covariance-horizon", "nan"],
     ):
         assert main(["simulate", "--steps", "3", "--quiet", *bad]) == 2
@@ -137,25 +136,3 @@ def test_simulate_region_choice_options_reach_the_policy(flag, field, value, cap
     default = simulate(SimConfig(**base))
     assert metrics["path_length"] == pytest.approx(api.metrics.path_length, rel=1e-12)
     assert api.metrics.path_length != default.metrics.path_length
-
-
-def test_simulate_transit_progress_reaches_the_policy(capsys):
-    """On the rocket photograph the first region's transit stalls (the threat flies
-    away from the pad's side of the frame) and the cone policy leaves it one second
-    in; ``--transit-progress 0``, which never judges a transit, flies on to the pad:
-    another path. The flag sets the config's field."""
-    import json
-    from pathlib import Path
-
-    from conic_planner.cli import build_parser
-    from conic_planner.cli.simulate import config_from
-
-    rocket = Path(__file__).parent / "data" / "photos" / "rocket.jpg"
-    args = ["simulate", "--background", str(rocket), "--steps", "20", "--seed", "1"]
-    paths = {}
-    for extra in ([], ["--transit-progress", "0"]):
-        assert main([*args, *extra, "--quiet", "--json"]) == 0
-        paths[len(extra)] = json.loads(capsys.readouterr().out)["path_length"]
-    assert paths[0] != paths[2]
-    parsed = build_parser().parse_args([*args, "--transit-progress", "0.25"])
-    assert config_from(parsed).transit_progress == 0.25

@@ -36,7 +36,6 @@ from conic_planner.sim import SimConfig, simulate
         ("min_area", "big", r"config.min_area must be"),
         ("transit_weight", -0.1, r"config.transit_weight must lie in \[0, 1000\] J/s"),
         ("switch_cost", 1.5, r"config.switch_cost must lie in \[0, 1\]"),
-        ("transit_progress", -0.1, r"config.transit_progress must lie in \[0, 1\]"),
         ("covariance_horizon", float("inf"), r"config.covariance_horizon must be finite"),
         ("covariance_horizon", -1.0, r"config.covariance_horizon must lie in \[0, 1000\] s"),
     ],

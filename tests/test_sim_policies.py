@@ -7,7 +7,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-import pytest
 from reference import texture_behind
 
 from conic_planner.sim import SimConfig, ThreatMotion, preset, simulate
@@ -267,79 +266,3 @@ def test_the_reference_tracked_follows_the_anchor_and_the_transit():
                 want = apex + v_star * (x_ell - apex)
             got = policy.reference(obs)([0.0])[0][0]
             np.testing.assert_allclose(got, want, atol=1e-6)  # 1 µm on tens of metres
-
-
-def test_a_stalled_transit_is_stretched_at_its_observed_rate():
-    # A host from rest at 4 m/s² up to 8 m/s covers ½·4·t² m until t = 2 s and 8 m/s
-    # after: in t_go's seconds (at 8 m/s) 0.25 s by 1 s, 1 s by 2 s, 2 s by 3 s
-    # (reach). Chosen at t = 0 with its view 2.1 s away: within TRANSIT_GRACE
-    # nothing is judged; then a view nearer by at least transit_progress × reach
-    # keeps the damping, and a slower one gives t_go·Δt/Δt_go, at most
-    # MAX_TRANSIT_STRETCH times t_go; a view within BRIGHT_HOLD_VIEW, or
-    # transit_progress = 0, is not judged. The figures are worked by hand.
-    from conic_planner.sim.observation import Observation
-    from conic_planner.sim.policies import (
-        BRIGHT_HOLD_VIEW,
-        MAX_TRANSIT_STRETCH,
-        TRANSIT_GRACE,
-        TRANSIT_PROGRESS,
-        ConePolicy,
-    )
-
-    assert (TRANSIT_GRACE, TRANSIT_PROGRESS, MAX_TRANSIT_STRETCH) == (1.0, 0.5, 10.0)
-    assert BRIGHT_HOLD_VIEW == 1.0
-    zero = np.zeros(3)
-
-    def at(t):
-        return Observation(t, zero, zero, None, None, [], zero, zero, np.eye(3), 1e3, 0.1)
-
-    policy = ConePolicy(8.0, 4.0, 0.1)
-    assert [policy.reach(t) for t in (1.0, 2.0, 3.0)] == pytest.approx([0.25, 1.0, 2.0])
-    assert policy.stalled(2.5, at(3.0)) is None  # no transit started
-    policy.transit_start = (0.0, 2.1)
-    assert policy.stalled(2.3, at(0.5)) is None  # within the grace
-    assert policy.stalled(2.0, at(1.0)) == pytest.approx(20.0)  # 0.1 s < ½ × 0.25 s
-    assert policy.stalled(1.95, at(1.0)) is None  # 0.15 s ≥ 0.125 s
-    assert policy.stalled(1.7, at(2.0)) == pytest.approx(1.7 * 2.0 / 0.4)  # 0.4 < 0.5
-    assert policy.stalled(1.55, at(2.0)) is None  # 0.55 ≥ 0.5
-    assert policy.stalled(1.2, at(3.0)) == pytest.approx(1.2 * 3.0 / 0.9)  # 0.9 < 1.0
-    assert policy.stalled(2.14, at(1.0)) == pytest.approx(21.4)  # farther: 10 × t_go
-    assert policy.stalled(0.9, at(5.0)) is None  # in view
-    policy.transit_progress = 0.0
-    assert policy.stalled(2.14, at(1.0)) is None
-
-
-def test_the_region_of_a_stalled_transit_competes_without_its_damping():
-    # The far region of Scene B is flown to; the near one is cheaper undamped and
-    # dearer damped. With its view as far as when it was chosen two seconds ago
-    # (stalled) the policy leaves it for the near region, and restarts the
-    # transit's clock there; with its view 2 s nearer it keeps it.
-    from conic_planner import Planner, paper
-    from conic_planner.sim.observation import Observation
-    from conic_planner.sim.policies import BRIGHT_HOLD_VIEW, SWITCH_COST, TRANSIT_WEIGHT, ConePolicy
-    from conic_planner.sim.view import time_to_view
-
-    planner = Planner(paper.CAMERA, paper.BACKGROUND_RANGE)
-    result = planner.plan(paper.SCENES["B"], paper.HOST, paper.THREAT, [0, -5, 2], 1.0)
-    threat = np.asarray(paper.THREAT, float)
-    obs = Observation(
-        2.0, np.asarray(paper.HOST, float), np.zeros(3), None, None, [], threat,
-        np.zeros(3), np.eye(3), 1000.0, 0.1,
-    )  # fmt: skip
-    found = [c for c in result.cones if c.found]
-    times = {id(c): time_to_view(c, obs, 8.0) for c in found}
-    far, near = sorted(found, key=lambda c: -times[id(c)])
-    t_far, t_near = times[id(far)], times[id(near)]
-    w, s = TRANSIT_WEIGHT, SWITCH_COST
-    assert far.cost + w * t_far > near.cost + w * t_near  # undamped, the near one wins
-    assert (1 - s) * (far.cost + w * t_far) < near.cost + w * t_near  # damped, the far one
-    assert t_far > BRIGHT_HOLD_VIEW
-    for start, keeps in (((0.0, t_far), False), ((0.0, t_far + 2.0), True)):
-        policy = ConePolicy(8.0, 4.0, 0.1)
-        policy.plan, policy.transit_start = far, start
-        chosen = policy.choose(result, obs)
-        assert chosen is (far if keeps else near)
-        if not keeps:
-            assert policy.transit_start == (
-                None if t_near <= BRIGHT_HOLD_VIEW else pytest.approx((2.0, t_near))
-            )

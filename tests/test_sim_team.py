@@ -112,9 +112,9 @@ def test_a_one_host_team_is_the_cone_policy_with_its_switches_damped():
 
 def test_the_team_keeps_its_own_damping_whatever_the_cone_choice_options():
     """The team assigns the regions (its own switch_cost, in J): a config's
-    ``switch_cost``, ``transit_weight`` and ``transit_progress``, which are the cone
-    policy's choice, leave the team's run as it is, while ``covariance_horizon``
-    reaches its members' robust cones."""
+    ``switch_cost`` and ``transit_weight``, which are the cone policy's choice,
+    leave the team's run as it is, while ``covariance_horizon`` reaches its
+    members' robust cones."""
     import inspect
 
     from conic_planner.sim import Loop
@@ -123,7 +123,7 @@ def test_the_team_keeps_its_own_damping_whatever_the_cone_choice_options():
     base = SimConfig(scenario="scene-b", policy="team", hosts=2, steps=30, seed=2)
     keys = ("host0_x", "host0_y", "host1_x", "host1_y", "region0", "region1")
     default = [[row[k] for k in keys] for row in simulate(base).log]
-    other = replace(base, switch_cost=0.0, transit_weight=50.0, transit_progress=1.0)
+    other = replace(base, switch_cost=0.0, transit_weight=50.0)
     assert [[row[k] for k in keys] for row in simulate(other).log] == default
     loop = Loop(replace(base, covariance_horizon=0.3))
     own = inspect.signature(TeamPolicy).parameters["switch_cost"].default

@@ -286,9 +286,9 @@ def add_choice_options(parser, d) -> None:
         ),
         (
             "--transit-progress",
-            "SHARE",
-            "the least share of a from-rest host's progress the cone policy's transit must "
-            "make towards its region's view to keep that discount (0-1; 0: never judged)",
+            "S_PER_S",
+            "the least rate at which the cone policy's transit must bring its region's view "
+            "nearer to keep that discount (0-1; 0: never judged)",
         ),
         (
             "--covariance-horizon",

@@ -147,12 +147,11 @@ class SimConfig:
             flown to is discounted by in that choice, in [0, 1] (default
             :data:`~conic_planner.sim.policies.SWITCH_COST`). ``team`` assigns the
             regions by its own rule and takes neither.
-        transit_progress: The least share, in [0, 1], of what a host from rest
-            could make at its limits by which the ``cone`` policy's line-of-sight
-            transit must bring the view of the region flown to nearer for it to
-            keep that discount; 0 never judges it (:meth:`ConePolicy.stalled
-            <conic_planner.sim.ConePolicy.stalled>`; default
-            :data:`~conic_planner.sim.policies.TRANSIT_PROGRESS`).
+        transit_progress: The least rate [s per s] at which the ``cone``
+            policy's line-of-sight transit must bring the view of the region flown
+            to nearer for it to keep that discount, in [0, 1]; 0 never judges it
+            (:meth:`ConePolicy.stalled <conic_planner.sim.ConePolicy.stalled>`;
+            default :data:`~conic_planner.sim.policies.TRANSIT_PROGRESS`).
         covariance_horizon: How far ahead [s] the cone policies' robust cones take
             the filter's covariance; None for the policy's default
             (:meth:`ConePolicy.covariance_ahead
@@ -284,7 +283,7 @@ class SimConfig:
             ),
             "switch_cost": as_in_range("config.switch_cost", self.switch_cost, 0.0, 1.0),
             "transit_progress": as_in_range(
-                "config.transit_progress", self.transit_progress, 0.0, 1.0
+                "config.transit_progress", self.transit_progress, 0.0, 1.0, unit=" s/s"
             ),
             "covariance_horizon": None
             if horizon is None

@@ -70,12 +70,11 @@ MISSING_REPLANS = 2
 #: it from frame to frame while the threat is in front of it; far from its view
 #: it would keep the host in transit to a region chosen on an earlier frame.
 BRIGHT_HOLD_VIEW = 1.0
-#: The least share of the progress a host could make from rest at its limits
-#: (:meth:`ConePolicy.reach`) that a cone policy's transit must make, bringing the
-#: view of the region flown to nearer (``time_to_view``), for the region to keep its
+#: The least rate [s per s] at which a cone policy's transit must bring the view of
+#: the region flown to nearer (``time_to_view``) for the region to keep its
 #: damping: judged from :data:`TRANSIT_GRACE` s after the region was chosen until
 #: its view is first within :data:`BRIGHT_HOLD_VIEW` s (:meth:`ConePolicy.stalled`).
-TRANSIT_PROGRESS = 0.5
+TRANSIT_PROGRESS = 0.3
 #: The time [s] a cone policy's transit has, from the choice of its region, before
 #: its progress is judged (the host accelerates, and the filter's velocity settles).
 TRANSIT_GRACE = 1.0
@@ -195,8 +194,7 @@ class ConePolicy(_Tracker):
     :mod:`conic_planner.sim.view`): each optimal cone costs its J plus
     ``transit_weight`` (default :data:`TRANSIT_WEIGHT`) times the seconds until its
     region is behind the threat (``time_to_view``); the region flown to has that
-    cost scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`) unless its transit
-    has stalled (:meth:`stalled`, ``transit_progress``), and is held while
+    cost scaled by ``1 − switch_cost`` (default :data:`SWITCH_COST`), and is held while
     the threat hides it (``occluded``) or its point stays bright
     (``still_bright``; flying the line of sight, only while the host is within
     :data:`BRIGHT_HOLD_VIEW` seconds of its view or no other region is
@@ -255,7 +253,9 @@ class ConePolicy(_Tracker):
             "transit_weight", transit_weight, 0.0, MAX_TRANSIT_WEIGHT, unit=" J/s"
         )
         self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1.0)
-        self.transit_progress = as_in_range("transit_progress", transit_progress, 0.0, 1.0)
+        self.transit_progress = as_in_range(
+            "transit_progress", transit_progress, 0.0, 1.0, unit=" s/s"
+        )
         self.transit_start = None  # (t, t_go) at the choice of the region flown to, till in view
         self.missing = 0  # re-plans in a row whose frame lacked the region flown to
         self.inset = as_bool("inset", inset)
@@ -268,7 +268,6 @@ class ConePolicy(_Tracker):
         self.horizon_steps = horizon_steps
         self.min_standoff = min_standoff
         self.max_speed = max_speed
-        self.max_accel = max_accel
 
         # Built here, not in the loop (the first Planner imports cvxpy); camera, λ per call.
         self.planner = Planner(
@@ -367,12 +366,11 @@ class ConePolicy(_Tracker):
         being flown to (:func:`~conic_planner.sim.view.same_region` of the current
         plan's background point) has that total scaled by ``1 − switch_cost``, so
         that the host does not swap between regions of similar cost on the noise
-        of their detection, unless its transit has stalled (:meth:`stalled`: then
-        at its stretched time to view, undiscounted). With neither (both 0) it is
-        the planner's selection, the cheapest cone. Horizon plans
-        (:class:`~conic_planner.HorizonPlan`) take the same damping and holds on
-        their region (:func:`~conic_planner.sim.view.region_point`), without the
-        transit weight: a horizon plan prices its own transit."""
+        of their detection. With neither (both 0) it is the planner's selection,
+        the cheapest cone. Horizon plans (:class:`~conic_planner.HorizonPlan`) take the
+        same damping and holds on their region
+        (:func:`~conic_planner.sim.view.region_point`), without the transit weight:
+        a horizon plan prices its own transit."""
         plans = result.plans if self.horizon_steps is not None else result.cones
         found = [c for c in plans if c.status == "optimal"]
         held = None if self.plan is None else region_point(self.plan)
@@ -418,31 +416,20 @@ class ConePolicy(_Tracker):
 
         A transit stalls when, :data:`TRANSIT_GRACE` s or more after the region
         was chosen and before its view was first reached, its time to view has
-        fallen by less than ``transit_progress`` (:data:`TRANSIT_PROGRESS`) times
-        what a host starting from rest could bring it nearer in that time
-        (:meth:`reach`): the line of sight moves away nearly as fast as the host
-        closes on it (a threat flying from the region's side). The region then
-        competes without its damping, at the stretched time, so that a near
-        region wins over one the host does not reach; a transit that progresses
-        keeps the damping."""
+        fallen by less than ``transit_progress`` (:data:`TRANSIT_PROGRESS`) per
+        second: the line of sight moves away as fast as the host closes on it (a
+        threat flying from the region's side). The region then competes without
+        its damping, at the stretched time, so that a near region wins over one
+        the host does not reach; a transit that progresses keeps the damping."""
         if self.transit_start is None or self.transit_progress == 0.0:
             return None
         if t_go <= BRIGHT_HOLD_VIEW:
             return None
         t0, t_go0 = self.transit_start
         elapsed, gain = obs.t - t0, t_go0 - t_go
-        if elapsed < TRANSIT_GRACE - 1e-9 or gain >= self.transit_progress * self.reach(elapsed):
+        if elapsed < TRANSIT_GRACE - 1e-9 or gain >= self.transit_progress * elapsed:
             return None
         return t_go * elapsed / max(gain, elapsed / MAX_TRANSIT_STRETCH)
-
-    def reach(self, elapsed: float) -> float:
-        """How much nearer [s of ``time_to_view``] a host starting from rest can
-        bring a view in ``elapsed`` [s] at its limits: the distance it covers,
-        accelerating at ``max_accel`` up to ``max_speed``, over ``max_speed``."""
-        ramp = self.max_speed / self.max_accel
-        if elapsed <= ramp:
-            return 0.5 * self.max_accel * elapsed**2 / self.max_speed
-        return elapsed - 0.5 * ramp
 
     def note_transit(self, plan, held, obs: Observation) -> None:
         """Keep the time and time to view of the choice of a new region for
