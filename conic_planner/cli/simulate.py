@@ -153,7 +153,6 @@ def planner_fields(args: argparse.Namespace) -> dict:
         "transit": args.transit,
         "transit_weight": args.transit_weight,
         "switch_cost": args.switch_cost,
-        "transit_progress": args.transit_progress,
         "covariance_horizon": args.covariance_horizon,
     }
 
@@ -283,12 +282,6 @@ def add_choice_options(parser, d) -> None:
             "SHARE",
             "the share of its cost (J and transit) by which the cone policy discounts the "
             "region it flies to (0-1)",
-        ),
-        (
-            "--transit-progress",
-            "S_PER_S",
-            "the least rate at which the cone policy's transit must bring its region's view "
-            "nearer to keep that discount (0-1; 0: never judged)",
         ),
         (
             "--covariance-horizon",

@@ -16,7 +16,6 @@ from conic_planner.sim.policies import (
     MAX_COVARIANCE_HORIZON,
     MAX_TRANSIT_WEIGHT,
     SWITCH_COST,
-    TRANSIT_PROGRESS,
     TRANSIT_WEIGHT,
     TRANSITS,
 )
@@ -147,11 +146,6 @@ class SimConfig:
             flown to is discounted by in that choice, in [0, 1] (default
             :data:`~conic_planner.sim.policies.SWITCH_COST`). ``team`` assigns the
             regions by its own rule and takes neither.
-        transit_progress: The least rate [s per s] at which the ``cone``
-            policy's line-of-sight transit must bring the view of the region flown
-            to nearer for it to keep that discount, in [0, 1]; 0 never judges it
-            (:meth:`ConePolicy.stalled <conic_planner.sim.ConePolicy.stalled>`;
-            default :data:`~conic_planner.sim.policies.TRANSIT_PROGRESS`).
         covariance_horizon: How far ahead [s] the cone policies' robust cones take
             the filter's covariance; None for the policy's default
             (:meth:`ConePolicy.covariance_ahead
@@ -196,7 +190,6 @@ class SimConfig:
     transit: str = "line_of_sight"
     transit_weight: float = TRANSIT_WEIGHT
     switch_cost: float = SWITCH_COST
-    transit_progress: float = TRANSIT_PROGRESS
     covariance_horizon: float | None = None
 
     def validated(self) -> SimConfig:
@@ -282,9 +275,6 @@ class SimConfig:
                 "config.transit_weight", self.transit_weight, 0.0, MAX_TRANSIT_WEIGHT, unit=" J/s"
             ),
             "switch_cost": as_in_range("config.switch_cost", self.switch_cost, 0.0, 1.0),
-            "transit_progress": as_in_range(
-                "config.transit_progress", self.transit_progress, 0.0, 1.0, unit=" s/s"
-            ),
             "covariance_horizon": None
             if horizon is None
             else as_in_range(
@@ -302,7 +292,7 @@ class SimConfig:
 def cone_options(cfg: SimConfig, chooses: bool = True) -> dict:
     """The :class:`~conic_planner.sim.policies.ConePolicy` options of ``cfg``: with
     ``chooses`` those of a cone policy, with its choice between regions
-    (``transit_weight``, ``switch_cost``, ``transit_progress``); without, those of a team's members,
+    (``transit_weight``, ``switch_cost``); without, those of a team's members,
     whose regions the team assigns (:class:`~conic_planner.sim.team.TeamPolicy`,
     with a ``switch_cost`` of its own)."""
     options = {
@@ -319,11 +309,7 @@ def cone_options(cfg: SimConfig, chooses: bool = True) -> dict:
         "covariance_horizon": cfg.covariance_horizon,
     }
     if chooses:
-        options.update(
-            transit_weight=cfg.transit_weight,
-            switch_cost=cfg.switch_cost,
-            transit_progress=cfg.transit_progress,
-        )
+        options.update(transit_weight=cfg.transit_weight, switch_cost=cfg.switch_cost)
     return options
 
 

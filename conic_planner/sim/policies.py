@@ -33,8 +33,6 @@ __all__ = [
     "MISSING_REPLANS",
     "SWITCH_COST",
     "TRANSITS",
-    "TRANSIT_GRACE",
-    "TRANSIT_PROGRESS",
     "TRANSIT_SPEED",
     "TRANSIT_WEIGHT",
     "ConePolicy",
@@ -70,16 +68,6 @@ MISSING_REPLANS = 2
 #: it from frame to frame while the threat is in front of it; far from its view
 #: it would keep the host in transit to a region chosen on an earlier frame.
 BRIGHT_HOLD_VIEW = 1.0
-#: The least rate [s per s] at which a cone policy's transit must bring the view of
-#: the region flown to nearer (``time_to_view``) for the region to keep its
-#: damping: judged from :data:`TRANSIT_GRACE` s after the region was chosen until
-#: its view is first within :data:`BRIGHT_HOLD_VIEW` s (:meth:`ConePolicy.stalled`).
-TRANSIT_PROGRESS = 0.3
-#: The time [s] a cone policy's transit has, from the choice of its region, before
-#: its progress is judged (the host accelerates, and the filter's velocity settles).
-TRANSIT_GRACE = 1.0
-#: The most a stalled transit's time to view is stretched by, at its observed rate.
-MAX_TRANSIT_STRETCH = 10.0
 #: The line-of-sight transit's speed along the line, as a share of the per-axis speed
 #: limit (the rest is for the move across to the line and the threat's own motion).
 TRANSIT_SPEED = 0.8
@@ -235,7 +223,6 @@ class ConePolicy(_Tracker):
         covariance_horizon: float | None = None,
         transit_weight: float = TRANSIT_WEIGHT,
         switch_cost: float = SWITCH_COST,
-        transit_progress: float = TRANSIT_PROGRESS,
         inset: bool = True,
         threshold: float = 128.0,
     ):
@@ -253,10 +240,6 @@ class ConePolicy(_Tracker):
             "transit_weight", transit_weight, 0.0, MAX_TRANSIT_WEIGHT, unit=" J/s"
         )
         self.switch_cost = as_in_range("switch_cost", switch_cost, 0.0, 1.0)
-        self.transit_progress = as_in_range(
-            "transit_progress", transit_progress, 0.0, 1.0, unit=" s/s"
-        )
-        self.transit_start = None  # (t, t_go) at the choice of the region flown to, till in view
         self.missing = 0  # re-plans in a row whose frame lacked the region flown to
         self.inset = as_bool("inset", inset)
         self.threshold = as_in_range("threshold", threshold, 0.0, 255.0)
@@ -394,55 +377,15 @@ class ConePolicy(_Tracker):
             return result.best
 
         def total(plan):
-            cost, damped = plan.cost, id(plan) in flown
+            cost = plan.cost
             if self.transit_weight and isinstance(plan, ConePlan):
                 t_go = time_to_view(plan, obs, self.max_speed, self.flies_line_of_sight)
-                stretched = self.stalled(t_go, obs) if damped else None
-                if stretched is not None:
-                    t_go, damped = stretched, False
                 cost += self.transit_weight * t_go
-            if damped:
+            if id(plan) in flown:
                 cost *= 1.0 - self.switch_cost
             return cost
 
-        chosen = min(found, key=total)
-        self.note_transit(chosen, held, obs)
-        return chosen
-
-    def stalled(self, t_go: float, obs: Observation) -> float | None:
-        """For the region flown to, whose view is ``t_go`` [s] away: None while its
-        transit makes progress, else its time to view stretched at the observed
-        rate, ``t_go·Δt/Δt_go`` (at most :data:`MAX_TRANSIT_STRETCH` times).
-
-        A transit stalls when, :data:`TRANSIT_GRACE` s or more after the region
-        was chosen and before its view was first reached, its time to view has
-        fallen by less than ``transit_progress`` (:data:`TRANSIT_PROGRESS`) per
-        second: the line of sight moves away as fast as the host closes on it (a
-        threat flying from the region's side). The region then competes without
-        its damping, at the stretched time, so that a near region wins over one
-        the host does not reach; a transit that progresses keeps the damping."""
-        if self.transit_start is None or self.transit_progress == 0.0:
-            return None
-        if t_go <= BRIGHT_HOLD_VIEW:
-            return None
-        t0, t_go0 = self.transit_start
-        elapsed, gain = obs.t - t0, t_go0 - t_go
-        if elapsed < TRANSIT_GRACE - 1e-9 or gain >= self.transit_progress * elapsed:
-            return None
-        return t_go * elapsed / max(gain, elapsed / MAX_TRANSIT_STRETCH)
-
-    def note_transit(self, plan, held, obs: Observation) -> None:
-        """Keep the time and time to view of the choice of a new region for
-        :meth:`stalled`, and forget them once the view is within
-        :data:`BRIGHT_HOLD_VIEW` s (line-of-sight transits of one-cone plans only)."""
-        if not (isinstance(plan, ConePlan) and self.flies_line_of_sight):
-            self.transit_start = None
-            return
-        t_go = time_to_view(plan, obs, self.max_speed)
-        if t_go <= BRIGHT_HOLD_VIEW:
-            self.transit_start = None
-        elif held is None or not same_region(plan, held):
-            self.transit_start = (obs.t, t_go)
+        return min(found, key=total)
 
     def near_view(self, obs: Observation) -> bool:
         """Whether the current plan's region is within :data:`BRIGHT_HOLD_VIEW` s of
