@@ -69,3 +69,32 @@ def test_ellipse_from_shape_round_trips():
         assert (back.a, back.b) == pytest.approx((e.a, e.b), rel=1e-9)
         if e.a / e.b > 1.01:
             assert angle_error(back.gamma_deg, e.gamma_deg) < 1e-6
+
+
+@pytest.mark.parametrize("grow", [0.0, -0.8, 1.5])
+def test_pixels_inside_and_its_box_against_the_independent_quadratic_form(rng, grow):
+    """Every pixel centre of the image that the independent form puts inside the
+    (grown) ellipse is in ``pixel_box`` and marked by ``pixels_inside``, and no
+    other; a box that is not empty lies within the image, also for ellipses past
+    its edge."""
+    H, W = 40, 56
+    y, x = np.mgrid[0:H, 0:W]
+    centres = np.column_stack([x.ravel(), y.ravel()]).astype(float)
+    for _ in range(40):
+        a = rng.uniform(1.0, 25.0)
+        e = Ellipse(*rng.uniform(-10, 60, 2), a, rng.uniform(1.0, a), rng.uniform(-90, 90), 0.0)
+        grown = Ellipse(e.xc, e.yc, e.a + grow, e.b + grow, e.gamma_deg, 0.0)
+        want = (ellipse_level(grown, centres) <= 1.0).reshape(H, W)
+        i0, i1, j0, j1 = e.pixel_box((H, W), grow)
+        if i1 < i0 or j1 < j0:  # an empty box: off the image
+            assert not want.any()
+            continue
+        assert 0 <= i0 and i1 <= W - 1 and 0 <= j0 and j1 <= H - 1
+        box, inside = e.pixels_inside((H, W), grow)
+        got = np.zeros((H, W), bool)
+        got[box] = inside
+        np.testing.assert_array_equal(got, want)
+        assert not want[:j0].any() and not want[j1 + 1 :].any()
+        assert not want[:, :i0].any() and not want[:, i1 + 1 :].any()
+    small = Ellipse(5.0, 5.0, 2.0, 1.0, 0.0, 0.0)
+    assert small.pixel_box((10, 10), -1.0) == (0, -1, 0, -1)  # nothing left of it

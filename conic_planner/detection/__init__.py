@@ -31,9 +31,10 @@ from numpy.typing import ArrayLike
 
 from conic_planner.detection.canny import detect_canny
 from conic_planner.detection.image import Metric, detection_score, prepare_image, score_map
-from conic_planner.detection.inscribed import region_distances, shrink_to_pass
+from conic_planner.detection.inscribed import region_distances
 from conic_planner.detection.moments import is_region_ellipse, moment_fit
-from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions, region_intensity
+from conic_planner.detection.pixels import RoiStack, intensities, shrink_all
+from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions
 from conic_planner.detection.search import inscribed_ellipses
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.ellipse import Ellipse
@@ -125,18 +126,23 @@ def detect_ellipses(
 def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction, strict):
     guarantee = min(MIN_PASS_FRACTION, fraction)
     regions = label_regions(score, threshold, min_area, max_regions)
+    stack = RoiStack([r.mask for r in regions], [r.score for r in regions])
     fits: list = [None] * len(regions)
+    shrink: list[int] = []
     for k, reg in enumerate(regions):
         # The moment fit only where the region may be an ellipse (a cheap test).
         fit = moment_fit(reg) if reg.may_be_ellipse() else None
         if fit is not None and fit.sharp:
             core = is_region_ellipse(fit, reg, fraction)
             if core is not None:
-                need = fraction if strict else guarantee
-                e, passed = fit.ellipse, fit.pass_share
-                if passed < need:
-                    e, passed = shrink_to_pass(e, reg.mask, need)
-                fits[k] = (e, passed, core)
+                fits[k] = (fit.ellipse, fit.pass_share, core)
+                if fit.pass_share < (fraction if strict else guarantee):
+                    shrink.append(k)
+    if shrink:
+        need = fraction if strict else guarantee
+        got = shrink_all(stack, [fits[k][0] for k in shrink], shrink, need)
+        for k, (e, passed) in zip(shrink, got, strict=True):
+            fits[k] = (e, passed, fits[k][2])
     # Every other region's inscribed ellipse, searched together, on the distance
     # transform of the passing pixels (a region's pixel is nearest to a pixel
     # outside it at one that does not pass).
@@ -149,10 +155,10 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
             region_distances([regions[k] for k in rest]),
             [regions[k].moments for k in rest],
         )
-        for k, got in zip(rest, found, strict=True):
-            if got is not None:
-                e, passed = got
-                fits[k] = (e, passed, region_intensity(e, regions[k].mask, regions[k].score))
+        kept = [(k, got) for k, got in zip(rest, found, strict=True) if got is not None]
+        levels = intensities(stack, [got[0] for _, got in kept], [k for k, _ in kept])
+        for (k, (e, passed)), level in zip(kept, levels, strict=True):
+            fits[k] = (e, passed, level)
     out = []
     for reg, fit in zip(regions, fits, strict=True):
         if fit is None:

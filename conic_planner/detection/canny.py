@@ -7,7 +7,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from conic_planner.detection.regions import pass_fraction, region_intensity
+from conic_planner.detection.pixels import RoiStack, intensities
 from conic_planner.exceptions import EllipseError
 from conic_planner.geometry.ellipse import Ellipse
 
@@ -27,7 +27,7 @@ def detect_canny(score, threshold, min_area, min_axis, canny_low, canny_high) ->
     lab = labels[rows, cols]
     order = np.argsort(lab, kind="stable")
     splits = np.flatnonzero(np.diff(lab[order])) + 1
-    mask = score >= threshold
+    stack = RoiStack([score >= threshold], [score])
     out: list[Ellipse] = []
     for idx in np.split(order, splits):
         if idx.size < MIN_CHAIN:
@@ -46,9 +46,10 @@ def detect_canny(score, threshold, min_area, min_axis, canny_low, canny_high) ->
             e = Ellipse.from_shape((cx, cy), shape)
         except EllipseError:
             continue  # a degenerate (straight) chain
-        if e.b < min_axis or pass_fraction(e, mask) < 0.5:
+        if e.b < min_axis or stack.cover([e], [0]).shares()[0] < 0.5:
             continue  # too thin, or the edge of a dark region rather than a bright one
         if any(np.hypot(e.xc - o.xc, e.yc - o.yc) < 2.0 and abs(e.a - o.a) < 3.0 for o in out):
             continue  # the same region's edge chain seen twice
-        out.append(e.with_intensity(region_intensity(e, mask, score)))
-    return out
+        out.append(e)
+    levels = intensities(stack, out, [0] * len(out))
+    return [e.with_intensity(v) for e, v in zip(out, levels, strict=True)]

@@ -23,9 +23,10 @@ bounded:
    region's own moments) is scored at once;
 3. a pattern search refines the best, at most :data:`MAX_ITERATIONS` rounds of 8
    moves;
-4. a bisection on a common shrink of both semi-axes (:func:`shrink_to_pass`, at
-   most 12 steps, each a pass over the ellipse's bounding box) makes sure that
-   ``fraction`` of the pixel centres inside pass.
+4. a bisection on a common shrink of both semi-axes
+   (:func:`~conic_planner.detection.pixels.shrink_all`, at most 12 steps, each one
+   pass over the bounding boxes of every ellipse of the frame still shrinking)
+   makes sure that ``fraction`` of the pixel centres inside pass.
 """
 
 from __future__ import annotations
@@ -33,9 +34,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-
-from conic_planner.detection.regions import pass_fraction
-from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
     "ASPECT_MAX",
@@ -45,7 +43,6 @@ __all__ = [
     "edge_points",
     "features",
     "region_distances",
-    "shrink_to_pass",
     "weight_rows",
 ]
 
@@ -74,7 +71,9 @@ def distance_to_outside(region: NDArray[np.bool_]) -> NDArray[np.float32]:
     start between tied maxima, so that the same frame would not always give the
     same ellipse. ``cv2.ipp.setUseIPP`` is per thread; it is restored afterwards.
     """
-    padded = np.pad(region.view(np.uint8), 1)
+    padded = cv2.copyMakeBorder(
+        np.ascontiguousarray(region).view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0
+    )
     ipp = cv2.ipp.useIPP()
     cv2.ipp.setUseIPP(False)
     try:
@@ -160,31 +159,3 @@ def weight_rows(params, x0, y0) -> NDArray[np.float64]:
     dx, dy = cx - x0, cy - y0
     gx, gy = P * dx + Q * dy, Q * dx + R * dy
     return np.stack([P, Q, R, gx, gy, gx * dx + gy * dy], axis=-1)
-
-
-def shrink_to_pass(e: Ellipse, mask: NDArray[np.bool_], fraction: float) -> tuple[Ellipse, float]:
-    """``e`` with both semi-axes reduced by the smallest common δ (found by
-    bisection to 0.01 px, at most 12 steps; δ ≤ ½ b) such that ``fraction`` of the
-    pixel centres inside it pass (``mask``), and the share that passes.
-
-    If even δ = ½ b does not reach ``fraction``, that ellipse is returned with its
-    (lower) share, for the caller to drop.
-    """
-    passed = pass_fraction(e, mask)
-    if passed >= fraction:
-        return e, passed
-    lo, hi = 0.0, 0.5 * e.b
-    best = (e.shrunk(hi), pass_fraction(e.shrunk(hi), mask))
-    if best[1] < fraction:
-        return best
-    for _ in range(12):
-        mid = 0.5 * (lo + hi)
-        trial = e.shrunk(mid)
-        share = pass_fraction(trial, mask)
-        if share >= fraction:
-            hi, best = mid, (trial, share)
-        else:
-            lo = mid
-        if hi - lo < 0.01:
-            break
-    return best

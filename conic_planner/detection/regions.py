@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from conic_planner.detection.pixels import RoiStack
 from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
@@ -16,8 +17,6 @@ __all__ = [
     "Region",
     "label_regions",
     "pass_fraction",
-    "pixel_stats",
-    "region_intensity",
     "threshold_mask",
 ]
 
@@ -178,34 +177,7 @@ def label_regions(
     return regions
 
 
-def pixel_stats(e: Ellipse, mask: NDArray[np.bool_], score=None, grow: float = 0.0):
-    """``(n, n_pass, mean)``: how many pixel centres lie in ``e`` (semi-axes grown by
-    ``grow``), how many of them pass (``mask``), and their mean ``score`` (NaN when
-    no score is given or no centre lies inside)."""
-    box, inside = e.pixels_inside(mask.shape, grow)
-    n = np.count_nonzero(inside)
-    n_pass = np.count_nonzero(mask[box] & inside)
-    if n == 0 or score is None:
-        return n, n_pass, float("nan")
-    return n, n_pass, float(np.sum(score[box], where=inside) / n)
-
-
 def pass_fraction(e: Ellipse, mask: NDArray[np.bool_]) -> float:
-    """Share of the pixels whose centres lie in ``e`` that pass (``mask``)."""
-    n, n_pass, _ = pixel_stats(e, mask)
-    return n_pass / n if n else 0.0
-
-
-def region_intensity(e: Ellipse, mask: NDArray[np.bool_], score) -> float:
-    """The mean score of the passing pixels at least 1 px inside ``e`` (all its
-    pixels for a small ellipse; the score at its centre pixel if it covers none)."""
-    for grow in (-1.0, 0.0):
-        if min(e.a, e.b) + grow > 0.0:
-            box, inside = e.pixels_inside(mask.shape, grow)
-            sel = inside & mask[box]
-            if np.any(sel):
-                return float(np.mean(score[box][sel]))
-    H, W = mask.shape
-    j = min(max(round(e.yc), 0), H - 1)
-    i = min(max(round(e.xc), 0), W - 1)
-    return float(score[j, i])
+    """Share of the pixels whose centres lie in ``e`` that pass (``mask``), 0 when
+    no centre does (:class:`~conic_planner.detection.pixels.RoiStack`)."""
+    return float(RoiStack([mask]).cover([e], [0]).shares()[0])

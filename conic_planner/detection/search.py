@@ -29,12 +29,12 @@ from conic_planner.detection.inscribed import (
     distance_to_outside,
     edge_points,
     features,
-    shrink_to_pass,
     weight_rows,
 )
-from conic_planner.detection.regions import MIN_PASS_FRACTION, pass_fraction
+from conic_planner.detection.pixels import RoiStack, shrink_all
+from conic_planner.detection.regions import MIN_PASS_FRACTION
 from conic_planner.exceptions import EllipseError
-from conic_planner.geometry.ellipse import Ellipse
+from conic_planner.geometry.ellipse import Ellipse, ellipse_from_shape_values
 
 __all__ = [
     "BLOCK_COLUMNS",
@@ -81,14 +81,16 @@ class _Start:
         m = moments if moments is not None else cv2.moments(self.region_u8, binaryImage=True)
         if m["m00"] > 0:
             fx, fy = m["m10"] / m["m00"], m["m01"] / m["m00"]
-            cov = [[m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]]]
-            cov.append([cov[0][1], m["mu02"] / m["m00"] + 1 / 12])
+            sxx, sxy = m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]
             try:
-                shape = Ellipse.from_shape((0.0, 0.0), cov)
+                shape = ellipse_from_shape_values(
+                    0.0, 0.0, sxx, sxy, m["mu02"] / m["m00"] + 1 / 12, 0.0
+                )
+            except EllipseError:
+                shape = None  # past the pixel limit
+            if shape is not None:  # (None: a line, no orientation)
                 self.theta_m = math.radians(shape.gamma_deg)
                 self.rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
-            except EllipseError:
-                pass
             jf, i_f = round(fy), round(fx)
             if 0 <= jf < H and 0 <= i_f < W and region[jf, i_f] and dist[jf, i_f] >= 0.5 * r0:
                 self.centres.append((fx, fy))
@@ -176,8 +178,14 @@ class _Batch:
         masks = [s.region for s in starts]
         self.widths = np.array([m.shape[1] for m in masks])
         self.heights = np.array([m.shape[0] for m in masks])
-        self.offsets = np.cumsum([0] + [m.size for m in masks[:-1]])
-        self.flat = np.concatenate([m.ravel() for m in masks])
+        # Each region's pixels framed by a ring of False: a candidate's centre
+        # pixel, clipped to the ring, is then one lookup whether on the array or off.
+        framed = [
+            cv2.copyMakeBorder(np.ascontiguousarray(s.region_u8), 1, 1, 1, 1, cv2.BORDER_CONSTANT)
+            for s in starts
+        ]
+        self.offsets = np.cumsum([0] + [f.size for f in framed[:-1]])
+        self.flat = np.concatenate([f.ravel() for f in framed]).view(bool)
         self.groups = [
             (g, stacked([feats[i] for i in g], size))
             for g, size in grouped([f.shape[1] for f in feats])
@@ -202,11 +210,9 @@ class _Batch:
             idx = np.arange(self.n)
         np.maximum(t2, 0.0, out=t2)
         W, H = self.widths[idx, None], self.heights[idx, None]
-        fi, fj = np.rint(params[..., 0]), np.rint(params[..., 1])
-        ok = (fi >= 0) & (fi <= W - 1) & (fj >= 0) & (fj <= H - 1)
-        ci = np.clip(fi, 0, W - 1).astype(np.intp)
-        cj = np.clip(fj, 0, H - 1).astype(np.intp)
-        ok &= self.flat[self.offsets[idx, None] + cj * W + ci]
+        ci = np.clip(np.rint(params[..., 0]), -1, W).astype(np.intp)
+        cj = np.clip(np.rint(params[..., 1]), -1, H).astype(np.intp)
+        ok = self.flat[self.offsets[idx, None] + (cj + 1) * (W + 2) + (ci + 1)]
         rho = np.abs(params[..., 2])
         ok &= rho <= _RHO_MAX
         ok &= t2 * np.exp(-2.0 * rho) >= self.min_axis**2
@@ -361,8 +367,9 @@ def inscribed_ellipses(
         wide = [first[k] for k in again]
         reach = [ASPECT_MAX * s.r0 + 2.0 for s in wide]
         best[again], t2[again] = _search(wide, reach, min_axis, best[again])
-    for k, i in enumerate(live):
-        out[i] = _finish(starts[i], best[k], float(t2[k]), fraction, min_axis)
+    finished = _finish([starts[i] for i in live], best, t2, fraction, min_axis)
+    for i, got in zip(live, finished, strict=True):
+        out[i] = got
     return out
 
 
@@ -373,23 +380,38 @@ def inscribed_ellipse(
     return inscribed_ellipses([region], fraction, min_axis)[0]
 
 
-def _finish(s: _Start, best, t2: float, fraction: float, min_axis: float):
-    """The best ellipse, shrunk until ``fraction`` of its pixel centres pass; the
-    region's largest disc where no admissible candidate is left."""
-    if t2 > 0.0:
-        t = math.sqrt(t2) * (1.0 - 1e-9)
-        cx, cy, rho, theta = best.tolist()
-        a, b = t * math.exp(rho), t * math.exp(-rho)
-        if a < b:
-            a, b, theta = b, a, theta + math.pi / 2
-        gamma = (math.degrees(theta) + 90.0) % 180.0 - 90.0
-        e = Ellipse(cx, cy, a, b, gamma if gamma != -90.0 else 90.0, 0.0)
-        # Edge points bound the ellipse to within a pixel's leak; make sure.
-        e, passed = shrink_to_pass(e, s.region, fraction)
+def _finish(starts: list[_Start], best, t2, fraction: float, min_axis: float):
+    """Each region's best ellipse, shrunk until ``fraction`` of its pixel centres
+    pass (all the regions together, :func:`~conic_planner.detection.pixels.shrink_all`);
+    the region's largest disc where no admissible candidate is left or the shrunk
+    ellipse fails."""
+    stack = RoiStack([s.region for s in starts])
+    found = [k for k in range(len(starts)) if t2[k] > 0.0]
+    # Edge points bound the ellipse to within a pixel's leak; make sure.
+    shrunk = shrink_all(stack, [_ellipse(best[k], float(t2[k])) for k in found], found, fraction)
+    out: list[tuple[Ellipse, float] | None] = [None] * len(starts)
+    for k, (e, passed) in zip(found, shrunk, strict=True):
         if e.b >= min_axis and passed >= min(fraction, MIN_PASS_FRACTION):
-            return e, passed
+            out[k] = (e, passed)
     # Every pixel centre within r0 of the disc's centre is the region's; the disc
     # keeps half a pixel inside, but not below min_axis (r0 > min_axis).
-    r = max(s.r0 - 0.5, min(min_axis, s.r0 * (1.0 - 1e-9)))
-    e = Ellipse(s.disc[0], s.disc[1], r, r, 0.0, 0.0)
-    return e, pass_fraction(e, s.region)
+    rest = [k for k, got in enumerate(out) if got is None]
+    discs = []
+    for k in rest:
+        s = starts[k]
+        r = max(s.r0 - 0.5, min(min_axis, s.r0 * (1.0 - 1e-9)))
+        discs.append(Ellipse(s.disc[0], s.disc[1], r, r, 0.0, 0.0))
+    for k, e, passed in zip(rest, discs, stack.cover(discs, rest).shares().tolist(), strict=True):
+        out[k] = (e, passed)
+    return out
+
+
+def _ellipse(best, t2: float) -> Ellipse:
+    """The ellipse ``(cx, cy, ρ, θ)`` of scale² ``t2`` (just inside it)."""
+    t = math.sqrt(t2) * (1.0 - 1e-9)
+    cx, cy, rho, theta = best.tolist()
+    a, b = t * math.exp(rho), t * math.exp(-rho)
+    if a < b:
+        a, b, theta = b, a, theta + math.pi / 2
+    gamma = (math.degrees(theta) + 90.0) % 180.0 - 90.0
+    return Ellipse(cx, cy, a, b, gamma if gamma != -90.0 else 90.0, 0.0)

@@ -27,7 +27,7 @@ from conic_planner.validation import (
     as_scalar,
 )
 
-__all__ = ["Ellipse", "ellipse_from_shape_values"]
+__all__ = ["Ellipse", "ellipse_from_shape_values", "quadratic_level"]
 
 
 @dataclass(frozen=True)
@@ -231,23 +231,32 @@ class Ellipse:
         """The pixel centres of an ``(H, W)`` image that lie in the ellipse (eq. (4)).
 
         Returns ``(box, inside)``: the row and column slices of the ellipse's
-        bounding box (semi-axes grown by ``grow`` pixels, clipped to the image) and
-        the boolean mask of the pixel centres in that box that lie inside. This is
-        the one inside test that detection, rendering and the tests share.
+        bounding box (semi-axes grown by ``grow`` pixels, clipped to the image,
+        :meth:`pixel_box`) and the boolean mask of the pixel centres in that box
+        that lie inside (:func:`quadratic_level` ≤ 1). This is the one inside test
+        that detection, rendering and the tests share.
         """
-        H, W = _image_shape(shape)
-        grow = as_scalar("grow", grow, EllipseError)
-        if self.a + grow <= 0.0 or self.b + grow <= 0.0:
-            return (slice(0, 0), slice(0, 0)), np.zeros((0, 0), bool)
-        ex, ey = self.extents(grow)
-        i0, i1 = max(0, math.ceil(self.xc - ex)), min(W - 1, math.floor(self.xc + ex))
-        j0, j1 = max(0, math.ceil(self.yc - ey)), min(H - 1, math.floor(self.yc + ey))
-        i1, j1 = max(i1, i0 - 1), max(j1, j0 - 1)
+        i0, i1, j0, j1 = self.pixel_box(shape, grow)
+        if i1 < i0 or j1 < j0:
+            return (slice(j0, j1 + 1), slice(i0, i1 + 1)), np.zeros((0, 0), bool)
         p, q, r = self.quadratic_form(grow)
         dx = np.arange(i0, i1 + 1) - self.xc
         dy = (np.arange(j0, j1 + 1) - self.yc)[:, None]
-        level = (p * dx) * dx + (2.0 * q * dx) * dy + r * dy * dy
-        return (slice(j0, j1 + 1), slice(i0, i1 + 1)), level <= 1.0
+        return (slice(j0, j1 + 1), slice(i0, i1 + 1)), quadratic_level(p, q, r, dx, dy) <= 1.0
+
+    def pixel_box(self, shape: tuple[int, int], grow: float = 0.0) -> tuple[int, int, int, int]:
+        """``(i0, i1, j0, j1)``: the first and last column and row [pixels] of the
+        pixel centres of an ``(H, W)`` image in the ellipse's bounding box (semi-axes
+        grown by ``grow``), clipped to the image; ``i1 < i0`` (or ``j1 < j0``) when
+        no centre is in it."""
+        H, W = _image_shape(shape)
+        grow = as_scalar("grow", grow, EllipseError)
+        if self.a + grow <= 0.0 or self.b + grow <= 0.0:
+            return 0, -1, 0, -1
+        ex, ey = self.extents(grow)
+        i0, i1 = max(0, math.ceil(self.xc - ex)), min(W - 1, math.floor(self.xc + ex))
+        j0, j1 = max(0, math.ceil(self.yc - ey)), min(H - 1, math.floor(self.yc + ey))
+        return i0, max(i1, i0 - 1), j0, max(j1, j0 - 1)
 
     def point(self, u: ArrayLike) -> NDArray[np.float64]:
         """The parametric point ``x_c + A u`` of eq. (5) [pixels], ``u`` of shape
@@ -260,6 +269,14 @@ class Ellipse:
         n = as_int("n", n, 1, EllipseError)
         t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
         return self.point(np.stack([np.cos(t), np.sin(t)], axis=1))
+
+
+def quadratic_level(p, q, r, dx, dy):
+    """Eq. (4)'s quadratic form ``p dx² + 2q dx dy + r dy²`` at offsets ``(dx, dy)``
+    [pixels] from the centre (arrays, broadcast), for ``(p, q, r)`` of
+    :meth:`Ellipse.quadratic_form`: ≤ 1 inside. One expression, so that every
+    inside test evaluates it with the same rounding."""
+    return (p * dx) * dx + (2.0 * q * dx) * dy + r * dy * dy
 
 
 def _image_shape(shape) -> tuple[int, int]:
