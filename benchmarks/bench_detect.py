@@ -13,7 +13,11 @@ project's 2-core machine:
   size) within 10× the floor.
 
 The paper's Canny route is timed on the regular frames for comparison. Every
-target missed is named on its line and again at the end.
+target missed is named on its line and again at the end. A second table says
+where each photograph frame's time goes: the share of each part of the moments
+method under Python's profiler (labels; the moment fit's screen and the fit; the
+distance transform; the inscribed search's setup, grid and pattern-search rounds;
+the pixel checks of the returned ellipses).
 """
 
 from __future__ import annotations
@@ -125,11 +129,63 @@ def frames():
     return out
 
 
+#: The parts of a frame's detection the profile names: (label, module, function).
+#: The inscribed search's setup (starts, windows, edge points) is the rest of
+#: ``inscribed_ellipses``.
+STAGES = (
+    ("labels", "regions.py", "label_regions"),
+    ("screen", "regions.py", "may_be_ellipse"),
+    ("moment fit", "moments.py", "moment_fit"),
+    ("distances", "inscribed.py", "region_distances"),
+    ("grid", "search.py", "_grid"),
+    ("rounds", "search.py", "_rounds"),
+    ("pixel checks", "search.py", "_finish"),
+    ("pixel checks", "pixels.py", "intensities"),
+)
+
+
+def stage_shares(img, kwargs, repeat: int) -> dict[str, float]:
+    """Each part's share of ``detect_ellipses(img)`` [%] under cProfile (its hooks
+    add a little to every call, so a part made of many small calls weighs a little
+    more than its wall time)."""
+    import cProfile
+    import pstats
+
+    profile = cProfile.Profile()
+    profile.enable()
+    for _ in range(repeat):
+        detect_ellipses(img, **kwargs)
+    profile.disable()
+    cum: dict[str, float] = {}
+    for (path, _, func), (_, _, _, t, _) in pstats.Stats(profile).stats.items():
+        cum[f"{Path(path).name}:{func}"] = cum.get(f"{Path(path).name}:{func}", 0.0) + t
+    total = cum.get("__init__.py:detect_ellipses", 0.0)
+    shares: dict[str, float] = {}
+    for label, module, func in STAGES:
+        shares[label] = shares.get(label, 0.0) + cum.get(f"{module}:{func}", 0.0)
+    search = cum.get("search.py:inscribed_ellipses", 0.0)
+    shares["search setup"] = search - cum.get("search.py:_grid", 0.0)
+    shares["search setup"] -= cum.get("search.py:_rounds", 0.0) + cum.get("search.py:_finish", 0.0)
+    shares["rest"] = total - sum(shares.values())
+    return {k: 100.0 * v / total for k, v in shares.items()}
+
+
+def profile_table(photos: list[tuple[str, np.ndarray, float]]) -> None:
+    """Where each photograph frame's time goes, and its ratio to the floor."""
+    print("\nWhere the time goes on the photographs (% of detect_ellipses, cProfile):")
+    names = list(dict.fromkeys([label for label, _, _ in STAGES] + ["search setup", "rest"]))
+    print(f"{'frame':<32}{'x floor':>8}" + "".join(f"{n:>13}" for n in names))
+    for name, img, ratio in photos:
+        shares = stage_shares(img, {"color_order": "bgr"}, 3)
+        print(f"{name:<32}{ratio:7.1f}x" + "".join(f"{shares[n]:12.1f}%" for n in names))
+
+
 def main() -> int:
     print(f"{'frame':<32}{'moments':>11}{'floor':>10}{'x floor':>9}{'canny':>11}  target")
     missed = []
     last = None
     photos: dict[str, bool] = {}
+    profiled: list[tuple[str, np.ndarray, float]] = []
     for name, img, target, factor, kwargs, repeat in frames():
         img = last if img is None else img
         last = img
@@ -161,6 +217,8 @@ def main() -> int:
             f"{name:<32}{detect_ms:9.3f}ms{floor:8.3f}ms"
             f"{detect_ms / floor:8.1f}x{canny:>11}  {mark}"
         )
+        if name.startswith("photo"):
+            profiled.append((name, img, detect_ms / floor))
     good = sorted(stem for stem, ok in photos.items() if ok)
     print(
         f"photographs with every frame ≤ {PHOTO_FACTOR:g}x the floor: {len(good)} of "
@@ -168,6 +226,7 @@ def main() -> int:
     )
     if len(good) < PHOTOS_NEEDED:
         missed.append(f"photographs ≤ {PHOTO_FACTOR:g}x the floor ({len(good)} < {PHOTOS_NEEDED})")
+    profile_table(profiled)
     return report(missed)
 
 

@@ -159,3 +159,24 @@ def test_intensities_are_the_mean_score_of_the_passing_pixels_well_inside():
             H, W = mask.shape
             want = float(score[min(max(round(e.yc), 0), H - 1), min(max(round(e.xc), 0), W - 1)])
         assert level == pytest.approx(want, rel=1e-6)  # float32 sums in another order
+
+
+def test_cover_counts_match_pixels_inside_on_large_and_needle_ellipses():
+    """The run ends (closed form, then the exact test about them) give exactly
+    pixels_inside's centres, also for ellipses of 200 px, needles 0.3 px wide at
+    any angle, and rows that only graze an ellipse."""
+    rng = np.random.default_rng(11)
+    H, W = 300, 280
+    mask = rng.random((H, W)) < 0.7
+    stack = RoiStack([mask])
+    es = []
+    for _ in range(150):
+        a = rng.uniform(0.5, 200.0)
+        b = rng.choice([rng.uniform(0.3, 1.0), rng.uniform(0.3, a)])
+        es.append(Ellipse(*rng.uniform(-20, 300, 2), a, min(a, b), rng.uniform(-90, 90), 0.0))
+    es.append(Ellipse(100.0, 100.0, 10.0, 1.0, 0.0, 0.0))  # rows y = 99, 101 touch it at x = 100
+    cover = stack.cover(es, [0] * len(es))
+    for k, e in enumerate(es):
+        box, inside = e.pixels_inside((H, W))
+        assert cover.n[k] == np.count_nonzero(inside)
+        assert cover.n_pass[k] == np.count_nonzero(inside & mask[box])

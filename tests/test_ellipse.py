@@ -98,3 +98,25 @@ def test_pixels_inside_and_its_box_against_the_independent_quadratic_form(rng, g
         assert not want[:, :i0].any() and not want[:, i1 + 1 :].any()
     small = Ellipse(5.0, 5.0, 2.0, 1.0, 0.0, 0.0)
     assert small.pixel_box((10, 10), -1.0) == (0, -1, 0, -1)  # nothing left of it
+
+
+def test_pixel_boxes_are_pixel_box_and_quadratic_form_of_each_ellipse(rng):
+    """The array form gives each ellipse's own box and form, to the bit (they are
+    the same operations; NumPy's and the math module's cos and sin agree)."""
+    from conic_planner.geometry.ellipse import pixel_boxes
+
+    es = []
+    for _ in range(300):
+        a = rng.uniform(0.2, 60.0)
+        es.append(
+            Ellipse(*rng.uniform(-40, 300, 2), a, rng.uniform(0.1, a), rng.uniform(-90, 90), 0)
+        )
+    shapes = rng.integers(0, 260, (300, 2))
+    for grow in (0.0, -1.0, 2.5):
+        x = np.array([(e.xc, e.yc, e.a + grow, e.b + grow, e.gamma_deg) for e in es])
+        boxes, forms = pixel_boxes(*x.T, shapes)
+        for e, shape, box, form in zip(es, shapes, boxes, forms, strict=True):
+            H, W = (int(v) for v in shape)
+            assert tuple(box) == e.pixel_box((H, W), grow)
+            if min(e.a, e.b) + grow > 0:
+                assert tuple(form) == e.quadratic_form(grow)

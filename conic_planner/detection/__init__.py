@@ -126,7 +126,6 @@ def detect_ellipses(
 def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction, strict):
     guarantee = min(MIN_PASS_FRACTION, fraction)
     regions = label_regions(score, threshold, min_area, max_regions)
-    stack = RoiStack([r.mask for r in regions], [r.score for r in regions])
     fits: list = [None] * len(regions)
     shrink: list[int] = []
     for k, reg in enumerate(regions):
@@ -140,7 +139,8 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
                     shrink.append(k)
     if shrink:
         need = fraction if strict else guarantee
-        got = shrink_all(stack, [fits[k][0] for k in shrink], shrink, need)
+        stack = RoiStack([regions[k].mask for k in shrink])
+        got = shrink_all(stack, [fits[k][0] for k in shrink], range(len(shrink)), need)
         for k, (e, passed) in zip(shrink, got, strict=True):
             fits[k] = (e, passed, fits[k][2])
     # Every other region's inscribed ellipse, searched together, on the distance
@@ -156,7 +156,8 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
             [regions[k].moments for k in rest],
         )
         kept = [(k, got) for k, got in zip(rest, found, strict=True) if got is not None]
-        levels = intensities(stack, [got[0] for _, got in kept], [k for k, _ in kept])
+        stack = RoiStack([regions[k].mask for k, _ in kept], [regions[k].score for k, _ in kept])
+        levels = intensities(stack, [got[0] for _, got in kept], range(len(kept)))
         for (k, (e, passed)), level in zip(kept, levels, strict=True):
             fits[k] = (e, passed, level)
     out = []

@@ -1,16 +1,18 @@
 """Pixel-centre counts of many ellipses at once, each over its own region's ROI.
 
 The detector checks every ellipse it returns against the pixels it covers: the
-share of its pixel centres that pass the threshold (:func:`pass_shares`), the
+share of its pixel centres that pass the threshold (:meth:`Cover.shares`), the
 bisection that shrinks an ellipse until ``fraction`` of them pass
 (:func:`shrink_all`), and the mean score of the passing pixels inside it
 (:func:`intensities`). Here each is one vectorised pass over all the ellipses of
-a frame: the pixel centres of every ellipse's bounding box are laid end to end
-(box after box, each in raster order), tested with
-:func:`~conic_planner.geometry.ellipse.quadratic_level` and counted per ellipse.
-The test is :meth:`Ellipse.pixels_inside <conic_planner.Ellipse.pixels_inside>`'s
-own, with the same box and the same rounding, so that the counts are the ones a
-loop over the ellipses would give, bit for bit.
+a frame, row by row of their bounding boxes: in each row the pixel centres inside
+an ellipse are one run, whose ends come in closed form and are then settled by
+:meth:`Ellipse.pixels_inside <conic_planner.Ellipse.pixels_inside>`'s own test
+(:func:`~conic_planner.geometry.ellipse.quadratic_level`) at the pixels about
+them, and the passing pixels of a run are a difference of the ROIs' running
+count (the one-dimensional integral image). With the same boxes
+(:func:`~conic_planner.geometry.ellipse.pixel_boxes`), the counts are those of a
+loop over the ellipses, bit for bit.
 """
 
 from __future__ import annotations
@@ -20,9 +22,17 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from conic_planner.geometry.ellipse import Ellipse, quadratic_level
+from conic_planner.geometry.ellipse import Ellipse, pixel_boxes, quadratic_level
 
-__all__ = ["SHRINK_STEPS", "SHRINK_TOLERANCE", "Cover", "RoiStack", "intensities", "shrink_all"]
+__all__ = [
+    "SHRINK_STEPS",
+    "SHRINK_TOLERANCE",
+    "Cover",
+    "RoiStack",
+    "intensities",
+    "params",
+    "shrink_all",
+]
 
 #: Most bisection steps of :func:`shrink_all`, and the width [pixels] of the
 #: bracket on the shrink δ at which it stops.
@@ -41,49 +51,91 @@ class RoiStack:
         scores: Sequence[NDArray[np.float32]] | None = None,
     ) -> None:
         self.shapes = [m.shape for m in masks]
-        self.widths = np.array([s[1] for s in self.shapes], dtype=np.intp)
+        self.shape_array = np.array(self.shapes, dtype=np.intp).reshape(-1, 2)
+        self.widths = self.shape_array[:, 1]
         self.offsets = np.cumsum([0] + [m.size for m in masks[:-1]], dtype=np.intp)
         self.mask = _flat(masks, bool)
         self.score = None if scores is None else _flat(scores, np.float32)
+        self._prefix: NDArray[np.int32] | None = None
 
     def cover(self, ellipses: Sequence[Ellipse], rois: Sequence[int], grow: float = 0.0) -> Cover:
         """The pixel centres inside each of ``ellipses`` (semi-axes grown by
         ``grow`` pixels; ellipse k in the coordinates of ROI ``rois[k]``)."""
-        K = len(ellipses)
-        box = np.zeros((K, 4), dtype=np.intp)
-        form = np.zeros((K, 5))
-        for k, (e, roi) in enumerate(zip(ellipses, rois, strict=True)):
-            i0, i1, j0, j1 = e.pixel_box(self.shapes[roi], grow)
-            box[k] = i0, i1, j0, j1
-            if i1 >= i0 and j1 >= j0:
-                form[k] = (*e.quadratic_form(grow), e.xc, e.yc)
-        w = box[:, 1] - box[:, 0] + 1
-        sizes = w * (box[:, 3] - box[:, 2] + 1)
-        starts = np.concatenate([[0], np.cumsum(sizes)])
-        ids = np.repeat(np.arange(K), sizes)
-        t = np.arange(starts[-1]) - starts[ids]
-        wk = w[ids]
-        col = box[ids, 0] + t % wk
-        row = box[ids, 2] + t // wk
-        f = form[ids]
-        inside = quadratic_level(f[:, 0], f[:, 1], f[:, 2], col - f[:, 3], row - f[:, 4]) <= 1.0
-        roi = np.asarray(rois, dtype=np.intp)[ids]
-        index = self.offsets[roi] + row * self.widths[roi] + col
-        passed = inside & self.mask[index]
-        return Cover(self, ids, starts, index, inside, passed)
+        xc, yc, a, b, gamma = params(ellipses)
+        return self.cover_arrays(xc, yc, a + grow, b + grow, gamma, rois)
+
+    def cover_arrays(self, xc, yc, a, b, gamma_deg, rois) -> Cover:
+        """:meth:`cover` of the ellipses of parameter arrays ``xc, yc, a, b,
+        gamma_deg`` [pixels, degrees], row by row of each one's box
+        (:func:`~conic_planner.geometry.ellipse.pixel_boxes`)."""
+        rois = np.asarray(rois, dtype=np.intp)
+        K = len(rois)
+        box, form = pixel_boxes(xc, yc, a, b, gamma_deg, self.shape_array[rois])
+        rows = np.where(
+            (box[:, 1] < box[:, 0]) | (box[:, 3] < box[:, 2]), 0, box[:, 3] - box[:, 2] + 1
+        )
+        ids = np.repeat(np.arange(K), rows)
+        first = np.concatenate([[0], np.cumsum(rows)])
+        j = box[ids, 2] + (np.arange(first[-1]) - first[ids])
+        p, q, r = form[ids].T
+        x0 = np.asarray(xc, float)[ids]
+        i0, i1 = box[ids, 0], box[ids, 1]
+        dy = j - np.asarray(yc, float)[ids]
+        # The row's real interval of p dx² + 2q dx dy + r dy² ≤ 1, then the exact
+        # test (quadratic_level, as pixels_inside takes it) at the pixels about
+        # each end: the interval's rounding is far below a pixel.
+        root = np.sqrt(np.maximum(p - (p * r - q * q) * dy * dy, 0.0))
+        lo = np.clip(np.ceil(x0 + (-q * dy - root) / p), i0, i1).astype(np.intp)
+        hi = np.clip(np.floor(x0 + (-q * dy + root) / p), i0, i1).astype(np.intp)
+        steps = np.array([-1, 0, 1])
+        near_lo, near_hi = lo[:, None] + steps, hi[:, None] - steps
+        ok_lo = self._inside(near_lo, i0, i1, p, q, r, x0, dy)
+        ok_hi = self._inside(near_hi, i0, i1, p, q, r, x0, dy)
+        found = ok_lo.any(axis=1) & ok_hi.any(axis=1)
+        left = near_lo[np.arange(len(lo)), np.argmax(ok_lo, axis=1)]
+        right = near_hi[np.arange(len(hi)), np.argmax(ok_hi, axis=1)]
+        count = np.where(found, np.maximum(right - left + 1, 0), 0)
+        base = self.offsets[rois[ids]] + j * self.widths[rois[ids]]
+        return Cover(self, first, base + left, count, ids)
+
+    @staticmethod
+    def _inside(cols, i0, i1, p, q, r, xc, dy):
+        """Whether the pixel centres ``cols`` (rows × candidates) of each row lie in
+        its ellipse and its box."""
+        level = quadratic_level(p[:, None], q[:, None], r[:, None], cols - xc[:, None], dy[:, None])
+        return (level <= 1.0) & (cols >= i0[:, None]) & (cols <= i1[:, None])
+
+    @property
+    def prefix(self) -> NDArray[np.int32]:
+        """The running count of passing pixels over the stack (a leading 0): the
+        passing pixels of a run of one row are a difference of two entries."""
+        if self._prefix is None:
+            # (uint8 into int32: numpy's bool-to-intp running sum is 14x slower)
+            counts = np.cumsum(self.mask.view(np.uint8), dtype=np.int32)
+            self._prefix = np.concatenate([np.zeros(1, np.int32), counts])
+        return self._prefix
 
 
 class Cover:
-    """What :meth:`RoiStack.cover` found: per ellipse k, its pixel centres
-    ``starts[k]:starts[k + 1]`` of the stacked boxes, their flat ``index`` into
-    the stack, whether each is ``inside`` and whether it also ``passed``."""
+    """What :meth:`RoiStack.cover` found: per row of ellipse k (rows
+    ``first[k]:first[k + 1]``), the flat index ``start`` in the stack of its first
+    pixel centre inside and how many follow (``count``); ``n`` per ellipse, and
+    :attr:`n_pass` (from the stack's running count, on first use)."""
 
-    def __init__(self, stack: RoiStack, ids, starts, index, inside, passed) -> None:
-        self.stack, self.starts, self.index = stack, starts, index
-        self.inside, self.passed = inside, passed
-        K = len(starts) - 1
-        self.n = np.bincount(ids[inside], minlength=K)
-        self.n_pass = np.bincount(ids[passed], minlength=K)
+    def __init__(self, stack: RoiStack, first, start, count, ids) -> None:
+        self.stack, self.first, self.start, self.count, self.ids = stack, first, start, count, ids
+        self.n = np.bincount(ids, weights=count, minlength=len(first) - 1).astype(np.intp)
+        self._n_pass: NDArray[np.intp] | None = None
+
+    @property
+    def n_pass(self) -> NDArray[np.intp]:
+        """How many of each ellipse's pixel centres inside pass."""
+        if self._n_pass is None:
+            prefix = self.stack.prefix
+            passing = prefix[self.start + self.count] - prefix[self.start]
+            K = len(self.first) - 1
+            self._n_pass = np.bincount(self.ids, weights=passing, minlength=K).astype(np.intp)
+        return self._n_pass
 
     def shares(self) -> NDArray[np.float64]:
         """Share of each ellipse's pixel centres that pass (0 where none is inside)."""
@@ -94,10 +146,12 @@ class Cover:
     def mean_passing(self, k: int) -> float | None:
         """The mean score of ellipse k's passing pixels, in raster order (None when
         none passes)."""
-        if not self.n_pass[k]:
-            return None
-        part = slice(self.starts[k], self.starts[k + 1])
-        return float(np.mean(self.stack.score[self.index[part][self.passed[part]]]))
+        part = slice(self.first[k], self.first[k + 1])
+        start, count = self.start[part], self.count[part]
+        runs = np.concatenate([[0], np.cumsum(count)])
+        index = np.repeat(start - runs[:-1], count) + np.arange(runs[-1])
+        index = index[self.stack.mask[index]]
+        return float(np.mean(self.stack.score[index])) if index.size else None
 
 
 def shrink_all(
@@ -112,30 +166,42 @@ def shrink_all(
     even at δ = ½ b is returned at that δ with its (lower) share, for the caller
     to drop.
     """
-    out = list(zip(ellipses, stack.cover(ellipses, rois).shares().tolist(), strict=True))
-    todo = [k for k, (_, share) in enumerate(out) if share < fraction]
-    if not todo:
-        return out
-    lo = dict.fromkeys(todo, 0.0)
-    hi = {k: 0.5 * ellipses[k].b for k in todo}
-    trials = [ellipses[k].shrunk(hi[k]) for k in todo]
-    shares = stack.cover(trials, [rois[k] for k in todo]).shares().tolist()
-    for k, e, share in zip(todo, trials, shares, strict=True):
-        out[k] = (e, share)
-    todo = [k for k, share in zip(todo, shares, strict=True) if share >= fraction]
-    for _ in range(SHRINK_STEPS):
-        if not todo:
+    rois = np.asarray(rois, dtype=np.intp)
+    xc, yc, a, b, gamma = params(ellipses)
+    share = stack.cover_arrays(xc, yc, a, b, gamma, rois).shares()
+    delta = np.zeros(len(rois))
+    todo = np.flatnonzero(share < fraction)
+    lo, hi = np.zeros(len(rois)), 0.5 * b
+    for step in range(SHRINK_STEPS + 1):
+        if not todo.size:
             break
-        mids = {k: 0.5 * (lo[k] + hi[k]) for k in todo}
-        trials = [ellipses[k].shrunk(mids[k]) for k in todo]
-        shares = stack.cover(trials, [rois[k] for k in todo]).shares().tolist()
-        for k, e, share in zip(todo, trials, shares, strict=True):
-            if share >= fraction:
-                hi[k], out[k] = mids[k], (e, share)
-            else:
-                lo[k] = mids[k]
-        todo = [k for k in todo if hi[k] - lo[k] >= SHRINK_TOLERANCE]
-    return out
+        # First δ = ½ b (the most allowed), then the bisection's midpoints.
+        mid = hi[todo] if step == 0 else 0.5 * (lo[todo] + hi[todo])
+        got = stack.cover_arrays(
+            xc[todo], yc[todo], a[todo] - mid, b[todo] - mid, gamma[todo], rois[todo]
+        ).shares()
+        passes = got >= fraction
+        if step == 0:  # kept there whether or not it passes; bisected only if it does
+            delta[todo], share[todo] = mid, got
+            todo = todo[passes]
+            continue
+        hi[todo[passes]], delta[todo[passes]], share[todo[passes]] = (
+            mid[passes],
+            mid[passes],
+            got[passes],
+        )
+        lo[todo[~passes]] = mid[~passes]
+        todo = todo[hi[todo] - lo[todo] >= SHRINK_TOLERANCE]
+    return [
+        (e if d == 0.0 else e.shrunk(d), v)
+        for e, d, v in zip(ellipses, delta.tolist(), share.tolist(), strict=True)
+    ]
+
+
+def params(ellipses: Sequence[Ellipse]) -> tuple[NDArray[np.float64], ...]:
+    """``(xc, yc, a, b, gamma_deg)`` of ``ellipses``, as arrays."""
+    values = np.array([(e.xc, e.yc, e.a, e.b, e.gamma_deg) for e in ellipses], float)
+    return tuple(values.reshape(-1, 5).T)
 
 
 def intensities(stack: RoiStack, ellipses: Sequence[Ellipse], rois: Sequence[int]) -> list[float]:

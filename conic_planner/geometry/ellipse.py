@@ -27,7 +27,7 @@ from conic_planner.validation import (
     as_scalar,
 )
 
-__all__ = ["Ellipse", "ellipse_from_shape_values", "quadratic_level"]
+__all__ = ["Ellipse", "ellipse_from_shape_values", "pixel_boxes", "quadratic_level"]
 
 
 @dataclass(frozen=True)
@@ -204,6 +204,8 @@ class Ellipse:
         return math.sqrt(c * c * a * a + s * s * b * b), math.sqrt(s * s * a * a + c * c * b * b)
 
     def _grown(self, grow: float) -> tuple[float, float]:
+        if type(grow) is float and -min(self.a, self.b) < grow < math.inf:
+            return self.a + grow, self.b + grow  # a valid float (the detector's path)
         grow = as_scalar("grow", grow, EllipseError)
         if not grow > -min(self.a, self.b):
             raise EllipseError(
@@ -237,12 +239,13 @@ class Ellipse:
         that detection, rendering and the tests share.
         """
         i0, i1, j0, j1 = self.pixel_box(shape, grow)
-        if i1 < i0 or j1 < j0:
-            return (slice(j0, j1 + 1), slice(i0, i1 + 1)), np.zeros((0, 0), bool)
+        box = (slice(j0, j1 + 1), slice(i0, i1 + 1))
+        if self.a + grow <= 0.0 or self.b + grow <= 0.0:
+            return box, np.zeros((0, 0), bool)
         p, q, r = self.quadratic_form(grow)
         dx = np.arange(i0, i1 + 1) - self.xc
         dy = (np.arange(j0, j1 + 1) - self.yc)[:, None]
-        return (slice(j0, j1 + 1), slice(i0, i1 + 1)), quadratic_level(p, q, r, dx, dy) <= 1.0
+        return box, quadratic_level(p, q, r, dx, dy) <= 1.0
 
     def pixel_box(self, shape: tuple[int, int], grow: float = 0.0) -> tuple[int, int, int, int]:
         """``(i0, i1, j0, j1)``: the first and last column and row [pixels] of the
@@ -279,8 +282,38 @@ def quadratic_level(p, q, r, dx, dy):
     return (p * dx) * dx + (2.0 * q * dx) * dy + r * dy * dy
 
 
+def pixel_boxes(
+    xc: NDArray, yc: NDArray, a: NDArray, b: NDArray, gamma_deg: NDArray, shapes: NDArray
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """:meth:`Ellipse.pixel_box` and :meth:`Ellipse.quadratic_form` of many ellipses
+    at once (arrays of their parameters, semi-axes already grown; ``shapes`` the
+    ``(H, W)`` of each one's image, n × 2): ``(boxes, forms)``, n × 4
+    ``(i0, i1, j0, j1)`` and n × 3 ``(p, q, r)``, the same operations in the same
+    order, so the same values wherever NumPy's cos and sin are the math module's
+    (the tests check it). An ellipse with a semi-axis ≤ 0 has the empty box
+    ``(0, −1, 0, −1)``."""
+    live = (a > 0.0) & (b > 0.0)
+    a, b = np.where(live, a, 1.0), np.where(live, b, 1.0)
+    g = np.radians(gamma_deg)
+    c, s = np.cos(g), np.sin(g)
+    ia, ib = 1.0 / (a * a), 1.0 / (b * b)
+    forms = np.stack([c * c * ia + s * s * ib, c * s * (ib - ia), s * s * ia + c * c * ib], axis=1)
+    ex = np.sqrt(c * c * a * a + s * s * b * b)
+    ey = np.sqrt(s * s * a * a + c * c * b * b)
+    H, W = shapes[:, 0], shapes[:, 1]
+    i0 = np.maximum(0, np.ceil(xc - ex)).astype(np.intp)
+    i1 = np.minimum(W - 1, np.floor(xc + ex)).astype(np.intp)
+    j0 = np.maximum(0, np.ceil(yc - ey)).astype(np.intp)
+    j1 = np.minimum(H - 1, np.floor(yc + ey)).astype(np.intp)
+    boxes = np.stack([i0, np.maximum(i1, i0 - 1), j0, np.maximum(j1, j0 - 1)], axis=1)
+    boxes[~live] = (0, -1, 0, -1)
+    return boxes, forms
+
+
 def _image_shape(shape) -> tuple[int, int]:
     """``shape`` as ``(H, W)``, two whole numbers ≥ 0, or :class:`EllipseError`."""
+    if type(shape) is tuple and len(shape) == 2 and all(type(n) is int and n >= 0 for n in shape):
+        return shape  # an array's own shape (the detector's path)
     try:
         H, W = shape
     except (TypeError, ValueError) as exn:
