@@ -279,7 +279,8 @@ def _rounds(batch: _Batch, best, best_t2) -> None:
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        _round(batch, idx, batch.phi[idx], moves, best, best_t2, steps, active)
+        phi = batch.phi if idx.size == batch.n else batch.phi[idx]  # (a copy of the few)
+        _round(batch, idx, phi, moves, best, best_t2, steps, active)
         if round_ % VERIFY_ROUNDS == 0 or not active.any() or round_ == MAX_ITERATIONS:
             true = batch.t2(best[:, None, :])[:, 0]
             off = true < best_t2 * (1.0 - 1e-9)
@@ -396,6 +397,8 @@ def _finish(starts: list[_Start], best, t2, fraction: float, min_axis: float):
     # Every pixel centre within r0 of the disc's centre is the region's; the disc
     # keeps half a pixel inside, but not below min_axis (r0 > min_axis).
     rest = [k for k, got in enumerate(out) if got is None]
+    if not rest:
+        return out
     discs = []
     for k in rest:
         s = starts[k]
