@@ -70,7 +70,14 @@ def test_cover_counts_every_ellipses_pixel_centres_in_its_own_roi(seed, grow):
     rng = np.random.default_rng(seed)
     masks, scores, ellipses = random_case(rng, 12)
     rois = list(rng.permutation(12))  # ellipse k is tested in ROI rois[k]
-    cover = RoiStack(masks, scores).cover(ellipses, rois, grow)
+    stack = RoiStack(masks, scores)
+    H, W = masks[0].shape
+    small = Ellipse(W / 2, H / 2, 1.5, 1.0, 30.0, 0.0)  # a few pixels of a large stack
+    few = stack.cover([small], [0], grow)
+    assert few.n_pass[0] == (inside_mask(small, (H, W), grow) & masks[0]).sum()
+    assert not stack.has_prefix  # counted where they are
+    assert stack.prefix[-1] == sum(m.sum() for m in masks)  # the running count, used below
+    cover = stack.cover(ellipses, rois, grow)
     for k, (e, roi) in enumerate(zip(ellipses, rois, strict=True)):
         inside = inside_mask(e, masks[roi].shape, grow)
         assert cover.n[k] == inside.sum()

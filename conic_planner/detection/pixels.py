@@ -106,6 +106,11 @@ class RoiStack:
         return (level <= 1.0) & (cols >= i0[:, None]) & (cols <= i1[:, None])
 
     @property
+    def has_prefix(self) -> bool:
+        """Whether :attr:`prefix` is at hand (it costs a pass over the stack)."""
+        return self._prefix is not None
+
+    @property
     def prefix(self) -> NDArray[np.int32]:
         """The running count of passing pixels over the stack (a leading 0): the
         passing pixels of a run of one row are a difference of two entries."""
@@ -131,11 +136,24 @@ class Cover:
     def n_pass(self) -> NDArray[np.intp]:
         """How many of each ellipse's pixel centres inside pass."""
         if self._n_pass is None:
-            prefix = self.stack.prefix
-            passing = prefix[self.start + self.count] - prefix[self.start]
             K = len(self.first) - 1
-            self._n_pass = np.bincount(self.ids, weights=passing, minlength=K).astype(np.intp)
+            if self.stack.has_prefix or 4 * int(self.count.sum()) > self.stack.mask.size:
+                prefix = self.stack.prefix
+                passing = prefix[self.start + self.count] - prefix[self.start]
+                n_pass = np.bincount(self.ids, weights=passing, minlength=K)
+            else:  # a few pixels of a large stack: count them where they are
+                index, owner = self.pixels()
+                n_pass = np.bincount(owner, weights=self.stack.mask[index], minlength=K)
+            self._n_pass = n_pass.astype(np.intp)
         return self._n_pass
+
+    def pixels(self, part: slice = slice(None)) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """The flat stack index of every pixel centre inside, in raster order of
+        each ellipse, and the ellipse each belongs to (of the rows ``part``)."""
+        start, count = self.start[part], self.count[part]
+        runs = np.concatenate([[0], np.cumsum(count)])
+        index = np.repeat(start - runs[:-1], count) + np.arange(runs[-1])
+        return index, np.repeat(self.ids[part], count)
 
     def shares(self) -> NDArray[np.float64]:
         """Share of each ellipse's pixel centres that pass (0 where none is inside)."""
@@ -146,10 +164,7 @@ class Cover:
     def mean_passing(self, k: int) -> float | None:
         """The mean score of ellipse k's passing pixels, in raster order (None when
         none passes)."""
-        part = slice(self.first[k], self.first[k + 1])
-        start, count = self.start[part], self.count[part]
-        runs = np.concatenate([[0], np.cumsum(count)])
-        index = np.repeat(start - runs[:-1], count) + np.arange(runs[-1])
+        index, _ = self.pixels(slice(self.first[k], self.first[k + 1]))
         index = index[self.stack.mask[index]]
         return float(np.mean(self.stack.score[index])) if index.size else None
 

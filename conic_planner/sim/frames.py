@@ -220,14 +220,17 @@ def detect_regions(frame: NDArray[np.uint8], cfg, pixel=None, radius_px: float =
     moves on (the closed-loop benchmark's 50 random scenarios with ``anchor =
     "plan"``: 0.98 (worst 0.80) without them, 0.96 (0.53) with them)."""
     from conic_planner.detection import detect_ellipses
-    from conic_planner.detection.regions import pass_fraction
+    from conic_planner.detection.pixels import RoiStack
 
     seen, written = frame, None
     if cfg.mask_threat and pixel is not None:
         seen, written = complete_threat(frame, pixel, radius_px, cfg.threshold)
     found = detect_ellipses(seen, cfg.threshold, min_area=cfg.min_area)
     if written is not None:
-        found = [e for e in found if pass_fraction(e, written) <= MAX_FILLED_SHARE]
+        filled = RoiStack([written]).cover(found, [0] * len(found)).shares()
+        found = [
+            e for e, share in zip(found, filled.tolist(), strict=True) if share <= MAX_FILLED_SHARE
+        ]
     local = cfg.anchor == "estimate" and pixel is not None and radius_px > 0.0
     if local and not reaches(found, pixel, radius_px):
         camera_seen = frame
