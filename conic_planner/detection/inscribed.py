@@ -142,7 +142,14 @@ def features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.flo
     """The columns ``(x², 2xy, y², −2x, −2y, 1)`` of the points ``(dx, dy)`` (6 × N):
     the quadratic form of any ellipse at every point is then one matrix product
     with its row (:func:`weight_rows`)."""
-    return np.vstack([dx * dx, 2.0 * dx * dy, dy * dy, -2.0 * dx, -2.0 * dy, np.ones_like(dx)])
+    out = np.empty((6, len(dx)))
+    np.multiply(dx, dx, out=out[0])
+    np.multiply(2.0 * dx, dy, out=out[1])
+    np.multiply(dy, dy, out=out[2])
+    np.multiply(-2.0, dx, out=out[3])
+    np.multiply(-2.0, dy, out=out[4])
+    out[5] = 1.0
+    return out
 
 
 def weight_rows(params, x0, y0) -> NDArray[np.float64]:
