@@ -285,3 +285,87 @@ def edge_midpoints(region):
                     if (dj or di) and 0 <= jj < H and 0 <= ii < W and region[jj, ii]:
                         pts.add((i + 0.5 * di, j + 0.5 * dj))
     return np.array(sorted(pts))
+
+
+def roi_moment_fit(reg):
+    """The moment fit of one region's ROI alone, written out directly (each step on
+    the ROI's own arrays): what ``moment_fits`` must give each region of a strip.
+    Returns ``(ellipse, residual, core, grown_hold, inside)`` or None."""
+    import math
+
+    import cv2
+
+    from conic_planner.detection.moments import MIN_CONTRAST, MIN_RING
+    from conic_planner.exceptions import EllipseError
+    from conic_planner.geometry.ellipse import ellipse_from_shape_values
+
+    if reg.touches_border:
+        return None
+    K = np.ones((3, 3), np.uint8)
+    S, region = reg.score, reg.region.view(np.uint8)
+    inner = cv2.erode(region, K, iterations=2)
+    grown2 = cv2.dilate(region, K, iterations=2)
+    grown4 = cv2.dilate(grown2, K, iterations=2)
+    ring = (grown4 > grown2) & ~reg.mask
+    band = (grown2 > inner) & (reg.mask <= reg.region)
+    mr = cv2.moments(ring.view(np.uint8))
+    if mr["m00"] < MIN_RING:
+        return None
+    ms = cv2.moments(S * ring)
+    a, b, c = mr["m00"], mr["m10"], mr["m01"]
+    d, e, f = mr["m20"], mr["m11"], mr["m02"]
+    y0, y1, y2 = ms["m00"], ms["m10"], ms["m01"]
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    if not abs(det) > 1e-12 * a * d * f:
+        return None
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    b0 = (c00 * y0 + c01 * y1 + c02 * y2) / det
+    b1 = (c01 * y0 + c11 * y1 + c12 * y2) / det
+    b2 = (c02 * y0 + c12 * y1 + c22 * y2) / det
+    level = cv2.mean(S, mask=inner if inner.any() else region)[0]
+    h, w = S.shape
+    if level - (b0 + max(0.0, b1 * (w - 1)) + max(0.0, b2 * (h - 1))) < MIN_CONTRAST:
+        return None
+    bg = (b0 + b1 * np.arange(w, dtype=np.float32))[None, :] + (
+        b2 * np.arange(h, dtype=np.float32)
+    )[:, None]
+    cover = np.clip((S - bg) / (np.float32(level) - bg), -0.25, 1.25) * band + inner
+    m = cv2.moments(cover)
+    if not m["m00"] > 0.0:
+        return None
+    cxx = m["mu20"] / m["m00"] + 1.0 / 12.0
+    cyy = m["mu02"] / m["m00"] + 1.0 / 12.0
+    cxy = m["mu11"] / m["m00"]
+    if not (cxx > 0.0 and cxx * cyy - cxy * cxy > 1e-6 * cxx * cyy):
+        return None
+    try:
+        ell = ellipse_from_shape_values(
+            m["m10"] / m["m00"], m["m01"] / m["m00"], 4.0 * cxx, 4.0 * cxy, 4.0 * cyy, 0.0
+        )
+    except EllipseError:
+        return None
+    if ell is None:
+        return None
+    p, q, r = (np.float32(v) for v in ell.quadratic_form())
+    dx = np.arange(w, dtype=np.float32) - np.float32(ell.xc)
+    dy = (np.arange(h, dtype=np.float32) - np.float32(ell.yc))[:, None]
+    gx, gy = p * dx + q * dy, q * dx + r * dy
+    lev = gx * dx + gy * dy
+    grad = np.maximum(np.sqrt(gx * gx + gy * gy), np.float32(1e-12))
+    root = np.sqrt(np.maximum(lev, np.float32(1e-12)))
+    s = (root - np.float32(1.0)) * root / grad
+    miss = (np.clip(cover, 0.0, 1.0) - np.clip(np.float32(0.5) - s, 0.0, 1.0)) * band
+    n_band = int(np.count_nonzero(band))
+    residual = cv2.norm(miss, cv2.NORM_L2) / math.sqrt(n_band) if n_band else math.inf
+    core = s <= np.float32(-1.0)
+    n_core = int(np.count_nonzero(core))
+    mean = cv2.mean(S, mask=core.view(np.uint8))[0] if n_core else math.nan
+    inside = lev <= np.float32(1.0)
+    return (
+        ell,
+        residual,
+        (n_core, int(np.count_nonzero(core & reg.mask)), mean),
+        int(np.count_nonzero((s <= np.float32(1.0)) & reg.region)),
+        (int(np.count_nonzero(inside)), int(np.count_nonzero(inside & reg.mask))),
+    )
