@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 from conic_planner.detection.canny import detect_canny
 from conic_planner.detection.image import Metric, detection_score, prepare_image, score_map
 from conic_planner.detection.inscribed import region_distances
-from conic_planner.detection.moments import is_region_ellipse, moment_fits
+from conic_planner.detection.moments import is_region_ellipse, moment_fit
 from conic_planner.detection.pixels import RoiStack, intensities, shrink_all
 from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions
 from conic_planner.detection.search import inscribed_ellipses
@@ -128,12 +128,9 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
     regions = label_regions(score, threshold, min_area, max_regions)
     fits: list = [None] * len(regions)
     shrink: list[int] = []
-    # The moment fit only where the region may be an ellipse (a cheap test), of
-    # all such regions together.
-    screened = [k for k, reg in enumerate(regions) if reg.may_be_ellipse()]
-    moment = dict(zip(screened, moment_fits([regions[k] for k in screened]), strict=True))
     for k, reg in enumerate(regions):
-        fit = moment.get(k)
+        # The moment fit only where the region may be an ellipse (a cheap test).
+        fit = moment_fit(reg) if reg.may_be_ellipse() else None
         if fit is not None and fit.sharp:
             core = is_region_ellipse(fit, reg, fraction)
             if core is not None:
