@@ -148,7 +148,7 @@ def texture_with_threat(rng):
 def bright_shares_at(found, bright, pixel, radius):
     """The share of ``bright`` pixel centres in each ellipse of ``found`` whose
     centre lies within ``radius`` [px] of ``pixel``."""
-    from conic_planner.detection.regions import pass_fraction
+    from conic_planner.detection.pixels import pass_fraction
 
     near = [e for e in found if np.hypot(e.xc - pixel[0], e.yc - pixel[1]) <= radius]
     return [pass_fraction(e, bright) for e in near]
@@ -265,7 +265,7 @@ def test_local_regions_give_the_part_of_a_large_region_next_to_the_threat(rng):
     # detector's fraction), and resting on no pixel the fill wrote (those are
     # dark for the local search, so at most the 5 % the detector lets fail).
     from conic_planner.detection import detect_ellipses
-    from conic_planner.detection.regions import pass_fraction
+    from conic_planner.detection.pixels import pass_fraction
     from conic_planner.sim.frames import complete_threat, local_regions, reaches
 
     for _ in range(20):

@@ -125,6 +125,7 @@ def detect_ellipses(
 
 def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction, strict):
     guarantee = min(MIN_PASS_FRACTION, fraction)
+    need = fraction if strict else guarantee  # what a sharp fit must pass, else shrunk
     regions = label_regions(score, threshold, min_area, max_regions)
     fits: list = [None] * len(regions)
     shrink: list[int] = []
@@ -135,10 +136,9 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
             core = is_region_ellipse(fit, reg, fraction)
             if core is not None:
                 fits[k] = (fit.ellipse, fit.pass_share, core)
-                if fit.pass_share < (fraction if strict else guarantee):
+                if fit.pass_share < need:
                     shrink.append(k)
     if shrink:
-        need = fraction if strict else guarantee
         stack = RoiStack([regions[k].mask for k in shrink])
         got = shrink_all(stack, [fits[k][0] for k in shrink], range(len(shrink)), need)
         for k, (e, passed) in zip(shrink, got, strict=True):

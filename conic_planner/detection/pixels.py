@@ -25,12 +25,14 @@ from numpy.typing import NDArray
 from conic_planner.geometry.ellipse import Ellipse, pixel_boxes, quadratic_level
 
 __all__ = [
+    "GATHER_SHARE",
     "SHRINK_STEPS",
     "SHRINK_TOLERANCE",
     "Cover",
     "RoiStack",
     "intensities",
     "params",
+    "pass_fraction",
     "shrink_all",
 ]
 
@@ -38,6 +40,11 @@ __all__ = [
 #: bracket on the shrink δ at which it stops.
 SHRINK_STEPS = 12
 SHRINK_TOLERANCE = 0.01
+
+#: :attr:`Cover.n_pass` counts the pixels where they are when they are fewer than
+#: this share of the stack's, and makes the stack's running count otherwise (one
+#: pass over the whole stack, kept for the next covers).
+GATHER_SHARE = 0.25
 
 
 class RoiStack:
@@ -137,7 +144,7 @@ class Cover:
         """How many of each ellipse's pixel centres inside pass."""
         if self._n_pass is None:
             K = len(self.first) - 1
-            if self.stack.has_prefix or 4 * int(self.count.sum()) > self.stack.mask.size:
+            if self.stack.has_prefix or self.count.sum() > GATHER_SHARE * self.stack.mask.size:
                 prefix = self.stack.prefix
                 passing = prefix[self.start + self.count] - prefix[self.start]
                 n_pass = np.bincount(self.ids, weights=passing, minlength=K)
@@ -200,11 +207,8 @@ def shrink_all(
             delta[todo], share[todo] = mid, got
             todo = todo[passes]
             continue
-        hi[todo[passes]], delta[todo[passes]], share[todo[passes]] = (
-            mid[passes],
-            mid[passes],
-            got[passes],
-        )
+        won = todo[passes]
+        hi[won], delta[won], share[won] = mid[passes], mid[passes], got[passes]
         lo[todo[~passes]] = mid[~passes]
         todo = todo[hi[todo] - lo[todo] >= SHRINK_TOLERANCE]
     return [
@@ -217,6 +221,12 @@ def params(ellipses: Sequence[Ellipse]) -> tuple[NDArray[np.float64], ...]:
     """``(xc, yc, a, b, gamma_deg)`` of ``ellipses``, as arrays."""
     values = np.array([(e.xc, e.yc, e.a, e.b, e.gamma_deg) for e in ellipses], float)
     return tuple(values.reshape(-1, 5).T)
+
+
+def pass_fraction(e: Ellipse, mask: NDArray[np.bool_]) -> float:
+    """Share of the pixels whose centres lie in ``e`` that pass (``mask``), 0 when
+    no centre does: :meth:`Cover.shares` of one ellipse on one array."""
+    return float(RoiStack([mask]).cover([e], [0]).shares()[0])
 
 
 def intensities(stack: RoiStack, ellipses: Sequence[Ellipse], rois: Sequence[int]) -> list[float]:

@@ -8,7 +8,6 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from conic_planner.detection.pixels import RoiStack
 from conic_planner.geometry.ellipse import Ellipse
 
 __all__ = [
@@ -16,7 +15,6 @@ __all__ = [
     "MIN_PASS_FRACTION",
     "Region",
     "label_regions",
-    "pass_fraction",
     "threshold_mask",
 ]
 
@@ -175,9 +173,3 @@ def label_regions(
         best = sorted(np.argsort(merit, kind="stable")[::-1][:max_regions])
         regions = [regions[k] for k in best]
     return regions
-
-
-def pass_fraction(e: Ellipse, mask: NDArray[np.bool_]) -> float:
-    """Share of the pixels whose centres lie in ``e`` that pass (``mask``), 0 when
-    no centre does (:class:`~conic_planner.detection.pixels.RoiStack`)."""
-    return float(RoiStack([mask]).cover([e], [0]).shares()[0])
