@@ -20,7 +20,9 @@ bounded:
    reaches farther than ``ASPECT_MAX · r0`` from its centre: only the edge points
    in that window around the candidate centres count, whatever the region's size;
 2. a fixed grid of candidates (2 centres × 8 orientations × 4 aspects, from the
-   region's own moments) is scored at once;
+   region's own moments) is scored at once, about the largest disc and about up
+   to four more starts on the region's other parts
+   (:func:`~conic_planner.detection.search.other_starts`);
 3. a pattern search refines the best, at most :data:`MAX_ITERATIONS` rounds of 8
    moves;
 4. a bisection on a common shrink of both semi-axes

@@ -41,10 +41,17 @@ __all__ = [
     "BLOCK_ROWS",
     "GRID_SIZE",
     "KEEP_POINTS",
+    "LOBE_DEPTH",
+    "LOBE_STARTS",
+    "OTHER_GAIN",
     "VERIFY_ROUNDS",
+    "Start",
     "inscribed_ellipse",
     "inscribed_ellipses",
     "least_forms",
+    "lobe_starts",
+    "other_starts",
+    "ridge_start",
 ]
 
 _RHO_MAX = 0.5 * math.log(ASPECT_MAX)
@@ -63,24 +70,51 @@ KEEP_POINTS = 384
 GRID_SIZE = 50
 #: Rounds between checks of the pattern search's best over all points.
 VERIFY_ROUNDS = 8
+#: At most this many more starts per region, on the parts its own start's window
+#: leaves out (:func:`lobe_starts`).
+LOBE_STARTS = 3
+#: A part of a region gets a start only where it is deeper than r0 / LOBE_DEPTH
+#: (r0 the region's largest disc; :func:`lobe_starts`).
+LOBE_DEPTH = 2.0
+#: Another start's ellipse replaces the region's own start's only when larger by
+#: this factor (:func:`other_starts`): near ties between the parts of one large
+#: region would flip from frame to frame as a loop's view moves, and the planned
+#: position with them.
+OTHER_GAIN = 1.5
 
 
-class _Start:
-    """One region's start: its largest disc (centre, radius r0), the candidate
-    centres, and the orientation and aspect of its moments."""
+class Start:
+    """One start of a region's search: a disc (centre, radius r0), the candidate
+    centres, and the orientation and aspect of the moments.
 
-    def __init__(self, region: NDArray[np.bool_], dist: NDArray[np.float32], moments) -> None:
+    The region's own start is its largest disc, with the moments of the whole
+    region. The others (:func:`other_starts`) are given their disc, and take the
+    moments of the region's part in their window, or ``moments`` where given."""
+
+    def __init__(
+        self, region: NDArray[np.bool_], dist: NDArray[np.float32], moments, disc=None
+    ) -> None:
         self.region = region
         self.region_u8 = region.view(np.uint8)
-        _, r0, _, (i0, j0) = cv2.minMaxLoc(dist, self.region_u8)
+        self.centroid = None  # the moments' centre, where it is not a centre
+        H, W = region.shape
+        i1, j1 = 0, 0
+        if disc is None:
+            _, r0, _, (i0, j0) = cv2.minMaxLoc(dist, self.region_u8)
+        else:
+            (i0, j0), r0 = disc
+        if disc is not None and moments is None:
+            reach = _reach(r0)
+            i1, j1 = max(0, math.floor(i0 - reach)), max(0, math.floor(j0 - reach))
+            box = self.region_u8[j1 : math.ceil(j0 + reach) + 1, i1 : math.ceil(i0 + reach) + 1]
+            moments = cv2.moments(box, binaryImage=True)
         self.r0 = float(r0)  # distance to the nearest pixel centre outside
         self.disc = (float(i0), float(j0))
         self.centres = [self.disc]
         self.theta_m = self.rho_m = 0.0
-        H, W = region.shape
         m = moments if moments is not None else cv2.moments(self.region_u8, binaryImage=True)
         if m["m00"] > 0:
-            fx, fy = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            fx, fy = m["m10"] / m["m00"] + i1, m["m01"] / m["m00"] + j1
             sxx, sxy = m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]
             try:
                 shape = ellipse_from_shape_values(
@@ -94,6 +128,8 @@ class _Start:
             jf, i_f = round(fy), round(fx)
             if 0 <= jf < H and 0 <= i_f < W and region[jf, i_f] and dist[jf, i_f] >= 0.5 * r0:
                 self.centres.append((fx, fy))
+            else:
+                self.centroid = (fx, fy)
         self.x0, self.y0 = self.centres[0]
 
     def grid(self) -> list[tuple[float, float, float, float]]:
@@ -107,14 +143,18 @@ class _Start:
             for k in range(1 if rho == 0.0 else 8)
         ]
 
-    def window(self, reach: float) -> NDArray[np.float64]:
-        """The features (6 × P, about the first centre) of the edge points of the
-        region cut to ``reach`` pixels around its centres (the cut counts as edge)."""
+    def window_box(self, reach: float) -> tuple[int, int, int, int]:
+        """``(i0, i1, j0, j1)``: the pixels within ``reach`` of the centres' box."""
         H, W = self.region.shape
         xs, ys = [c[0] for c in self.centres], [c[1] for c in self.centres]
         wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
         wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
-        self.box = (wi0, wi1, wj0, wj1)
+        return wi0, wi1, wj0, wj1
+
+    def window(self, reach: float) -> NDArray[np.float64]:
+        """The features (6 × P, about the first centre) of the edge points of the
+        region cut to ``reach`` pixels around its centres (the cut counts as edge)."""
+        self.box = wi0, wi1, wj0, wj1 = self.window_box(reach)
         edge = edge_points(self.region[wj0:wj1, wi0:wi1])
         return features(edge[:, 0] + (wi0 - self.x0), edge[:, 1] + (wj0 - self.y0))
 
@@ -131,6 +171,82 @@ class _Start:
             wj1 - 1 - cy if wj1 < H else math.inf,
         ]
         return math.sqrt(t2) * math.exp(abs(best[2])) >= min(cuts) - 1.0
+
+
+def _reach(r0: float) -> float:
+    """The first search window's reach around a start of disc radius ``r0`` [px]."""
+    return min(4.0 * r0 + 2.0, ASPECT_MAX * r0 + 2.0)
+
+
+def _wide(r0: float) -> float:
+    """The full search window's reach around a start of disc radius ``r0`` [px]: no
+    admissible ellipse about it reaches farther."""
+    return ASPECT_MAX * r0 + 2.0
+
+
+def ridge_start(start: Start, dist: NDArray[np.float32], min_axis: float) -> Start | None:
+    """A start at the deepest pixel within r0 of the region's moment centre, where
+    that centre is not one of ``start``'s (off the region, or shallower than r0/2:
+    a bar beside a wider blob, whose centre falls beside the bar), with the whole
+    region's orientation and aspect; None where that pixel is the disc's, or no
+    deeper than ``min_axis`` and r0 / :data:`LOBE_DEPTH`."""
+    if start.centroid is None:
+        return None
+    H, W = start.region.shape
+    (cx, cy), r = start.centroid, start.r0
+    i0, j0 = max(0, math.floor(cx - r)), max(0, math.floor(cy - r))
+    i1, j1 = min(W, math.ceil(cx + r) + 1), min(H, math.ceil(cy + r) + 1)
+    if i0 >= i1 or j0 >= j1:
+        return None
+    _, depth, _, (i, j) = cv2.minMaxLoc(dist[j0:j1, i0:i1], start.region_u8[j0:j1, i0:i1])
+    disc = (i + i0, j + j0)
+    if not (depth > min_axis and depth * LOBE_DEPTH > start.r0) or disc == start.disc:
+        return None
+    ridge = Start(start.region, dist, {"m00": 0.0}, (disc, float(depth)))
+    ridge.theta_m, ridge.rho_m = start.theta_m, start.rho_m
+    return ridge
+
+
+def lobe_starts(start: Start, dist: NDArray[np.float32], min_axis: float, taken=()) -> list[Start]:
+    """Starts on the parts of a region that the windows of ``start`` and of the
+    starts ``taken`` leave out: in turn, the deepest pixel (distance d to the
+    outside) of the region outside every window so far, while one has d >
+    ``min_axis`` and d > r0 / :data:`LOBE_DEPTH`, at most :data:`LOBE_STARTS`;
+    each with the moments of the region's part in its window.
+
+    The pattern search is local: from the region's largest disc it finds the best
+    ellipse around that disc, while a region of several parts (a rocket on its
+    lit pad, a lamp's glare joined to a wall) may hold a larger one elsewhere. An
+    ellipse centred at a pixel of depth d holds a disc of radius b ≈ d at most
+    and has a ≤ ASPECT_MAX·b: its area is at most about ASPECT_MAX·π·d², while
+    the region's own start gives about π·r0² or more, so a part shallower than
+    r0/4 cannot win. The starts that win on the shipped and held-out photographs
+    (15 of 1,502 regions, by 1.57 to 3.9 times the area) all lie at least 0.66·r0
+    deep, so a start is made only deeper than r0/2 (:data:`LOBE_DEPTH`)."""
+    free = start.region_u8.copy()
+    for s in (start, *taken):
+        i0, i1, j0, j1 = s.window_box(_reach(s.r0))
+        free[j0:j1, i0:i1] = 0
+    out: list[Start] = []
+    while len(out) < LOBE_STARTS:
+        _, depth, _, (i, j) = cv2.minMaxLoc(dist, free)
+        if not (depth > min_axis and depth * LOBE_DEPTH > start.r0):
+            break
+        s = Start(start.region, dist, None, ((i, j), float(depth)))
+        out.append(s)
+        i0, i1, j0, j1 = s.window_box(_reach(s.r0))
+        free[j0:j1, i0:i1] = 0
+    return out
+
+
+def other_starts(start: Start, dist: NDArray[np.float32], min_axis: float) -> list[Start]:
+    """The starts of a region beside its own: :func:`ridge_start`, then
+    :func:`lobe_starts`. The inscribed search takes the largest of their ellipses
+    where it is at least :data:`OTHER_GAIN` times the own start's, else the own
+    start's."""
+    ridge = ridge_start(start, dist, min_axis)
+    taken = () if ridge is None else (ridge,)
+    return [*taken, *lobe_starts(start, dist, min_axis, taken)]
 
 
 def grouped(counts: list[int]) -> list[tuple[NDArray[np.intp], int]]:
@@ -169,7 +285,7 @@ def least_forms(rows: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[
 class _Batch:
     """The regions searched together, their points grouped by count."""
 
-    def __init__(self, starts: list[_Start], feats: list[NDArray[np.float64]], min_axis: float):
+    def __init__(self, starts: list[Start], feats: list[NDArray[np.float64]], min_axis: float):
         self.starts, self.feats, self.min_axis = starts, feats, min_axis
         self.n = len(starts)
         self.x0 = np.array([s.x0 for s in starts])
@@ -311,7 +427,7 @@ def _round(batch, idx, phi, moves, best, best_t2, steps, active) -> None:
     active[down[steps[down, 0] < STEP_TOLERANCE]] = False
 
 
-def _search(starts: list[_Start], reaches: list[float], min_axis: float, init=None):
+def _search(starts: list[Start], reaches: list[float], min_axis: float, init=None):
     """Grid (or ``init``, each region's start), pattern search and the t² over
     every window point: ``(best, t²)``."""
     batch = _Batch(starts, [s.window(r) for s, r in zip(starts, reaches, strict=True)], min_axis)
@@ -349,25 +465,38 @@ def inscribed_ellipses(
     dists = dists if dists is not None else [distance_to_outside(r) for r in regions]
     moments = moments if moments is not None else [None] * n
     starts = [
-        _Start(r, d, m) if r.any() else None
-        for r, d, m in zip(regions, dists, moments, strict=True)
+        Start(r, d, m) if r.any() else None for r, d, m in zip(regions, dists, moments, strict=True)
     ]
     live = [i for i, s in enumerate(starts) if s is not None and s.r0 > min_axis]
     out: list[tuple[Ellipse, float] | None] = [None] * n
     if not live:
         return out
-    first = [starts[i] for i in live]
-    best, t2 = _search(
-        first, [min(4.0 * s.r0 + 2.0, ASPECT_MAX * s.r0 + 2.0) for s in first], min_axis
-    )
+    # Each live region's own start, then the starts on its other parts.
+    first, owner = [], []
+    for i in live:
+        for s in [starts[i], *other_starts(starts[i], dists[i], min_axis)]:
+            first.append(s)
+            owner.append(i)
+    is_own = [s is starts[i] for s, i in zip(first, owner, strict=True)]
+    reaches = [_reach(s.r0) if o else _wide(s.r0) for s, o in zip(first, is_own, strict=True)]
+    best, t2 = _search(first, reaches, min_axis)
     # The window counts as region edge: a result that comes near it is searched
     # on, from where it is, in the full window (no admissible ellipse reaches
     # beyond it; the window's own edge moves out, so the result stays admissible).
     again = [k for k, s in enumerate(first) if t2[k] > 0.0 and s.near_edge(best[k], t2[k])]
     if again:
         wide = [first[k] for k in again]
-        reach = [ASPECT_MAX * s.r0 + 2.0 for s in wide]
-        best[again], t2[again] = _search(wide, reach, min_axis, best[again])
+        best[again], t2[again] = _search(wide, [_wide(s.r0) for s in wide], min_axis, best[again])
+    # Each region's own start's ellipse, or another's OTHER_GAIN times larger.
+    pick: dict[int, int] = {}
+    own_t2: dict[int, float] = {}
+    for k, i in enumerate(owner):
+        if is_own[k]:  # (each region's own start comes first)
+            pick[i], own_t2[i] = k, t2[k]
+        elif t2[k] > max(t2[pick[i]], OTHER_GAIN * own_t2[i]):
+            pick[i] = k
+    chosen = [pick[i] for i in live]
+    best, t2 = best[chosen], t2[chosen]
     finished = _finish([starts[i] for i in live], best, t2, fraction, min_axis)
     for i, got in zip(live, finished, strict=True):
         out[i] = got
@@ -381,7 +510,7 @@ def inscribed_ellipse(
     return inscribed_ellipses([region], fraction, min_axis)[0]
 
 
-def _finish(starts: list[_Start], best, t2, fraction: float, min_axis: float):
+def _finish(starts: list[Start], best, t2, fraction: float, min_axis: float):
     """Each region's best ellipse, shrunk until ``fraction`` of its pixel centres
     pass (all the regions together, :func:`~conic_planner.detection.pixels.shrink_all`);
     the region's largest disc where no admissible candidate is left or the shrunk

@@ -169,10 +169,10 @@ def local_regions(
     :data:`LOCAL_REACH` radii of the pixel and that are not already in ``found``.
 
     A large region that is not an ellipse (a network of thin lines such as a
-    brick wall's mortar, a rocket and its launch pad) gets its one inscribed
-    ellipse where it is widest, which may lie far across the frame from the
-    threat: flying there costs seconds of transit against dark background, while
-    the part of the region next to the threat is an ellipse a short move away.
+    brick wall's mortar) gets its one inscribed ellipse where it is largest,
+    which may lie far across the frame from the threat: flying there costs
+    seconds of transit against dark background, while the part of the region
+    next to the threat is an ellipse a short move away.
     ``seen`` holds only what the camera saw: the frame with the pixels the fill
     wrote set dark (:func:`complete_threat`), so that no local ellipse rests on
     the fill's guess."""
