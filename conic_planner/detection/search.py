@@ -178,6 +178,12 @@ def _reach(r0: float) -> float:
     return min(4.0 * r0 + 2.0, ASPECT_MAX * r0 + 2.0)
 
 
+def _bar(own: float) -> float:
+    """The t² [px²] another start's ellipse must pass to replace the own start's of
+    t² ``own``: :data:`OTHER_GAIN` times it; none passes with ``OTHER_GAIN = inf``."""
+    return math.inf if math.isinf(OTHER_GAIN) else OTHER_GAIN * own
+
+
 def _wide(r0: float) -> float:
     """The full search window's reach around a start of disc radius ``r0`` [px]: no
     admissible ellipse about it reaches farther."""
@@ -493,7 +499,7 @@ def inscribed_ellipses(
     for k, i in enumerate(owner):
         if is_own[k]:  # (each region's own start comes first)
             pick[i], own_t2[i] = k, t2[k]
-        elif t2[k] > max(t2[pick[i]], OTHER_GAIN * own_t2[i]):
+        elif t2[k] > max(t2[pick[i]], _bar(own_t2[i])):
             pick[i] = k
     chosen = [pick[i] for i in live]
     best, t2 = best[chosen], t2[chosen]
