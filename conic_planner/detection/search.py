@@ -44,6 +44,7 @@ __all__ = [
     "LOBE_DEPTH",
     "LOBE_STARTS",
     "OTHER_GAIN",
+    "RIVAL_GRID_SHARE",
     "VERIFY_ROUNDS",
     "Start",
     "inscribed_ellipse",
@@ -76,6 +77,12 @@ LOBE_STARTS = 3
 #: A part of a region gets a start only where it is deeper than r0 / LOBE_DEPTH
 #: (r0 the region's largest disc; :func:`lobe_starts`).
 LOBE_DEPTH = 2.0
+#: Another start goes on from the grid only where its grid best has at least this
+#: share of its region's own start's grid best (the others keep theirs): its
+#: ellipse must end :data:`OTHER_GAIN` times the own start's. On the shipped and
+#: held-out photographs the winning starts' grid bests are at least 0.97 of the
+#: own start's, and the share leaves out nearly half of the losing starts.
+RIVAL_GRID_SHARE = 0.5
 #: Another start's ellipse replaces the region's own start's only when larger by
 #: this factor (:func:`other_starts`): near ties between the parts of one large
 #: region would flip from frame to frame as a loop's view moves, and the planned
@@ -377,12 +384,13 @@ def _grid(batch: _Batch):
     return params[rows, k], t2[rows, k]
 
 
-def _rounds(batch: _Batch, best, best_t2) -> None:
+def _rounds(batch: _Batch, best, best_t2, active) -> None:
     """The pattern search of every region at once, in place on ``best`` and
     ``best_t2``: each round the 8 moves of each region still searching (centre,
     ρ, θ by ± its steps) on its kept points; a better move is taken (the first of
     the best), else the region's steps are halved, until its centre step falls
-    under STEP_TOLERANCE or MAX_ITERATIONS rounds have run.
+    under STEP_TOLERANCE or MAX_ITERATIONS rounds have run; ``active`` (in place)
+    marks the starts that search.
 
     Every :data:`VERIFY_ROUNDS` rounds and at the end each region's best is
     checked over all its window's points: a region whose kept points let it move
@@ -394,7 +402,6 @@ def _rounds(batch: _Batch, best, best_t2) -> None:
     moves = np.zeros((8, 4))
     for k, (sign, axis) in enumerate((sg, ax) for sg in (1.0, -1.0) for ax in range(4)):
         moves[k, axis] = sign
-    active = np.ones(batch.n, bool)
     checked, checked_t2 = best.copy(), best_t2.copy()
     batch.kept(best, best_t2, active)
     for round_ in range(1, MAX_ITERATIONS + 1):
@@ -433,16 +440,23 @@ def _round(batch, idx, phi, moves, best, best_t2, steps, active) -> None:
     active[down[steps[down, 0] < STEP_TOLERANCE]] = False
 
 
-def _search(starts: list[Start], reaches: list[float], min_axis: float, init=None):
+def _search(starts: list[Start], reaches: list[float], min_axis: float, init=None, rivals=None):
     """Grid (or ``init``, each region's start), pattern search and the t² over
-    every window point: ``(best, t²)``."""
+    every window point: ``(best, t²)``. ``rivals[k]`` is the index of the start
+    that start k has to beat (its region's own), or −1: a start whose grid best is
+    under :data:`RIVAL_GRID_SHARE` of its rival's keeps that best, unsearched."""
     batch = _Batch(starts, [s.window(r) for s, r in zip(starts, reaches, strict=True)], min_axis)
     if init is None:
         best, best_t2 = _grid(batch)
     else:
         best = np.array(init, dtype=float)
         best_t2 = batch.t2(best[:, None, :])[:, 0]
-    _rounds(batch, best, best_t2)
+    searching = np.ones(batch.n, bool)
+    if rivals is not None:
+        rivals = np.asarray(rivals)
+        other = rivals >= 0
+        searching[other] = best_t2[other] >= RIVAL_GRID_SHARE * best_t2[rivals[other]]
+    _rounds(batch, best, best_t2, searching)
     return best, best_t2
 
 
@@ -485,7 +499,11 @@ def inscribed_ellipses(
             owner.append(i)
     is_own = [s is starts[i] for s, i in zip(first, owner, strict=True)]
     reaches = [_reach(s.r0) if o else _wide(s.r0) for s, o in zip(first, is_own, strict=True)]
-    best, t2 = _search(first, reaches, min_axis)
+    rivals, own_k = [], -1
+    for k, o in enumerate(is_own):
+        own_k = k if o else own_k
+        rivals.append(-1 if o else own_k)
+    best, t2 = _search(first, reaches, min_axis, rivals=rivals)
     # The window counts as region edge: a result that comes near it is searched
     # on, from where it is, in the full window (no admissible ellipse reaches
     # beyond it; the window's own edge moves out, so the result stays admissible).
