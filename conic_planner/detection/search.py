@@ -95,49 +95,62 @@ class Start:
     centres, and the orientation and aspect of the moments.
 
     The region's own start is its largest disc, with the moments of the whole
-    region. The others (:func:`other_starts`) are given their disc, and take the
-    moments of the region's part in their window, or ``moments`` where given."""
+    region. The others (:func:`other_starts`) are given their ``disc``, and take
+    the moments of the region's part in their window, or, given ``shape`` (θ, ρ),
+    that orientation and aspect and no second centre."""
 
     def __init__(
-        self, region: NDArray[np.bool_], dist: NDArray[np.float32], moments, disc=None
+        self,
+        region: NDArray[np.bool_],
+        dist: NDArray[np.float32],
+        moments,
+        disc=None,
+        shape: tuple[float, float] | None = None,
     ) -> None:
         self.region = region
         self.region_u8 = region.view(np.uint8)
         self.centroid = None  # the moments' centre, where it is not a centre
-        H, W = region.shape
-        i1, j1 = 0, 0
         if disc is None:
             _, r0, _, (i0, j0) = cv2.minMaxLoc(dist, self.region_u8)
         else:
             (i0, j0), r0 = disc
-        if disc is not None and moments is None:
-            reach = _reach(r0)
-            i1, j1 = max(0, math.floor(i0 - reach)), max(0, math.floor(j0 - reach))
-            box = self.region_u8[j1 : math.ceil(j0 + reach) + 1, i1 : math.ceil(i0 + reach) + 1]
-            moments = cv2.moments(box, binaryImage=True)
         self.r0 = float(r0)  # distance to the nearest pixel centre outside
         self.disc = (float(i0), float(j0))
         self.centres = [self.disc]
         self.theta_m = self.rho_m = 0.0
-        m = moments if moments is not None else cv2.moments(self.region_u8, binaryImage=True)
-        if m["m00"] > 0:
-            fx, fy = m["m10"] / m["m00"] + i1, m["m01"] / m["m00"] + j1
-            sxx, sxy = m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]
-            try:
-                shape = ellipse_from_shape_values(
-                    0.0, 0.0, sxx, sxy, m["mu02"] / m["m00"] + 1 / 12, 0.0
-                )
-            except EllipseError:
-                shape = None  # past the pixel limit
-            if shape is not None:  # (None: a line, no orientation)
-                self.theta_m = math.radians(shape.gamma_deg)
-                self.rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
-            jf, i_f = round(fy), round(fx)
-            if 0 <= jf < H and 0 <= i_f < W and region[jf, i_f] and dist[jf, i_f] >= 0.5 * r0:
-                self.centres.append((fx, fy))
-            else:
-                self.centroid = (fx, fy)
+        if shape is not None:
+            self.theta_m, self.rho_m = shape
+        elif disc is not None and moments is None:  # the part in its window
+            wi0, wi1, wj0, wj1 = _around([i0], [j0], _reach(r0), region.shape)
+            part = cv2.moments(self.region_u8[wj0:wj1, wi0:wi1], binaryImage=True)
+            self._take(part, wi0, wj0, dist)
+        else:
+            self._take(moments or cv2.moments(self.region_u8, binaryImage=True), 0, 0, dist)
         self.x0, self.y0 = self.centres[0]
+
+    def _take(self, m, i0: int, j0: int, dist: NDArray[np.float32]) -> None:
+        """The orientation and aspect of the moments ``m`` (of the region's part
+        from pixel ``(i0, j0)`` on), and their centre as a second centre where it
+        is a region pixel at least r0/2 deep (else :attr:`centroid`)."""
+        if not m["m00"] > 0:
+            return
+        fx, fy = m["m10"] / m["m00"] + i0, m["m01"] / m["m00"] + j0
+        sxx, sxy = m["mu20"] / m["m00"] + 1 / 12, m["mu11"] / m["m00"]
+        try:
+            shape = ellipse_from_shape_values(
+                0.0, 0.0, sxx, sxy, m["mu02"] / m["m00"] + 1 / 12, 0.0
+            )
+        except EllipseError:
+            shape = None  # past the pixel limit
+        if shape is not None:  # (None: a line, no orientation)
+            self.theta_m = math.radians(shape.gamma_deg)
+            self.rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
+        H, W = self.region.shape
+        jf, i_f = round(fy), round(fx)
+        if 0 <= jf < H and 0 <= i_f < W and self.region[jf, i_f] and dist[jf, i_f] >= 0.5 * self.r0:
+            self.centres.append((fx, fy))
+        else:
+            self.centroid = (fx, fy)
 
     def grid(self) -> list[tuple[float, float, float, float]]:
         """The grid ``(cx, cy, ρ, θ)``: each centre × the aspects 0, ½, 1 and 1½ of
@@ -152,11 +165,8 @@ class Start:
 
     def window_box(self, reach: float) -> tuple[int, int, int, int]:
         """``(i0, i1, j0, j1)``: the pixels within ``reach`` of the centres' box."""
-        H, W = self.region.shape
         xs, ys = [c[0] for c in self.centres], [c[1] for c in self.centres]
-        wi0, wi1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
-        wj0, wj1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
-        return wi0, wi1, wj0, wj1
+        return _around(xs, ys, reach, self.region.shape)
 
     def window(self, reach: float) -> NDArray[np.float64]:
         """The features (6 × P, about the first centre) of the edge points of the
@@ -178,6 +188,15 @@ class Start:
             wj1 - 1 - cy if wj1 < H else math.inf,
         ]
         return math.sqrt(t2) * math.exp(abs(best[2])) >= min(cuts) - 1.0
+
+
+def _around(xs, ys, reach: float, shape) -> tuple[int, int, int, int]:
+    """``(i0, i1, j0, j1)``: the pixels of an array of ``shape`` within ``reach``
+    [px] of the box of the points ``(xs, ys)``."""
+    H, W = shape
+    i0, i1 = max(0, math.floor(min(xs) - reach)), min(W, math.ceil(max(xs) + reach) + 1)
+    j0, j1 = max(0, math.floor(min(ys) - reach)), min(H, math.ceil(max(ys) + reach) + 1)
+    return i0, i1, j0, j1
 
 
 def _reach(r0: float) -> float:
@@ -205,19 +224,15 @@ def ridge_start(start: Start, dist: NDArray[np.float32], min_axis: float) -> Sta
     deeper than ``min_axis`` and r0 / :data:`LOBE_DEPTH`."""
     if start.centroid is None:
         return None
-    H, W = start.region.shape
-    (cx, cy), r = start.centroid, start.r0
-    i0, j0 = max(0, math.floor(cx - r)), max(0, math.floor(cy - r))
-    i1, j1 = min(W, math.ceil(cx + r) + 1), min(H, math.ceil(cy + r) + 1)
+    cx, cy = start.centroid
+    i0, i1, j0, j1 = _around([cx], [cy], start.r0, start.region.shape)
     if i0 >= i1 or j0 >= j1:
         return None
     _, depth, _, (i, j) = cv2.minMaxLoc(dist[j0:j1, i0:i1], start.region_u8[j0:j1, i0:i1])
     disc = (i + i0, j + j0)
     if not (depth > min_axis and depth * LOBE_DEPTH > start.r0) or disc == start.disc:
         return None
-    ridge = Start(start.region, dist, {"m00": 0.0}, (disc, float(depth)))
-    ridge.theta_m, ridge.rho_m = start.theta_m, start.rho_m
-    return ridge
+    return Start(start.region, dist, None, (disc, float(depth)), (start.theta_m, start.rho_m))
 
 
 def lobe_starts(start: Start, dist: NDArray[np.float32], min_axis: float, taken=()) -> list[Start]:
@@ -491,18 +506,17 @@ def inscribed_ellipses(
     out: list[tuple[Ellipse, float] | None] = [None] * n
     if not live:
         return out
-    # Each live region's own start, then the starts on its other parts.
-    first, owner = [], []
+    # Each live region's own start (at own_at), then the starts on its other parts;
+    # rivals[k] is the index of start k's own start, −1 for an own start.
+    first: list[Start] = []
+    rivals: list[int] = []
+    own_at: list[int] = []
     for i in live:
-        for s in [starts[i], *other_starts(starts[i], dists[i], min_axis)]:
-            first.append(s)
-            owner.append(i)
-    is_own = [s is starts[i] for s, i in zip(first, owner, strict=True)]
-    reaches = [_reach(s.r0) if o else _wide(s.r0) for s, o in zip(first, is_own, strict=True)]
-    rivals, own_k = [], -1
-    for k, o in enumerate(is_own):
-        own_k = k if o else own_k
-        rivals.append(-1 if o else own_k)
+        others = other_starts(starts[i], dists[i], min_axis)
+        own_at.append(len(first))
+        first += [starts[i], *others]
+        rivals += [-1] + [own_at[-1]] * len(others)
+    reaches = [_reach(s.r0) if r < 0 else _wide(s.r0) for s, r in zip(first, rivals, strict=True)]
     best, t2 = _search(first, reaches, min_axis, rivals=rivals)
     # The window counts as region edge: a result that comes near it is searched
     # on, from where it is, in the full window (no admissible ellipse reaches
@@ -512,14 +526,13 @@ def inscribed_ellipses(
         wide = [first[k] for k in again]
         best[again], t2[again] = _search(wide, [_wide(s.r0) for s in wide], min_axis, best[again])
     # Each region's own start's ellipse, or another's OTHER_GAIN times larger.
-    pick: dict[int, int] = {}
-    own_t2: dict[int, float] = {}
-    for k, i in enumerate(owner):
-        if is_own[k]:  # (each region's own start comes first)
-            pick[i], own_t2[i] = k, t2[k]
-        elif t2[k] > max(t2[pick[i]], _bar(own_t2[i])):
-            pick[i] = k
-    chosen = [pick[i] for i in live]
+    chosen = []
+    for own, end in zip(own_at, [*own_at[1:], len(first)], strict=True):
+        pick = own
+        for k in range(own + 1, end):
+            if t2[k] > max(t2[pick], _bar(t2[own])):
+                pick = k
+        chosen.append(pick)
     best, t2 = best[chosen], t2[chosen]
     finished = _finish([starts[i] for i in live], best, t2, fraction, min_axis)
     for i, got in zip(live, finished, strict=True):
