@@ -17,7 +17,10 @@ target missed is named on its line and again at the end. A second table says
 where each photograph frame's time goes: the share of each part of the moments
 method under Python's profiler (labels; the moment fit's screen and the fit; the
 distance transform; the inscribed search's setup, grid and pattern-search rounds;
-the pixel checks of the returned ellipses).
+the pixel checks of the returned ellipses). A third sets each photograph frame's
+budget (10x its floor) beside the pattern search's rounds (how many, one after
+the other, and about what each costs) and the time detection takes without the
+inscribed search's setup, grid and rounds.
 """
 
 from __future__ import annotations
@@ -134,20 +137,21 @@ def frames():
 #: ``inscribed_ellipses``.
 STAGES = (
     ("labels", "regions.py", "label_regions"),
-    ("screen", "regions.py", "may_be_ellipse"),
+    ("screen", "regions.py", "may_be_ellipses"),
     ("moment fit", "moments.py", "moment_fit"),
     ("distances", "inscribed.py", "region_distances"),
-    ("grid", "search.py", "_grid"),
-    ("rounds", "search.py", "_rounds"),
+    ("grid", "rounds.py", "grid_best"),
+    ("rounds", "rounds.py", "pattern_search"),
     ("pixel checks", "search.py", "_finish"),
     ("pixel checks", "pixels.py", "intensities"),
 )
 
 
-def stage_shares(img, kwargs, repeat: int) -> dict[str, float]:
+def stage_shares(img, kwargs, repeat: int) -> tuple[dict[str, float], float]:
     """Each part's share of ``detect_ellipses(img)`` [%] under cProfile (its hooks
     add a little to every call, so a part made of many small calls weighs a little
-    more than its wall time)."""
+    more than its wall time), and the pattern search's rounds per call: one
+    stacked pass each, run one after the other."""
     import cProfile
     import pstats
 
@@ -164,20 +168,45 @@ def stage_shares(img, kwargs, repeat: int) -> dict[str, float]:
     for label, module, func in STAGES:
         shares[label] = shares.get(label, 0.0) + cum.get(f"{module}:{func}", 0.0)
     search = cum.get("search.py:inscribed_ellipses", 0.0)
-    shares["search setup"] = search - cum.get("search.py:_grid", 0.0)
-    shares["search setup"] -= cum.get("search.py:_rounds", 0.0) + cum.get("search.py:_finish", 0.0)
+    shares["search setup"] = search - cum.get("rounds.py:grid_best", 0.0)
+    shares["search setup"] -= cum.get("rounds.py:pattern_search", 0.0)
+    shares["search setup"] -= cum.get("search.py:_finish", 0.0)
     shares["rest"] = total - sum(shares.values())
-    return {k: 100.0 * v / total for k, v in shares.items()}
+    rounds = sum(
+        n
+        for (path, _, func), (_, n, *_) in pstats.Stats(profile).stats.items()
+        if Path(path).name == "rounds.py" and func == "round"
+    )
+    return {k: 100.0 * v / total for k, v in shares.items()}, rounds / repeat
 
 
-def profile_table(photos: list[tuple[str, np.ndarray, float]]) -> None:
-    """Where each photograph frame's time goes, and its ratio to the floor."""
+def profile_table(photos: list[tuple[str, np.ndarray, float, float]]) -> None:
+    """Where each photograph frame's time goes, and its ratio to the floor; then
+    each frame's budget (PHOTO_FACTOR times the floor) beside what its pattern
+    search's rounds take and what detection takes without the inscribed search's
+    setup, grid and rounds (the median time split by the profile's shares)."""
     print("\nWhere the time goes on the photographs (% of detect_ellipses, cProfile):")
     names = list(dict.fromkeys([label for label, _, _ in STAGES] + ["search setup", "rest"]))
     print(f"{'frame':<32}{'x floor':>8}" + "".join(f"{n:>13}" for n in names))
-    for name, img, ratio in photos:
-        shares = stage_shares(img, {"color_order": "bgr"}, 3)
-        print(f"{name:<32}{ratio:7.1f}x" + "".join(f"{shares[n]:12.1f}%" for n in names))
+    budget = []
+    for name, img, ms, floor in photos:
+        shares, rounds = stage_shares(img, {"color_order": "bgr"}, 3)
+        print(f"{name:<32}{ms / floor:7.1f}x" + "".join(f"{shares[n]:12.1f}%" for n in names))
+        budget.append((name, ms, floor, shares, rounds))
+    print(f"\nThe budget ({PHOTO_FACTOR:g}x the floor) beside the search's rounds and the rest:")
+    print(
+        f"{'frame':<32}{'budget':>10}{'detect':>10}{'rounds':>8}{'per round':>11}"
+        f"{'in rounds':>11}{'no search':>11}"
+    )
+    for name, ms, floor, shares, rounds in budget:
+        in_rounds = ms * shares["rounds"] / 100.0
+        search = shares["rounds"] + shares["grid"] + shares["search setup"]
+        no_search = ms * (100.0 - search) / 100.0
+        per_round = 1e3 * in_rounds / rounds if rounds else 0.0
+        print(
+            f"{name:<32}{PHOTO_FACTOR * floor:8.2f}ms{ms:8.2f}ms{rounds:8.0f}{per_round:9.0f}µs"
+            f"{in_rounds:9.2f}ms{no_search:9.2f}ms"
+        )
 
 
 def main() -> int:
@@ -185,7 +214,7 @@ def main() -> int:
     missed = []
     last = None
     photos: dict[str, bool] = {}
-    profiled: list[tuple[str, np.ndarray, float]] = []
+    profiled: list[tuple[str, np.ndarray, float, float]] = []
     for name, img, target, factor, kwargs, repeat in frames():
         img = last if img is None else img
         last = img
@@ -218,7 +247,7 @@ def main() -> int:
             f"{detect_ms / floor:8.1f}x{canny:>11}  {mark}"
         )
         if name.startswith("photo"):
-            profiled.append((name, img, detect_ms / floor))
+            profiled.append((name, img, detect_ms, floor))
     good = sorted(stem for stem, ok in photos.items() if ok)
     print(
         f"photographs with every frame ≤ {PHOTO_FACTOR:g}x the floor: {len(good)} of "

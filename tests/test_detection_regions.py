@@ -68,3 +68,57 @@ def test_regions_are_scipys_8_connected_components(min_area):
             assert set(zip((rj + j0).tolist(), (ri + i0).tolist(), strict=True)) == pixels
             assert reg.area == len(pixels)
         assert [(r.first[1], r.first[0]) for r in got] == sorted(f for f, _ in want)
+
+
+def _screen_distance(reg: Region) -> float | None:
+    """Independently of the package: b · max |√ℓ − 1| over the region's outer
+    contour, ℓ the form of its moment ellipse (S = 4 Σ, Σ its pixels' covariance
+    with Sheppard's 1/12), b that ellipse's semi-minor axis; None where the screen
+    does not apply (no contour: True; cut by the border: False)."""
+    jj, ii = np.nonzero(reg.region)
+    pts = np.column_stack([ii, jj]).astype(float)
+    centre = pts.mean(axis=0)
+    S = 4.0 * (np.cov(pts.T, bias=True) + np.eye(2) / 12.0)
+    b = float(np.sqrt(np.linalg.eigvalsh(S)[0]))
+    d = reg.contour - centre
+    level = np.einsum("ni,ij,nj->n", d, np.linalg.inv(S), d)
+    return b * float(np.max(np.abs(np.sqrt(level) - 1.0)))
+
+
+def test_the_ellipse_screen_of_all_regions_at_once_is_each_regions_own():
+    # On drawn frames of ellipses, rings, bars and blobs cut by the border, and on
+    # the shipped photographs: the screen passes a region where its contour lies
+    # within ELLIPSE_SCREEN px of its moment ellipse, by the distance computed here
+    # from the pixels alone (regions within 1e-6 px of the bound are not judged:
+    # the moments' round-off decides them).
+    from pathlib import Path
+
+    from conic_planner.detection.regions import ELLIPSE_SCREEN, may_be_ellipses
+
+    rng = np.random.default_rng(17)
+    frames = [_nested_frame(rng) for _ in range(8)]
+    for _ in range(6):
+        img = np.full((200, 200), 20, np.uint8)
+        for _ in range(int(rng.integers(2, 6))):
+            c = (int(rng.integers(-20, 220)), int(rng.integers(-20, 220)))
+            axes = (int(rng.integers(4, 40)), int(rng.integers(3, 30)))
+            cv2.ellipse(img, c, axes, float(rng.uniform(0, 180)), 0, 360, 230, -1)
+        frames.append(img)
+    for path in sorted((Path(__file__).parent / "data" / "photos").glob("*.*g")):
+        frames.append(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE))
+    passed = judged = 0
+    for img in frames:
+        regions = label_regions(img, 128.0, 25.0, None)
+        for reg, got in zip(regions, may_be_ellipses(regions), strict=True):
+            if reg.contour is None:
+                assert got
+                continue
+            if reg.touches_border:
+                assert not got
+                continue
+            d = _screen_distance(reg)
+            if abs(d - ELLIPSE_SCREEN) > 1e-6:
+                judged += 1
+                passed += got
+                assert got == (d <= ELLIPSE_SCREEN)
+    assert judged > 200 and 30 < passed < judged  # both outcomes, many times

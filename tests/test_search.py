@@ -1,8 +1,8 @@
 """The batched inscribed search: no region that can hold an ellipse of
 ``min_axis`` is dropped (thin crescents, L shapes, rings, blobs with spurs, and
 every region of the shipped photographs), regions searched together get what each
-gets alone, edge points by OpenCV are the loops' set, products in blocks have the
-values of the whole, and results repeat bit for bit."""
+gets alone, edge points by OpenCV are the loops' set, and results repeat bit for
+bit."""
 
 from __future__ import annotations
 
@@ -125,31 +125,6 @@ def test_edge_points_are_the_loops_midpoints_on_every_shape():
             got[np.lexsort((got[:, 1], got[:, 0]))], edge_midpoints(region)
         )
     assert edge_points(np.zeros((3, 3), bool)).shape == (0, 2)
-
-
-def test_the_search_takes_large_products_in_blocks_with_the_same_values():
-    # Products of many candidates and thousands of edge points are taken in blocks
-    # (OpenBLAS would run one whole on threads that then spin for 0.1 s): against
-    # the whole product in NumPy, to the round-off of a 6-term dot product (each
-    # block is the same BLAS kernel on fewer rows and columns; 1e-12 relative to
-    # the terms' size is far above a few ulps of them).
-    from conic_planner.detection.search import BLOCK_COLUMNS, BLOCK_ROWS, least_forms
-
-    rng = np.random.default_rng(8)
-    for g, m, n in [
-        (1, 1, 5000),
-        (3, 50, 2880),
-        (2, 33, 1025),
-        (4, 8, 300),
-        (1, BLOCK_ROWS, BLOCK_COLUMNS),
-    ]:
-        rows = rng.normal(size=(g, m, 6))
-        phi = rng.normal(size=(g, 6, n)) * rng.uniform(1, 100, (g, 6, 1))
-        whole = np.matmul(rows, phi)
-        scale = np.matmul(np.abs(rows), np.abs(phi))
-        least = least_forms(rows, phi)
-        assert least.shape == (g, m)
-        assert np.all(np.abs(least - whole.min(axis=2)) <= 1e-12 * scale.max(axis=2))
 
 
 def test_detection_repeats_bit_for_bit():

@@ -34,7 +34,7 @@ from conic_planner.detection.image import Metric, detection_score, prepare_image
 from conic_planner.detection.inscribed import region_distances
 from conic_planner.detection.moments import is_region_ellipse, moment_fit
 from conic_planner.detection.pixels import RoiStack, intensities, shrink_all
-from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions
+from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions, may_be_ellipses
 from conic_planner.detection.search import inscribed_ellipses
 from conic_planner.exceptions import InputError
 from conic_planner.geometry.ellipse import Ellipse
@@ -129,9 +129,9 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
     regions = label_regions(score, threshold, min_area, max_regions)
     fits: list = [None] * len(regions)
     shrink: list[int] = []
-    for k, reg in enumerate(regions):
-        # The moment fit only where the region may be an ellipse (a cheap test).
-        fit = moment_fit(reg) if reg.may_be_ellipse() else None
+    # The moment fit only where the region may be an ellipse (a cheap test).
+    for k, (reg, maybe) in enumerate(zip(regions, may_be_ellipses(regions), strict=True)):
+        fit = moment_fit(reg) if maybe else None
         if fit is not None and fit.sharp:
             core = is_region_ellipse(fit, reg, fraction)
             if core is not None:

@@ -33,6 +33,8 @@ bounded:
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +43,7 @@ __all__ = [
     "ASPECT_MAX",
     "CALL_PIXELS",
     "MAX_ITERATIONS",
+    "RHO_MAX",
     "distance_to_outside",
     "edge_points",
     "features",
@@ -52,6 +55,8 @@ __all__ = [
 #: docstring); a region longer than this relative to its width (a long horizon
 #: band) gets an ellipse of this ratio.
 ASPECT_MAX = 16.0
+#: The largest |ρ| searched: ``½ ln ASPECT_MAX`` (the aspect is ``e^{2ρ}``).
+RHO_MAX = 0.5 * math.log(ASPECT_MAX)
 
 #: Rounds of the pattern search (each halves the steps when no move improves).
 MAX_ITERATIONS = 40
@@ -154,11 +159,12 @@ def features(dx: NDArray[np.float64], dy: NDArray[np.float64]) -> NDArray[np.flo
     return out
 
 
-def weight_rows(params, x0, y0) -> NDArray[np.float64]:
+def weight_rows(params, x0, y0, out=None) -> NDArray[np.float64]:
     """The rows ``(..., 6)`` that give ``u² e^{−2ρ} + v² e^{2ρ}`` for the ellipses
     ``(cx, cy, ρ, θ)`` of ``params`` ``(..., 4)`` from :func:`features` of points
     taken about ``(x0, y0)`` (broadcast): the form ``P dx² + 2Q dx dy + R dy²`` of
-    the rotated axes, expanded about each ellipse's centre."""
+    the rotated axes, expanded about each ellipse's centre. Written into ``out``
+    (``(..., 6)``) when it is given."""
     cx, cy, rho, theta = params[..., 0], params[..., 1], params[..., 2], params[..., 3]
     c, s = np.cos(theta), np.sin(theta)
     alpha, beta = np.exp(-2.0 * rho), np.exp(2.0 * rho)
@@ -167,4 +173,8 @@ def weight_rows(params, x0, y0) -> NDArray[np.float64]:
     R = alpha * s * s + beta * c * c
     dx, dy = cx - x0, cy - y0
     gx, gy = P * dx + Q * dy, Q * dx + R * dy
-    return np.stack([P, Q, R, gx, gy, gx * dx + gy * dy], axis=-1)
+    if out is None:
+        return np.stack([P, Q, R, gx, gy, gx * dx + gy * dy], axis=-1)
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3], out[..., 4] = P, Q, R, gx, gy
+    out[..., 5] = gx * dx + gy * dy
+    return out

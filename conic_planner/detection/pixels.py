@@ -168,12 +168,16 @@ class Cover:
             self.n_pass, self.n, out=np.zeros(len(self.n)), where=self.n > 0, casting="unsafe"
         )
 
-    def mean_passing(self, k: int) -> float | None:
-        """The mean score of ellipse k's passing pixels, in raster order (None when
-        none passes)."""
-        index, _ = self.pixels(slice(self.first[k], self.first[k + 1]))
-        index = index[self.stack.mask[index]]
-        return float(np.mean(self.stack.score[index])) if index.size else None
+    def mean_passing(self) -> NDArray[np.float64]:
+        """The mean score of each ellipse's passing pixels (NaN where none passes),
+        summed in float64 over all the ellipses at once."""
+        index, owner = self.pixels()
+        passing = self.stack.mask[index]
+        index, owner = index[passing], owner[passing]
+        K = len(self.first) - 1
+        total = np.bincount(owner, weights=self.stack.score[index], minlength=K)
+        count = np.bincount(owner, minlength=K)
+        return np.divide(total, count, out=np.full(K, np.nan), where=count > 0)
 
 
 def shrink_all(
@@ -233,20 +237,21 @@ def intensities(stack: RoiStack, ellipses: Sequence[Ellipse], rois: Sequence[int
     """For each ellipse, the mean score of the passing pixels at least 1 px inside
     it; of all its passing pixels where none is that far inside (or it is too
     small to shrink by 1 px); the score at its centre pixel if none passes."""
-    out: list[float | None] = [None] * len(ellipses)
+    out = np.full(len(ellipses), np.nan)
     for grow in (-1.0, 0.0):
-        todo = [k for k, e in enumerate(ellipses) if out[k] is None and min(e.a, e.b) + grow > 0.0]
+        todo = [
+            k for k, e in enumerate(ellipses) if np.isnan(out[k]) and min(e.a, e.b) + grow > 0.0
+        ]
         if todo:
             cover = stack.cover([ellipses[k] for k in todo], [rois[k] for k in todo], grow)
-            for i, k in enumerate(todo):
-                out[k] = cover.mean_passing(i)
+            out[todo] = cover.mean_passing()
     for k, e in enumerate(ellipses):
-        if out[k] is None:
+        if np.isnan(out[k]):
             H, W = stack.shapes[rois[k]]
             j = min(max(round(e.yc), 0), H - 1)
             i = min(max(round(e.xc), 0), W - 1)
-            out[k] = float(stack.score[stack.offsets[rois[k]] + j * W + i])
-    return out
+            out[k] = stack.score[stack.offsets[rois[k]] + j * W + i]
+    return out.tolist()
 
 
 def _flat(arrays, dtype) -> NDArray:

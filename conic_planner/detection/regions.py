@@ -15,6 +15,7 @@ __all__ = [
     "MIN_PASS_FRACTION",
     "Region",
     "label_regions",
+    "may_be_ellipses",
     "threshold_mask",
 ]
 
@@ -28,7 +29,7 @@ MIN_PASS_FRACTION = 0.95
 
 
 #: The moment fit is tried only on regions whose outer contour lies within this
-#: many pixels of their moment ellipse's boundary (:meth:`Region.may_be_ellipse`);
+#: many pixels of their moment ellipse's boundary (:func:`may_be_ellipses`);
 #: the fit itself then allows one pixel each way.
 ELLIPSE_SCREEN = 3.0
 
@@ -72,36 +73,8 @@ class Region:
         return frame[self.box]
 
     def may_be_ellipse(self) -> bool:
-        """False when the region surely is not an ellipse to within a pixel: a point
-        of its outer contour lies more than :data:`ELLIPSE_SCREEN` pixels from the
-        boundary of the region's own moment ellipse. A cheap test before the moment
-        fit (without a contour, True).
-
-        ``√ℓ`` of the moment ellipse's form ℓ changes by at most 1/b per pixel (b
-        its semi-minor axis), so a point with ``b·|√ℓ − 1| > d`` is more than d
-        pixels from the boundary.
-        """
-        if self.contour is None:
-            return True
-        if self.touches_border:
-            return False  # the moment fit takes no region cut by the border
-        m = self.moments = cv2.moments(self.region.view(np.uint8), binaryImage=True)
-        n = m["m00"]
-        if n <= 0:
-            return False
-        # The shape matrix S = 4 Σ (Sheppard's 1/12 pixel² in Σ) and S⁻¹.
-        sxx = 4.0 * (m["mu20"] / n + 1.0 / 12.0)
-        syy = 4.0 * (m["mu02"] / n + 1.0 / 12.0)
-        sxy = 4.0 * m["mu11"] / n
-        det = sxx * syy - sxy * sxy
-        if not det > 0.0:
-            return False
-        half = 0.5 * (sxx + syy)
-        b = math.sqrt(max(half - math.sqrt(max(half * half - det, 0.0)), 0.0))
-        d = self.contour - (m["m10"] / n, m["m01"] / n)
-        dx, dy = d[:, 0], d[:, 1]
-        level = (syy * dx * dx - 2.0 * sxy * dx * dy + sxx * dy * dy) / det
-        return bool(b * float(np.max(np.abs(np.sqrt(level) - 1.0))) <= ELLIPSE_SCREEN)
+        """:func:`may_be_ellipses` of this region alone."""
+        return may_be_ellipses([self])[0]
 
     @property
     def free(self) -> NDArray[np.bool_]:
@@ -113,6 +86,52 @@ class Region:
         return Ellipse(
             e.xc + self.offset[0], e.yc + self.offset[1], e.a, e.b, e.gamma_deg, intensity
         )
+
+
+def may_be_ellipses(regions: list[Region]) -> list[bool]:
+    """For each region, False when it surely is not an ellipse to within a pixel:
+    a point of its outer contour lies more than :data:`ELLIPSE_SCREEN` pixels from
+    the boundary of the region's own moment ellipse. A cheap test before the
+    moment fit (True for a region without a contour; False for one cut by the
+    image border, which the moment fit does not take). Each region's
+    ``cv2.moments`` are kept in its ``moments``.
+
+    ``√ℓ`` of the moment ellipse's form ℓ changes by at most 1/b per pixel (b its
+    semi-minor axis), so a point with ``b·|√ℓ − 1| > d`` is more than d pixels
+    from the boundary. The contours of all the regions are taken together.
+    """
+    out = [reg.contour is None for reg in regions]
+    tested, forms = [], []
+    for k, reg in enumerate(regions):
+        if reg.contour is None or reg.touches_border:
+            continue
+        m = reg.moments = cv2.moments(reg.region.view(np.uint8), binaryImage=True)
+        n = m["m00"]
+        if n <= 0:
+            continue
+        # The shape matrix S = 4 Σ (Sheppard's 1/12 pixel² in Σ) and S⁻¹.
+        sxx = 4.0 * (m["mu20"] / n + 1.0 / 12.0)
+        syy = 4.0 * (m["mu02"] / n + 1.0 / 12.0)
+        sxy = 4.0 * m["mu11"] / n
+        det = sxx * syy - sxy * sxy
+        if not det > 0.0:
+            continue
+        half = 0.5 * (sxx + syy)
+        b = math.sqrt(max(half - math.sqrt(max(half * half - det, 0.0)), 0.0))
+        tested.append(k)
+        forms.append((m["m10"] / n, m["m01"] / n, sxx, syy, sxy, det, b))
+    if not tested:
+        return out
+    counts = [len(regions[k].contour) for k in tested]
+    cx, cy, sxx, syy, sxy, det, b = (np.repeat(v, counts) for v in zip(*forms, strict=True))
+    points = np.concatenate([regions[k].contour for k in tested])
+    dx, dy = points[:, 0] - cx, points[:, 1] - cy
+    level = (syy * dx * dx - 2.0 * sxy * dx * dy + sxx * dy * dy) / det
+    # b·|√ℓ − 1| at each point, its largest over each region's contour
+    worst = np.maximum.reduceat(b * np.abs(np.sqrt(level) - 1.0), np.cumsum([0, *counts[:-1]]))
+    for k, w in zip(tested, worst.tolist(), strict=True):
+        out[k] = w <= ELLIPSE_SCREEN
+    return out
 
 
 def threshold_mask(score: NDArray, threshold: float) -> NDArray[np.uint8]:
@@ -137,7 +156,7 @@ def label_regions(
     With ``max_regions``, only the best that many are kept, by ``area × mean
     score`` (their order stays the raster order). Per frame: the threshold, the
     outer contours (OpenCV's ``findContours``: each top-level region's box, and
-    its contour for the moment fit's screen, :meth:`Region.may_be_ellipse`) and
+    its contour for the moment fit's screen, :func:`may_be_ellipses`) and
     one labelling (``connectedComponents``). Where the labels outnumber the
     contours (islands in other regions' holes, which have no outer contour) the
     frame is labelled again with its statistics (``connectedComponentsWithStats``,

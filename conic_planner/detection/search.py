@@ -3,15 +3,13 @@ of a frame at once.
 
 Per region it takes what a few calls of OpenCV give: the largest value of the
 distance transform and where it is, the moments, the edge midpoints of the
-window. The candidates of all regions are then scored together: the grid in one
-stacked product per group of regions with a similar number of edge points, and
-each round of the pattern search in one stacked product per group, for every
-region still searching. The Python work grows with the passes, not with
+window (a :class:`Start`, and the starts on the region's other parts,
+:func:`other_starts`). The candidates of all starts are then scored together
+(:class:`~conic_planner.detection.scoring.Batch`): the grid in one stacked product
+per group of starts with a similar number of edge points, and each round of the
+pattern search (:mod:`conic_planner.detection.rounds`) in one stacked product for
+every start still searching. The Python work grows with the passes, not with
 regions × candidates × rounds.
-
-Each stacked product is cut into blocks of at most
-:data:`BLOCK_ROWS` candidates × :data:`BLOCK_COLUMNS` points per region:
-OpenBLAS runs a larger one on threads that then spin.
 """
 
 from __future__ import annotations
@@ -24,53 +22,31 @@ from numpy.typing import NDArray
 
 from conic_planner.detection.inscribed import (
     ASPECT_MAX,
-    MAX_ITERATIONS,
-    STEP_TOLERANCE,
+    RHO_MAX,
     distance_to_outside,
     edge_points,
     features,
-    weight_rows,
 )
 from conic_planner.detection.pixels import RoiStack, shrink_all
 from conic_planner.detection.regions import MIN_PASS_FRACTION
+from conic_planner.detection.rounds import grid_best, pattern_search
+from conic_planner.detection.scoring import Batch
 from conic_planner.exceptions import EllipseError
 from conic_planner.geometry.ellipse import Ellipse, ellipse_from_shape_values
 
 __all__ = [
-    "BLOCK_COLUMNS",
-    "BLOCK_ROWS",
-    "GRID_SIZE",
-    "KEEP_POINTS",
     "LOBE_DEPTH",
     "LOBE_STARTS",
     "OTHER_GAIN",
     "RIVAL_GRID_SHARE",
-    "VERIFY_ROUNDS",
     "Start",
     "inscribed_ellipse",
     "inscribed_ellipses",
-    "least_forms",
     "lobe_starts",
     "other_starts",
     "ridge_start",
 ]
 
-_RHO_MAX = 0.5 * math.log(ASPECT_MAX)
-#: The largest products of candidate rows and edge-point features taken at once.
-#: OpenBLAS runs a product on its threads past M·N·K = 2¹⁸ (a matrix–vector one
-#: past m·n = 9,216), and they then spin for about 0.1 s, on the core the loop's
-#: render thread and its next steps would use: blocks of 32 rows × 1,024 points
-#: per region stay under both (a long horizon region has thousands of edge points).
-BLOCK_ROWS, BLOCK_COLUMNS = 32, 1024
-#: A point no candidate reaches: it pads a region's points to its group's count.
-_FAR = features(np.array([1e6]), np.array([1e6]))[:, 0]
-#: The pattern search scores at most this many edge points per region, those of
-#: least form at its start (:meth:`_Batch.kept`).
-KEEP_POINTS = 384
-#: Candidates of the grid: 2 centres × (1 + 3 aspects × 8 orientations).
-GRID_SIZE = 50
-#: Rounds between checks of the pattern search's best over all points.
-VERIFY_ROUNDS = 8
 #: At most this many more starts per region, on the parts its own start's window
 #: leaves out (:func:`lobe_starts`).
 LOBE_STARTS = 3
@@ -92,7 +68,8 @@ OTHER_GAIN = 1.5
 
 class Start:
     """One start of a region's search: a disc (centre, radius r0), the candidate
-    centres, and the orientation and aspect of the moments.
+    centres, and the orientation ``theta_m`` and aspect ``rho_m`` of the moments,
+    from which :func:`~conic_planner.detection.rounds.grid` makes its grid.
 
     The region's own start is its largest disc, with the moments of the whole
     region. The others (:func:`other_starts`) are given their ``disc``, and take
@@ -144,24 +121,13 @@ class Start:
             shape = None  # past the pixel limit
         if shape is not None:  # (None: a line, no orientation)
             self.theta_m = math.radians(shape.gamma_deg)
-            self.rho_m = min(0.5 * math.log(shape.a / shape.b), _RHO_MAX)
+            self.rho_m = min(0.5 * math.log(shape.a / shape.b), RHO_MAX)
         H, W = self.region.shape
         jf, i_f = round(fy), round(fx)
         if 0 <= jf < H and 0 <= i_f < W and self.region[jf, i_f] and dist[jf, i_f] >= 0.5 * self.r0:
             self.centres.append((fx, fy))
         else:
             self.centroid = (fx, fy)
-
-    def grid(self) -> list[tuple[float, float, float, float]]:
-        """The grid ``(cx, cy, ρ, θ)``: each centre × the aspects 0, ½, 1 and 1½ of
-        the moments' ρ × 8 orientations (one for a circle)."""
-        rho_m = self.rho_m
-        return [
-            (cx, cy, rho, self.theta_m + k * math.pi / 8)
-            for cx, cy in self.centres
-            for rho in sorted({0.0, 0.5 * rho_m, rho_m, min(1.5 * rho_m, _RHO_MAX)})
-            for k in range(1 if rho == 0.0 else 8)
-        ]
 
     def window_box(self, reach: float) -> tuple[int, int, int, int]:
         """``(i0, i1, j0, j1)``: the pixels within ``reach`` of the centres' box."""
@@ -277,192 +243,14 @@ def other_starts(start: Start, dist: NDArray[np.float32], min_axis: float) -> li
     return [*taken, *lobe_starts(start, dist, min_axis, taken)]
 
 
-def grouped(counts: list[int]) -> list[tuple[NDArray[np.intp], int]]:
-    """Indices grouped by their padded count (the next power of 2 of each count):
-    ``(indices, padded count)``. A region's padding depends on its own count alone,
-    so its products, and so its result, do not depend on the other regions."""
-    groups: dict[int, list[int]] = {}
-    for i, n in enumerate(counts):
-        groups.setdefault(1 << (max(n, 1) - 1).bit_length(), []).append(i)
-    return [(np.array(g), size) for size, g in groups.items()]
-
-
-def stacked(feats: list[NDArray[np.float64]], size: int) -> NDArray[np.float64]:
-    """``feats`` (each 6 × P_i, P_i ≤ ``size``) padded with far points to one array
-    n × 6 × ``size``."""
-    out = np.empty((len(feats), 6, size))
-    out[:] = _FAR[None, :, None]
-    for i, f in enumerate(feats):
-        out[i, :, : f.shape[1]] = f
-    return out
-
-
-def least_forms(rows: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``min_p rows[g, c] · phi[g, :, p]`` for g regions × c candidates, in blocks
-    of at most BLOCK_ROWS × BLOCK_COLUMNS per region."""
-    G, C, _ = rows.shape
-    out = np.full((G, C), np.inf)
-    for i in range(0, C, BLOCK_ROWS):
-        part = out[:, i : i + BLOCK_ROWS]
-        r = rows[:, i : i + BLOCK_ROWS]
-        for j in range(0, phi.shape[2], BLOCK_COLUMNS):
-            np.minimum(part, np.matmul(r, phi[:, :, j : j + BLOCK_COLUMNS]).min(axis=2), out=part)
-    return out
-
-
-class _Batch:
-    """The regions searched together, their points grouped by count."""
-
-    def __init__(self, starts: list[Start], feats: list[NDArray[np.float64]], min_axis: float):
-        self.starts, self.feats, self.min_axis = starts, feats, min_axis
-        self.n = len(starts)
-        self.x0 = np.array([s.x0 for s in starts])
-        self.y0 = np.array([s.y0 for s in starts])
-        self.r0 = np.array([s.r0 for s in starts])
-        masks = [s.region for s in starts]
-        self.widths = np.array([m.shape[1] for m in masks])
-        self.heights = np.array([m.shape[0] for m in masks])
-        # Each region's pixels framed by a ring of False: a candidate's centre
-        # pixel, clipped to the ring, is then one lookup whether on the array or off.
-        framed = [
-            cv2.copyMakeBorder(np.ascontiguousarray(s.region_u8), 1, 1, 1, 1, cv2.BORDER_CONSTANT)
-            for s in starts
-        ]
-        self.offsets = np.cumsum([0] + [f.size for f in framed[:-1]])
-        self.flat = np.concatenate([f.ravel() for f in framed]).view(bool)
-        self.groups = [
-            (g, stacked([feats[i] for i in g], size))
-            for g, size in grouped([f.shape[1] for f in feats])
-        ]
-        self.phi = np.empty((self.n, 6, KEEP_POINTS))  # the kept points (:meth:`kept`)
-
-    def t2(self, params, valid=None) -> NDArray[np.float64]:
-        """t² of candidates ``params`` (n × C × 4, all regions) over each region's
-        window points, 0 where not admissible (:meth:`admissible`)."""
-        out = np.zeros(params.shape[:2])
-        for members, phi in self.groups:
-            rows = weight_rows(params[members], self.x0[members, None], self.y0[members, None])
-            out[members] = least_forms(rows, phi)
-        return self.admissible(params, out, valid)
-
-    def admissible(self, params, t2, valid=None, idx=None) -> NDArray[np.float64]:
-        """``t2`` with 0 for each candidate whose centre is off its region's pixels
-        (the ellipse would sit in a hole) or off the array, whose aspect is past
-        ASPECT_MAX, whose semi-minor axis would be under ``min_axis``, or not
-        ``valid``; ``idx`` the regions of the rows (default all)."""
-        if idx is None:
-            idx = np.arange(self.n)
-        np.maximum(t2, 0.0, out=t2)
-        W, H = self.widths[idx, None], self.heights[idx, None]
-        ci = np.clip(np.rint(params[..., 0]), -1, W).astype(np.intp)
-        cj = np.clip(np.rint(params[..., 1]), -1, H).astype(np.intp)
-        ok = self.flat[self.offsets[idx, None] + (cj + 1) * (W + 2) + (ci + 1)]
-        rho = np.abs(params[..., 2])
-        ok &= rho <= _RHO_MAX
-        ok &= t2 * np.exp(-2.0 * rho) >= self.min_axis**2
-        if valid is not None:
-            ok &= valid
-        t2[~ok] = 0.0
-        return t2
-
-    def kept(self, best, best_t2, which) -> None:
-        """For the regions ``which``: the points within twice the scale of
-        ``best`` (the pattern search's moves are a fraction of its size: the points
-        farther out cannot bound them before nearer ones do), at most
-        :data:`KEEP_POINTS` of them, the least form first, into :attr:`phi`
-        (n × 6 × KEEP_POINTS, padded)."""
-        rows = weight_rows(best[:, None, :], self.x0[:, None], self.y0[:, None])[:, 0, :]
-        bound = 4.0 * np.maximum(best_t2, self.r0 * self.r0)
-        for i in np.flatnonzero(which):
-            f = self.feats[i]
-            level = rows[i] @ f
-            near = np.flatnonzero(level <= bound[i])
-            if near.size > KEEP_POINTS:
-                near = np.sort(near[np.argpartition(level[near], KEEP_POINTS - 1)[:KEEP_POINTS]])
-            self.phi[i] = _FAR[:, None]
-            self.phi[i, :, : near.size] = f[:, near]
-
-
-def _grid(batch: _Batch):
-    """The best grid candidate of each region (the first of the best) and its t²."""
-    grids = [s.grid() for s in batch.starts]
-    C = GRID_SIZE  # one size whatever the regions, so that each region's products are its own
-    params = np.empty((batch.n, C, 4))
-    valid = np.zeros((batch.n, C), bool)
-    for i, g in enumerate(grids):
-        params[i, : len(g)] = g
-        params[i, len(g) :] = g[0]
-        valid[i, : len(g)] = True
-    t2 = batch.t2(params, valid=valid)
-    k = np.argmax(t2, axis=1)
-    rows = np.arange(batch.n)
-    return params[rows, k], t2[rows, k]
-
-
-def _rounds(batch: _Batch, best, best_t2, active) -> None:
-    """The pattern search of every region at once, in place on ``best`` and
-    ``best_t2``: each round the 8 moves of each region still searching (centre,
-    ρ, θ by ± its steps) on its kept points; a better move is taken (the first of
-    the best), else the region's steps are halved, until its centre step falls
-    under STEP_TOLERANCE or MAX_ITERATIONS rounds have run; ``active`` (in place)
-    marks the starts that search.
-
-    Every :data:`VERIFY_ROUNDS` rounds and at the end each region's best is
-    checked over all its window's points: a region whose kept points let it move
-    where a point left out binds goes back to its last checked best, with its
-    steps halved and its kept points chosen afresh there."""
-    steps = np.column_stack(
-        [0.5 * batch.r0, 0.5 * batch.r0, np.full(batch.n, 0.25), np.full(batch.n, 0.2)]
-    )
-    moves = np.zeros((8, 4))
-    for k, (sign, axis) in enumerate((sg, ax) for sg in (1.0, -1.0) for ax in range(4)):
-        moves[k, axis] = sign
-    checked, checked_t2 = best.copy(), best_t2.copy()
-    batch.kept(best, best_t2, active)
-    for round_ in range(1, MAX_ITERATIONS + 1):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            break
-        phi = batch.phi if idx.size == batch.n else batch.phi[idx]  # (a copy of the few)
-        _round(batch, idx, phi, moves, best, best_t2, steps, active)
-        if round_ % VERIFY_ROUNDS == 0 or not active.any() or round_ == MAX_ITERATIONS:
-            true = batch.t2(best[:, None, :])[:, 0]
-            off = true < best_t2 * (1.0 - 1e-9)
-            good = ~off
-            checked[good], checked_t2[good] = best[good], true[good]
-            best_t2[good] = true[good]
-            if off.any():
-                best[off], best_t2[off] = checked[off], checked_t2[off]
-                steps[off] *= 0.5
-                active[off] = steps[off, 0] >= STEP_TOLERANCE
-                batch.kept(best, best_t2, off)
-    best[:], best_t2[:] = checked, checked_t2
-
-
-def _round(batch, idx, phi, moves, best, best_t2, steps, active) -> None:
-    """One round of :func:`_rounds` for the regions ``idx`` on their points ``phi``."""
-    trial = best[idx, None, :] + moves[None, :, :] * steps[idx, None, :]
-    rows = weight_rows(trial, batch.x0[idx, None], batch.y0[idx, None])
-    t2 = batch.admissible(trial, least_forms(rows, phi), idx=idx)
-    k = np.argmax(t2, axis=1)
-    top = t2[np.arange(idx.size), k]
-    better = top > best_t2[idx] * (1.0 + 1e-9)
-    up = idx[better]
-    best[up] = trial[better, k[better]]
-    best_t2[up] = top[better]
-    down = idx[~better]
-    steps[down] *= 0.5
-    active[down[steps[down, 0] < STEP_TOLERANCE]] = False
-
-
 def _search(starts: list[Start], reaches: list[float], min_axis: float, init=None, rivals=None):
     """Grid (or ``init``, each region's start), pattern search and the t² over
     every window point: ``(best, t²)``. ``rivals[k]`` is the index of the start
     that start k has to beat (its region's own), or −1: a start whose grid best is
     under :data:`RIVAL_GRID_SHARE` of its rival's keeps that best, unsearched."""
-    batch = _Batch(starts, [s.window(r) for s, r in zip(starts, reaches, strict=True)], min_axis)
+    batch = Batch(starts, [s.window(r) for s, r in zip(starts, reaches, strict=True)], min_axis)
     if init is None:
-        best, best_t2 = _grid(batch)
+        best, best_t2 = grid_best(batch)
     else:
         best = np.array(init, dtype=float)
         best_t2 = batch.t2(best[:, None, :])[:, 0]
@@ -471,7 +259,7 @@ def _search(starts: list[Start], reaches: list[float], min_axis: float, init=Non
         rivals = np.asarray(rivals)
         other = rivals >= 0
         searching[other] = best_t2[other] >= RIVAL_GRID_SHARE * best_t2[rivals[other]]
-    _rounds(batch, best, best_t2, searching)
+    pattern_search(batch, best, best_t2, searching)
     return best, best_t2
 
 
