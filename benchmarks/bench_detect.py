@@ -138,7 +138,7 @@ def frames():
 STAGES = (
     ("labels", "regions.py", "label_regions"),
     ("screen", "regions.py", "may_be_ellipses"),
-    ("moment fit", "moments.py", "moment_fit"),
+    ("moment fit", "moments.py", "moment_fits"),
     ("distances", "inscribed.py", "region_distances"),
     ("grid", "rounds.py", "grid_best"),
     ("rounds", "rounds.py", "pattern_search"),

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 from conic_planner.detection.canny import detect_canny
 from conic_planner.detection.image import Metric, detection_score, prepare_image, score_map
 from conic_planner.detection.inscribed import region_distances
-from conic_planner.detection.moments import is_region_ellipse, moment_fit
+from conic_planner.detection.moments import is_region_ellipse, moment_fits
 from conic_planner.detection.pixels import RoiStack, intensities, shrink_all
 from conic_planner.detection.regions import MIN_PASS_FRACTION, label_regions, may_be_ellipses
 from conic_planner.detection.search import inscribed_ellipses
@@ -130,8 +130,9 @@ def _detect_moments(score, threshold, min_area, min_axis, max_regions, fraction,
     fits: list = [None] * len(regions)
     shrink: list[int] = []
     # The moment fit only where the region may be an ellipse (a cheap test).
-    for k, (reg, maybe) in enumerate(zip(regions, may_be_ellipses(regions), strict=True)):
-        fit = moment_fit(reg) if maybe else None
+    maybe = [k for k, ok in enumerate(may_be_ellipses(regions)) if ok]
+    for k, fit in zip(maybe, moment_fits([regions[k] for k in maybe]), strict=True):
+        reg = regions[k]
         if fit is not None and fit.sharp:
             core = is_region_ellipse(fit, reg, fraction)
             if core is not None:

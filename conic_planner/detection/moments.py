@@ -21,12 +21,21 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from conic_planner.detection.regions import Region
 from conic_planner.exceptions import EllipseError
 from conic_planner.geometry.ellipse import Ellipse, ellipse_from_shape_values
 
-__all__ = ["SHARP_EDGE_RESIDUAL", "MomentFit", "is_region_ellipse", "moment_fit"]
+__all__ = [
+    "CANVAS_GAP",
+    "SHARP_EDGE_RESIDUAL",
+    "Canvas",
+    "MomentFit",
+    "is_region_ellipse",
+    "moment_fit",
+    "moment_fits",
+]
 
 _KERNEL = np.ones((3, 3), np.uint8)
 
@@ -80,13 +89,14 @@ class MomentFit:
         return n_pass / n if n else 0.0
 
 
-def _plane(ring: np.ndarray, S: np.ndarray):
-    """Least-squares plane ``(b0, b1, b2)`` of ``S`` over ``ring`` (its normal
-    equations from the ring's moments, solved by Cramer's rule), or None."""
+def _plane(ring: np.ndarray, weighted: np.ndarray):
+    """Least-squares plane ``(b0, b1, b2)`` of the scores over ``ring`` (bool), from
+    ``weighted`` (the scores times ``ring``): its normal equations from the ring's
+    moments, solved by Cramer's rule; or None."""
     mr = cv2.moments(ring.view(np.uint8))  # 0/1 weights: the ring's own moments
     if mr["m00"] < MIN_RING:
         return None
-    ms = cv2.moments(S * ring)
+    ms = cv2.moments(weighted)
     a, b, c = mr["m00"], mr["m10"], mr["m01"]
     d, e, f = mr["m20"], mr["m11"], mr["m02"]  # G = [[a, b, c], [b, d, e], [c, e, f]]
     y0, y1, y2 = ms["m00"], ms["m10"], ms["m01"]
@@ -104,41 +114,137 @@ def _plane(ring: np.ndarray, S: np.ndarray):
     )
 
 
+#: Empty pixels between two regions' ROIs on the canvas of :func:`moment_fits`: the
+#: morphology reaches at most 4 px (two 3 × 3 dilations, then two more), so no ROI's
+#: dilation reaches another's.
+CANVAS_GAP = 4
+
+
+class Canvas:
+    """The ROIs of some regions laid out on one image, :data:`CANVAS_GAP` px apart,
+    in rows (left to right, each row as tall as its tallest ROI): the moment fit's
+    per-pixel work is then one call on the canvas, whatever the number of regions.
+
+    ``score`` (float32), ``region`` (uint8 0/1) and ``mask`` (bool) hold each ROI's
+    arrays; ``ids`` the index of the ROI of each pixel (−1 in the gaps); ``x`` and
+    ``y`` (float32) each pixel's coordinates in its own ROI; :attr:`rects` the ROIs'
+    slices."""
+
+    def __init__(self, regions: list[Region]) -> None:
+        shapes = [r.score.shape for r in regions]
+        width = max(
+            max(w for _, w in shapes),
+            math.isqrt(sum((h + CANVAS_GAP) * (w + CANVAS_GAP) for h, w in shapes)) + 1,
+        )
+        corners, x, y, row = [], 0, 0, 0
+        for h, w in shapes:
+            if x > 0 and x + w > width:
+                x, y, row = 0, y + row + CANVAS_GAP, 0
+            corners.append((y, x))
+            x, row = x + w + CANVAS_GAP, max(row, h)
+        H, W = y + row, width
+        self.rects = [
+            (slice(j, j + h), slice(i, i + w))
+            for (j, i), (h, w) in zip(corners, shapes, strict=True)
+        ]
+        self.score = np.zeros((H, W), np.float32)
+        self.region = np.zeros((H, W), np.uint8)
+        self.mask = np.zeros((H, W), bool)
+        self.ids = np.full((H, W), -1, np.intp)
+        x0 = np.zeros(len(regions) + 1, np.float32)  # the last for the gaps (id −1)
+        y0 = np.zeros(len(regions) + 1, np.float32)
+        for k, (reg, rect, (j, i)) in enumerate(zip(regions, self.rects, corners, strict=True)):
+            self.score[rect] = reg.score
+            self.region[rect] = reg.region
+            self.mask[rect] = reg.mask
+            self.ids[rect] = k
+            x0[k], y0[k] = i, j
+        self.x = np.arange(W, dtype=np.float32)[None, :] - x0[self.ids]
+        self.y = np.arange(H, dtype=np.float32)[:, None] - y0[self.ids]
+
+    def per_pixel(self, values, gap: float = 0.0) -> NDArray[np.float32]:
+        """``values`` (one per ROI, as float32) at each pixel of its ROI, ``gap`` in
+        the gaps."""
+        table = np.full(len(self.rects) + 1, gap, np.float32)
+        table[:-1] = values
+        return table[self.ids]
+
+    def counts(self, where: NDArray[np.bool_]) -> NDArray[np.intp]:
+        """How many pixels of ``where`` each ROI holds."""
+        return np.bincount(self.ids[where] + 1, minlength=len(self.rects) + 1)[1:]
+
+
 def moment_fit(reg: Region) -> MomentFit | None:
-    """Coverage-weighted moment ellipse of ``reg`` (ROI coordinates), or None when
-    the model cannot apply (a region cut by the image border, no contrast, a
-    degenerate background ring or singular moments)."""
-    if reg.touches_border:
-        return None  # cut by the image border: not a whole region
-    S = reg.score
-    region = reg.region.view(np.uint8)
-    free = reg.free
+    """:func:`moment_fits` of one region."""
+    return moment_fits([reg])[0]
+
+
+def moment_fits(regions: list[Region]) -> list[MomentFit | None]:
+    """Coverage-weighted moment ellipse of each region (ROI coordinates), or None
+    when the model cannot apply (a region cut by the image border, no contrast, a
+    degenerate background ring or singular moments); the per-pixel work of all the
+    regions in one pass over a :class:`Canvas`, each ROI's moments and means its
+    own."""
+    out: list[MomentFit | None] = [None] * len(regions)
+    todo = [k for k, reg in enumerate(regions) if not reg.touches_border]
+    if not todo:
+        return out
+    c = Canvas([regions[k] for k in todo])
+    S, region, mask = c.score, c.region, c.mask
+    # (No region of the fit touches the image border, so each ROI's edge pixels are
+    # not its region's, and what lies past them changes no erosion or dilation.)
     inner = cv2.erode(region, _KERNEL, iterations=2)
     grown2 = cv2.dilate(region, _KERNEL, iterations=2)
     grown4 = cv2.dilate(grown2, _KERNEL, iterations=2)
     ring = np.greater(grown4, grown2)
-    ring &= free
+    ring &= ~mask
     band = np.greater(grown2, inner)  # within 2 px of the edge, either side,
-    band &= reg.mask <= reg.region  # not another region's passing pixels
-    plane = _plane(ring, S)
-    if plane is None:
-        return None
-    b0, b1, b2 = plane
-    # The region's level: its mean score at least 2 px inside.
-    level = cv2.mean(S, mask=inner if inner.any() else region)[0]
-    h, w = S.shape
-    corner = b0 + max(0.0, b1 * (w - 1)) + max(0.0, b2 * (h - 1))  # the plane's highest
-    if level - corner < MIN_CONTRAST:
-        return None  # the region is not brighter than its surroundings everywhere
-    bg = (b0 + b1 * np.arange(w, dtype=np.float32))[None, :] + (
-        b2 * np.arange(h, dtype=np.float32)
-    )[:, None]
+    band &= mask <= region.view(bool)  # not another region's passing pixels
+    weighted = S * ring
+    params = [_background(c, rect, ring, weighted, inner, region) for rect in c.rects]
+    if not any(params):
+        return out
+    # Where a ROI has no fit the plane is 0 and the level 1: no pixel divides by 0.
+    b0, b1, b2, level = zip(*[v or (0.0, 0.0, 0.0, 1.0) for v in params], strict=True)
+    bg = c.per_pixel(b0) + c.per_pixel(b1) * c.x
+    bg += c.per_pixel(b2) * c.y
     cover = S - bg
-    np.subtract(np.float32(level), bg, out=bg)
+    np.subtract(c.per_pixel(level, gap=1.0), bg, out=bg)
     cover /= bg
     np.clip(cover, -0.25, 1.25, out=cover)
     cover *= band  # 0 outside the band, 1 inside it (band and inner are disjoint)
     cover += inner
+    ellipses = [
+        _moment_ellipse(cover[c.rects[k]]) if params[k] else None for k in range(len(params))
+    ]
+    found = _evaluate(c, ellipses, cover, band)
+    for k, e, got in zip(todo, ellipses, found, strict=True):
+        if e is not None:
+            out[k] = got
+    return out
+
+
+def _background(c: Canvas, rect, ring, weighted, inner, region):
+    """The background plane ``(b0, b1, b2)`` of the ROI ``rect`` and the region's
+    level, its mean score at least 2 px inside; None where the plane is degenerate
+    or the region is not brighter than it everywhere in the ROI."""
+    plane = _plane(ring[rect], weighted[rect])
+    if plane is None:
+        return None
+    b0, b1, b2 = plane
+    S = c.score[rect]
+    inner_roi = inner[rect]
+    level = cv2.mean(S, mask=inner_roi if inner_roi.any() else region[rect])[0]
+    h, w = S.shape
+    corner = b0 + max(0.0, b1 * (w - 1)) + max(0.0, b2 * (h - 1))  # the plane's highest
+    if level - corner < MIN_CONTRAST:
+        return None  # the region is not brighter than its surroundings everywhere
+    return b0, b1, b2, level
+
+
+def _moment_ellipse(cover) -> Ellipse | None:
+    """The ellipse of the coverage moments of one ROI, or None (singular, or past
+    the pixel limit)."""
     m = cv2.moments(cover)
     if not m["m00"] > 0.0:
         return None
@@ -149,27 +255,29 @@ def moment_fit(reg: Region) -> MomentFit | None:
     if not (cxx > 0.0 and cxx * cyy - cxy * cxy > 1e-6 * cxx * cyy):
         return None  # singular: a line or a point
     try:
-        e = ellipse_from_shape_values(
+        return ellipse_from_shape_values(
             m["m10"] / m["m00"], m["m01"] / m["m00"], 4.0 * cxx, 4.0 * cxy, 4.0 * cyy, 0.0
         )
     except EllipseError:
         return None  # past the pixel limit
-    if e is None:
-        return None
-    return _evaluate(e, reg, cover, band)
 
 
-def _evaluate(e: Ellipse, reg: Region, cover: np.ndarray, band: np.ndarray) -> MomentFit:
-    """ℓ and s over the ROI once, and every check of :class:`MomentFit` from them.
+def _evaluate(c: Canvas, ellipses, cover, band) -> list[MomentFit | None]:
+    """ℓ and s over the canvas once, and every check of :class:`MomentFit` from
+    them, for each ROI with an ellipse.
 
     The predicted coverage of the band is a one-pixel ramp ``clip(½ − s, 0, 1)``.
     """
-    h, w = cover.shape
-    p, q, r = e.quadratic_form()
-    dx = np.arange(w, dtype=np.float32) - np.float32(e.xc)
-    dy = (np.arange(h, dtype=np.float32) - np.float32(e.yc))[:, None]
-    gx = np.float32(p) * dx + np.float32(q) * dy  # ½ ∇ℓ
-    gy = np.float32(q) * dx + np.float32(r) * dy
+    n = len(ellipses)
+    forms = [
+        (e.xc, e.yc, *e.quadratic_form()) if e is not None else (0.0, 0.0, 1.0, 0.0, 1.0)
+        for e in ellipses
+    ]
+    xc, yc, p, q, r = (c.per_pixel(v) for v in zip(*forms, strict=True))
+    dx = c.x - xc
+    dy = c.y - yc
+    gx = p * dx + q * dy  # ½ ∇ℓ
+    gy = q * dx + r * dy
     level = gx * dx
     level += gy * dy
     gx *= gx
@@ -186,26 +294,33 @@ def _evaluate(e: Ellipse, reg: Region, cover: np.ndarray, band: np.ndarray) -> M
     miss = np.clip(cover, 0.0, 1.0, out=grad)
     miss -= predicted
     miss *= band  # observed − predicted coverage, on the band only
-    n_band = int(np.count_nonzero(band))
-    residual = cv2.norm(miss, cv2.NORM_L2) / math.sqrt(n_band) if n_band else math.inf
-    mask = reg.mask
+    n_band = c.counts(band)
     core = s <= np.float32(-1.0)
-    n_core = int(np.count_nonzero(core))
-    core_mean = cv2.mean(reg.score, mask=core.view(np.uint8))[0] if n_core else math.nan
-    core &= mask
-    n_core_pass = int(np.count_nonzero(core))
-    grown = s <= np.float32(1.0)
-    grown &= reg.region
+    n_core = c.counts(core)
+    core_pass = c.counts(core & c.mask)
+    grown = c.counts((s <= np.float32(1.0)) & c.region.view(bool))
     inside = level <= np.float32(1.0)
-    n_inside = int(np.count_nonzero(inside))
-    inside &= mask
-    return MomentFit(
-        e,
-        residual,
-        (n_core, n_core_pass, core_mean),
-        int(np.count_nonzero(grown)),
-        (n_inside, int(np.count_nonzero(inside))),
-    )
+    n_inside = c.counts(inside)
+    inside_pass = c.counts(inside & c.mask)
+    out: list[MomentFit | None] = [None] * n
+    for k, e in enumerate(ellipses):
+        if e is None:
+            continue
+        rect = c.rects[k]
+        residual = (
+            cv2.norm(miss[rect], cv2.NORM_L2) / math.sqrt(n_band[k]) if n_band[k] else math.inf
+        )
+        core_mean = (
+            cv2.mean(c.score[rect], mask=core[rect].view(np.uint8))[0] if n_core[k] else math.nan
+        )
+        out[k] = MomentFit(
+            e,
+            residual,
+            (int(n_core[k]), int(core_pass[k]), core_mean),
+            int(grown[k]),
+            (int(n_inside[k]), int(inside_pass[k])),
+        )
+    return out
 
 
 def is_region_ellipse(fit: MomentFit, reg: Region, fraction: float) -> float | None:
