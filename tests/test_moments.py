@@ -14,6 +14,7 @@ from inputs import (
 )
 
 from conic_planner import Ellipse, detect_ellipses
+from conic_planner.detection import moments
 from conic_planner.detection.moments import moment_fit, moment_fits
 from conic_planner.detection.regions import label_regions
 from conic_planner.fixtures.synthetic import render_ellipses
@@ -54,7 +55,7 @@ def test_accuracy_with_noise_on_a_gradient(shape):
 
 
 @pytest.mark.parametrize("as_float", [False, True])
-def test_regions_fitted_together_get_each_regions_own_fit(as_float):
+def test_regions_fitted_together_get_each_regions_own_fit(as_float, monkeypatch):
     # The fit lays the ROIs of all its regions out on one canvas: each region's fit
     # (ellipse, residual, counts, means) is the one it gets alone, also for regions
     # a few pixels apart (their ROIs overlap in the frame) and near the border.
@@ -84,6 +85,13 @@ def test_regions_fitted_together_get_each_regions_own_fit(as_float):
             order = rng.permutation(len(regions))
             together = moment_fits([regions[k] for k in order])
             assert [alone[k] for k in order] == together
+        # Every ROI on one canvas, or each on its own (its arrays, the values
+        # broadcast): the same fits.
+        monkeypatch.setattr(moments, "CANVAS_ROI_PIXELS", np.inf)
+        assert moment_fits(regions) == alone
+        monkeypatch.setattr(moments, "CANVAS_ROI_PIXELS", 0)
+        assert moment_fits(regions) == alone
+        monkeypatch.undo()
         for reg, fit in zip(regions, alone, strict=True):
             fitted += fit is not None
             H, W = score.shape

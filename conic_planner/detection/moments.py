@@ -29,6 +29,7 @@ from conic_planner.geometry.ellipse import Ellipse, ellipse_from_shape_values
 
 __all__ = [
     "CANVAS_GAP",
+    "CANVAS_ROI_PIXELS",
     "SHARP_EDGE_RESIDUAL",
     "Canvas",
     "MomentFit",
@@ -119,16 +120,23 @@ def _plane(ring: np.ndarray, weighted: np.ndarray):
 #: dilation reaches another's.
 CANVAS_GAP = 4
 
+#: ROIs of at most this many pixels share one canvas; a larger one is fitted on its
+#: own. On the canvas each pixel also costs its ROI's parameters gathered into maps,
+#: about as much as 20 NumPy calls save for a ROI of this size.
+CANVAS_ROI_PIXELS = 2000
+
 
 class Canvas:
     """The ROIs of some regions laid out on one image, :data:`CANVAS_GAP` px apart,
-    in rows (left to right, each row as tall as its tallest ROI): the moment fit's
-    per-pixel work is then one call on the canvas, whatever the number of regions.
+    in rows (the tallest first, left to right): the moment fit's per-pixel work is
+    then one call on the canvas, whatever the number of regions.
 
     ``score`` (float32), ``region`` (uint8 0/1) and ``mask`` (bool) hold each ROI's
-    arrays; ``ids`` the index of the ROI of each pixel (−1 in the gaps); ``x`` and
-    ``y`` (float32) each pixel's coordinates in its own ROI; :attr:`rects` the ROIs'
-    slices."""
+    arrays, :attr:`rects` their slices; ``x`` and ``y`` (float32) are each pixel's
+    coordinates in its own ROI, and :meth:`per_pixel` spreads one value per ROI over
+    its pixels. A canvas of one region (:meth:`single`) is its ROI itself, with
+    ``x`` a row, ``y`` a column and each value a scalar, so that the same formulas
+    broadcast."""
 
     def __init__(self, regions: list[Region]) -> None:
         shapes = [r.score.shape for r in regions]
@@ -136,11 +144,13 @@ class Canvas:
             max(w for _, w in shapes),
             math.isqrt(sum((h + CANVAS_GAP) * (w + CANVAS_GAP) for h, w in shapes)) + 1,
         )
-        corners, x, y, row = [], 0, 0, 0
-        for h, w in shapes:
+        corners: list[tuple[int, int]] = [(0, 0)] * len(regions)
+        x = y = row = 0
+        for k in sorted(range(len(shapes)), key=lambda k: -shapes[k][0]):
+            h, w = shapes[k]
             if x > 0 and x + w > width:
                 x, y, row = 0, y + row + CANVAS_GAP, 0
-            corners.append((y, x))
+            corners[k] = (y, x)
             x, row = x + w + CANVAS_GAP, max(row, h)
         H, W = y + row, width
         self.rects = [
@@ -162,16 +172,32 @@ class Canvas:
         self.x = np.arange(W, dtype=np.float32)[None, :] - x0[self.ids]
         self.y = np.arange(H, dtype=np.float32)[:, None] - y0[self.ids]
 
-    def per_pixel(self, values, gap: float = 0.0) -> NDArray[np.float32]:
+    @classmethod
+    def single(cls, reg: Region) -> Canvas:
+        """The canvas of one region: its ROI's own arrays."""
+        c = cls.__new__(cls)
+        h, w = reg.score.shape
+        c.rects = [(slice(0, h), slice(0, w))]
+        c.score, c.region, c.mask = reg.score, reg.region.view(np.uint8), reg.mask
+        c.ids = None
+        c.x = np.arange(w, dtype=np.float32)[None, :]
+        c.y = np.arange(h, dtype=np.float32)[:, None]
+        return c
+
+    def per_pixel(self, values, gap: float = 0.0):
         """``values`` (one per ROI, as float32) at each pixel of its ROI, ``gap`` in
-        the gaps."""
+        the gaps; the value itself on a canvas of one region."""
+        if self.ids is None:
+            return np.float32(values[0])
         table = np.full(len(self.rects) + 1, gap, np.float32)
         table[:-1] = values
         return table[self.ids]
 
-    def counts(self, where: NDArray[np.bool_]) -> NDArray[np.intp]:
+    def counts(self, where: NDArray[np.bool_]) -> list[int]:
         """How many pixels of ``where`` each ROI holds."""
-        return np.bincount(self.ids[where] + 1, minlength=len(self.rects) + 1)[1:]
+        if self.ids is None:
+            return [int(np.count_nonzero(where))]
+        return np.bincount(self.ids[where] + 1, minlength=len(self.rects) + 1)[1:].tolist()
 
 
 def moment_fit(reg: Region) -> MomentFit | None:
@@ -182,14 +208,24 @@ def moment_fit(reg: Region) -> MomentFit | None:
 def moment_fits(regions: list[Region]) -> list[MomentFit | None]:
     """Coverage-weighted moment ellipse of each region (ROI coordinates), or None
     when the model cannot apply (a region cut by the image border, no contrast, a
-    degenerate background ring or singular moments); the per-pixel work of all the
-    regions in one pass over a :class:`Canvas`, each ROI's moments and means its
-    own."""
+    degenerate background ring or singular moments). The ROIs of at most
+    :data:`CANVAS_ROI_PIXELS` pixels, where there are several, share one
+    :class:`Canvas`, whose per-pixel work is one pass; each ROI keeps its own
+    moments and means."""
     out: list[MomentFit | None] = [None] * len(regions)
     todo = [k for k, reg in enumerate(regions) if not reg.touches_border]
-    if not todo:
-        return out
-    c = Canvas([regions[k] for k in todo])
+    small = [k for k in todo if regions[k].score.size <= CANVAS_ROI_PIXELS]
+    if len(small) > 1:
+        for k, got in zip(small, _fit(Canvas([regions[k] for k in small])), strict=True):
+            out[k] = got
+    for k in todo:
+        if len(small) <= 1 or regions[k].score.size > CANVAS_ROI_PIXELS:
+            out[k] = _fit(Canvas.single(regions[k]))[0]
+    return out
+
+
+def _fit(c: Canvas) -> list[MomentFit | None]:
+    """The moment fit of every ROI of ``c``."""
     S, region, mask = c.score, c.region, c.mask
     # (No region of the fit touches the image border, so each ROI's edge pixels are
     # not its region's, and what lies past them changes no erosion or dilation.)
@@ -203,11 +239,10 @@ def moment_fits(regions: list[Region]) -> list[MomentFit | None]:
     weighted = S * ring
     params = [_background(c, rect, ring, weighted, inner, region) for rect in c.rects]
     if not any(params):
-        return out
+        return [None] * len(params)
     # Where a ROI has no fit the plane is 0 and the level 1: no pixel divides by 0.
     b0, b1, b2, level = zip(*[v or (0.0, 0.0, 0.0, 1.0) for v in params], strict=True)
-    bg = c.per_pixel(b0) + c.per_pixel(b1) * c.x
-    bg += c.per_pixel(b2) * c.y
+    bg = (c.per_pixel(b0) + c.per_pixel(b1) * c.x) + c.per_pixel(b2) * c.y
     cover = S - bg
     np.subtract(c.per_pixel(level, gap=1.0), bg, out=bg)
     cover /= bg
@@ -217,11 +252,7 @@ def moment_fits(regions: list[Region]) -> list[MomentFit | None]:
     ellipses = [
         _moment_ellipse(cover[c.rects[k]]) if params[k] else None for k in range(len(params))
     ]
-    found = _evaluate(c, ellipses, cover, band)
-    for k, e, got in zip(todo, ellipses, found, strict=True):
-        if e is not None:
-            out[k] = got
-    return out
+    return _evaluate(c, ellipses, cover, band)
 
 
 def _background(c: Canvas, rect, ring, weighted, inner, region):
@@ -316,9 +347,9 @@ def _evaluate(c: Canvas, ellipses, cover, band) -> list[MomentFit | None]:
         out[k] = MomentFit(
             e,
             residual,
-            (int(n_core[k]), int(core_pass[k]), core_mean),
-            int(grown[k]),
-            (int(n_inside[k]), int(inside_pass[k])),
+            (n_core[k], core_pass[k], core_mean),
+            grown[k],
+            (n_inside[k], inside_pass[k]),
         )
     return out
 
