@@ -155,13 +155,15 @@ def label_regions(
 
     With ``max_regions``, only the best that many are kept, by ``area × mean
     score`` (their order stays the raster order). Per frame: the threshold, the
-    outer contours (OpenCV's ``findContours``: each top-level region's box, and
-    its contour for the moment fit's screen, :func:`may_be_ellipses`) and
-    one labelling (``connectedComponents``). Where the labels outnumber the
-    contours (islands in other regions' holes, which have no outer contour) the
-    frame is labelled again with its statistics (``connectedComponentsWithStats``,
-    every region's box and area), which cost more than the labelling alone (2.4
-    against 0.3 ms on the 1000 × 872 Hubble Deep Field). Per region: its ROI's
+    outer contours (OpenCV's ``findContours``: each region's box, and its contour
+    for the moment fit's screen, :func:`may_be_ellipses`) and one labelling
+    (``connectedComponents``). Where the labels outnumber the contours (islands in
+    other regions' holes, which have no outer contour of the frame), the outer
+    contours of the regions left without one are taken the same way, from their
+    pixels alone, until every region has its own: a lookup of the labels and a
+    ``findContours`` of a sparse frame, which cost less than labelling the frame
+    with its statistics (``connectedComponentsWithStats``: 0.48 against 0.16 ms
+    on the astronaut at 256², 2.1 against 0.6 ms at 512²). Per region: its ROI's
     compare with its label.
     """
     mask8 = threshold_mask(score, threshold)
@@ -170,15 +172,14 @@ def label_regions(
         return []
     count, labels = cv2.connectedComponents(mask8, connectivity=8, ltype=cv2.CV_32S)
     outer = {int(labels[c[0, 0, 1], c[0, 0, 0]]): c for c in contours}
-    if count - 1 > len(outer):  # islands in the holes of others: no outer contour
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(
-            mask8, connectivity=8, ltype=cv2.CV_32S
-        )
-        outer = {int(labels[c[0, 0, 1], c[0, 0, 0]]): c for c in contours}
-        big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= max(min_area, 1)) + 1
-        found = {int(k): (tuple(stats[k, :4]), outer.get(int(k))) for k in big}
-    else:
-        found = {k: (cv2.boundingRect(c), c) for k, c in outer.items()}
+    while count - 1 > len(outer):  # islands in the holes of others: no outer contour yet
+        # Their pixels alone: a non-empty frame, so each pass adds a contour or more.
+        left = np.ones(count, np.uint8)  # the regions without a contour so far
+        left[0] = 0
+        left[list(outer)] = 0
+        more, _ = cv2.findContours(left[labels], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        outer.update({int(labels[c[0, 0, 1], c[0, 0, 0]]): c for c in more})
+    found = {k: (cv2.boundingRect(c), c) for k, c in outer.items()}
     regions = []
     for k, (bbox, contour) in found.items():
         if bbox[2] * bbox[3] < min_area:
