@@ -193,7 +193,12 @@ def profile_table(photos: list[tuple[str, np.ndarray, float, float]]) -> None:
         shares, rounds = stage_shares(img, {"color_order": "bgr"}, 3)
         print(f"{name:<32}{ms / floor:7.1f}x" + "".join(f"{shares[n]:12.1f}%" for n in names))
         budget.append((name, ms, floor, shares, rounds))
-    print(f"\nThe budget ({PHOTO_FACTOR:g}x the floor) beside the search's rounds and the rest:")
+    print(
+        f"\nThe budget ({PHOTO_FACTOR:g}x the floor) beside the search's rounds (run one after"
+        " the other) and detection without the search's setup, grid and rounds; the median"
+        " time split by the profile's shares, which weigh parts of many small calls a little"
+        " more than their wall time:"
+    )
     print(
         f"{'frame':<32}{'budget':>10}{'detect':>10}{'rounds':>8}{'per round':>11}"
         f"{'in rounds':>11}{'no search':>11}"
