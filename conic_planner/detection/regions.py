@@ -72,15 +72,6 @@ class Region:
         """``frame`` (an array of the image's size) cut to this region's ROI."""
         return frame[self.box]
 
-    def may_be_ellipse(self) -> bool:
-        """:func:`may_be_ellipses` of this region alone."""
-        return may_be_ellipses([self])[0]
-
-    @property
-    def free(self) -> NDArray[np.bool_]:
-        """The ROI's pixels that do not pass the threshold."""
-        return ~self.mask
-
     def to_image(self, e: Ellipse, intensity: float) -> Ellipse:
         """``e`` (ROI coordinates) in image coordinates, with ``intensity``."""
         return Ellipse(
