@@ -161,8 +161,11 @@ def stage_shares(img, kwargs, repeat: int) -> tuple[dict[str, float], float]:
         detect_ellipses(img, **kwargs)
     profile.disable()
     cum: dict[str, float] = {}
-    for (path, _, func), (_, _, _, t, _) in pstats.Stats(profile).stats.items():
+    rounds = 0
+    for (path, _, func), (_, calls, _, t, _) in pstats.Stats(profile).stats.items():
         cum[f"{Path(path).name}:{func}"] = cum.get(f"{Path(path).name}:{func}", 0.0) + t
+        if Path(path).name == "rounds.py" and func == "round":
+            rounds += calls
     total = cum.get("__init__.py:detect_ellipses", 0.0)
     shares: dict[str, float] = {}
     for label, module, func in STAGES:
@@ -172,11 +175,6 @@ def stage_shares(img, kwargs, repeat: int) -> tuple[dict[str, float], float]:
     shares["search setup"] -= cum.get("rounds.py:pattern_search", 0.0)
     shares["search setup"] -= cum.get("search.py:_finish", 0.0)
     shares["rest"] = total - sum(shares.values())
-    rounds = sum(
-        n
-        for (path, _, func), (_, n, *_) in pstats.Stats(profile).stats.items()
-        if Path(path).name == "rounds.py" and func == "round"
-    )
     return {k: 100.0 * v / total for k, v in shares.items()}, rounds / repeat
 
 

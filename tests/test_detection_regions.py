@@ -110,9 +110,7 @@ def test_the_ellipse_screen_of_all_regions_at_once_is_each_regions_own():
     for img in frames:
         regions = label_regions(img, 128.0, 25.0, None)
         for reg, got in zip(regions, may_be_ellipses(regions), strict=True):
-            if reg.contour is None:
-                assert got
-                continue
+            assert len(reg.contour) > 0  # every region, islands in holes too
             if reg.touches_border:
                 assert not got
                 continue

@@ -144,4 +144,4 @@ def test_a_subset_of_starts_gets_the_bits_of_the_whole_batch():
     )
     whole = batch.t2(params)
     for which in (np.arange(9) % 2 == 0, np.arange(9) == 4, np.ones(9, bool)):
-        assert np.array_equal(batch.t2_of(params, which), whole[which])
+        assert np.array_equal(batch.t2(params, which=which), whole[which])

@@ -40,7 +40,8 @@ class Region:
     ``score`` (float32), ``mask`` (all passing pixels) and ``region`` (this
     region's pixels, 8-connected) cover the ROI: the region's bounding box grown
     by :attr:`PAD` pixels, clipped to the image; ``offset`` is the ROI's top-left
-    pixel (x, y).
+    pixel (x, y); ``contour`` holds the points (x, y) of its outer contour, in ROI
+    coordinates.
     """
 
     #: Margin of the ROI around the region's bounding box [pixels]. The moment fit's
@@ -48,7 +49,7 @@ class Region:
     #: more), and one more pixel keeps that ring off the ROI's own edge.
     PAD = 5
 
-    def __init__(self, score, mask8, labels, label: int, bbox, contour=None):
+    def __init__(self, score, mask8, labels, label: int, bbox, contour):
         H, W = score.shape
         x, y, w, h = bbox
         self.touches_border = x == 0 or y == 0 or x + w == W or y + h == H
@@ -64,8 +65,7 @@ class Region:
         self.area = int(np.count_nonzero(self.region))
         # The region's first pixel in raster order (x, y): in its top row, the first.
         self.first = (x + int(np.argmax(self.region[y - j0, x - i0 : x - i0 + w])), y)
-        # The outer contour's points (x, y) in ROI coordinates, when known.
-        self.contour = None if contour is None else contour.reshape(-1, 2) - (i0, j0)
+        self.contour = contour.reshape(-1, 2) - (i0, j0)
         self.moments = None  # the region's cv2.moments, once computed
 
     def cut(self, frame: NDArray) -> NDArray:
@@ -83,18 +83,18 @@ def may_be_ellipses(regions: list[Region]) -> list[bool]:
     """For each region, False when it surely is not an ellipse to within a pixel:
     a point of its outer contour lies more than :data:`ELLIPSE_SCREEN` pixels from
     the boundary of the region's own moment ellipse. A cheap test before the
-    moment fit (True for a region without a contour; False for one cut by the
-    image border, which the moment fit does not take). Each region's
+    moment fit (False for a region cut by the image border, which the moment fit
+    does not take). Each region's
     ``cv2.moments`` are kept in its ``moments``.
 
     ``√ℓ`` of the moment ellipse's form ℓ changes by at most 1/b per pixel (b its
     semi-minor axis), so a point with ``b·|√ℓ − 1| > d`` is more than d pixels
     from the boundary. The contours of all the regions are taken together.
     """
-    out = [reg.contour is None for reg in regions]
+    out = [False] * len(regions)
     tested, forms = [], []
     for k, reg in enumerate(regions):
-        if reg.contour is None or reg.touches_border:
+        if reg.touches_border:
             continue
         m = reg.moments = cv2.moments(reg.region.view(np.uint8), binaryImage=True)
         n = m["m00"]

@@ -120,7 +120,7 @@ def _verify(batch: Batch, best, best_t2, steps, active, checked, checked_t2, rou
     moved = np.any(best != checked, axis=1) | (round_ <= VERIFY_ROUNDS)
     true = best_t2.copy()
     if moved.any():
-        true[moved] = batch.t2_of(best[:, None, :], moved)[:, 0]
+        true[moved] = batch.t2(best[:, None, :], which=moved)[:, 0]
     off = true < best_t2 * (1.0 - 1e-9)
     good = ~off
     checked[good], checked_t2[good] = best[good], true[good]

@@ -112,28 +112,26 @@ class Batch:
         ]
         self.phi = np.empty((self.n, 6, KEEP_POINTS))  # the kept points (:meth:`kept`)
 
-    def t2(self, params, valid=None) -> NDArray[np.float64]:
+    def t2(self, params, valid=None, which=None) -> NDArray[np.float64]:
         """t² of candidates ``params`` (n × C × 4, all starts) over each start's
-        window points, 0 where not admissible (:meth:`admissible`)."""
+        window points, 0 where not admissible (:meth:`admissible`); with ``which``
+        (bool, n), of those starts alone (k × C). Each start's products are its
+        own, so a start gets the same bits alone or with the others."""
         out = np.zeros(params.shape[:2])
         for members, phi in self.groups:
+            if which is not None:
+                sel = which[members]
+                if not sel.any():
+                    continue
+                members, phi = members[sel], phi if sel.all() else phi[sel]
             rows = weight_rows(params[members], self.x0[members, None], self.y0[members, None])
             out[members] = least_forms(rows, phi)
-        return self.admissible(params, out, valid)
-
-    def t2_of(self, params, which) -> NDArray[np.float64]:
-        """:meth:`t2` of the starts ``which`` (bool, n) alone, as k × C (``params``
-        n × C × 4). Each start's products are its own, so the values are those
-        :meth:`t2` gives."""
+        if which is None:
+            return self.admissible(params, out, valid)
         idx = np.flatnonzero(which)
-        out = np.zeros((self.n, params.shape[1]))
-        for members, phi in self.groups:
-            sel = which[members]
-            if sel.any():
-                m = members[sel]
-                rows = weight_rows(params[m], self.x0[m, None], self.y0[m, None])
-                out[m] = least_forms(rows, phi if sel.all() else phi[sel])
-        return self.admissible(params[idx], out[idx], idx=idx)
+        return self.admissible(
+            params[idx], out[idx], None if valid is None else valid[idx], idx=idx
+        )
 
     def admissible(self, params, t2, valid=None, idx=None) -> NDArray[np.float64]:
         """``t2`` with 0 for each candidate whose centre is off its region's pixels
